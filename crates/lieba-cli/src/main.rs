@@ -1,0 +1,284 @@
+//! The `lieba` command: argument parsing and printing only; the work is in
+//! the `lieba` crate.
+
+use clap::{Args, Parser, Subcommand};
+use lieba::init::Sequence;
+use lieba::{GaugeAxis, IterationRecord, Options, Strategy, Summary};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// The Oxford dinosaur, bundled (Oxford Visual Geometry Group, A. Fitzgibbon
+/// and A. Zisserman; see data/README.md).
+const DINO_TRACKS: &str = include_str!("../../../data/viff.xy");
+const DINO_PS: &[u8] = include_bytes!("../../../data/dino_Ps.mat");
+
+#[derive(Parser)]
+#[command(
+    name = "lieba",
+    version,
+    about = "Bundle adjustment in the Kanatani–Sugaya formulation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Bundle-adjust a VGG sequence (the bundled Oxford dinosaur by default).
+    Solve(SolveArgs),
+    /// Time the paper's and the default strategy on the bundled dinosaur
+    /// (reading and initial values excluded) and print the per-phase split.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct InputArgs {
+    /// Tracks file (x y pairs per frame, -1 -1 = missing), e.g. viff.xy.
+    #[arg(long, requires = "projections")]
+    tracks: Option<PathBuf>,
+    /// Projection matrices: a MAT file, stacked 3x4 text, or a directory of *.P files.
+    #[arg(long, requires = "tracks")]
+    projections: Option<PathBuf>,
+    /// Scale constant f0 of the model, pixels.
+    #[arg(long, default_value_t = 600.0)]
+    f0: f64,
+}
+
+#[derive(Args)]
+struct SolveArgs {
+    #[command(flatten)]
+    input: InputArgs,
+    /// paper = method.md §4 exactly; default = exact Hessian with gain-ratio damping.
+    #[arg(long, default_value = "default")]
+    strategy: Strategy,
+    /// Axis of camera 2's position fixed to 1 by the gauge.
+    #[arg(long, default_value = "auto")]
+    gauge_axis: GaugeAxis,
+    /// ε of the paper's stopping rule |ΔE| ≤ n ε²/f0², pixels.
+    #[arg(long, default_value_t = 0.01)]
+    epsilon: f64,
+    /// The default strategy stops when |ΔE|/E falls below this.
+    #[arg(long, default_value_t = 1e-10)]
+    function_tolerance: f64,
+    /// Maximum accepted iterations.
+    #[arg(long, default_value_t = 10_000)]
+    max_iterations: usize,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Camera parameters held constant in every camera, comma separated
+    /// (f, u0, v0, tx, ty, tz, wx, wy, wz), e.g. u0,v0.
+    #[arg(long, value_delimiter = ',')]
+    fix: Vec<String>,
+    /// Write the summary as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write refined cameras, projection matrices and points (text + PLY).
+    #[arg(long)]
+    output: Option<PathBuf>,
+    /// Print only the summary.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Runs per strategy; the table shows the median and the fastest.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Solve(args) => solve(args),
+        Command::Bench(args) => bench(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("lieba: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load(input: &InputArgs) -> lieba::Result<Sequence> {
+    let (tracks, projections) = match (&input.tracks, &input.projections) {
+        (Some(t), Some(p)) => (lieba::io::read_tracks(t)?, lieba::io::read_projections(p)?),
+        _ => (
+            lieba::io::parse_tracks(Path::new("<bundled>/viff.xy"), DINO_TRACKS)?,
+            lieba::io::parse_projections(Path::new("<bundled>/dino_Ps.mat"), DINO_PS)?,
+        ),
+    };
+    lieba::init::from_vgg(&tracks, &projections, input.f0)
+}
+
+fn solve(args: SolveArgs) -> lieba::Result<()> {
+    let options = Options {
+        strategy: args.strategy,
+        gauge_axis: args.gauge_axis,
+        epsilon_px: args.epsilon,
+        function_tolerance: args.function_tolerance,
+        f0: args.input.f0,
+        max_iterations: args.max_iterations,
+        threads: args.threads,
+        ..Options::default()
+    };
+    options.validate()?;
+    let mut seq = load(&args.input)?;
+    for w in &seq.warnings {
+        eprintln!("lieba: warning: {w}");
+    }
+    for name in &args.fix {
+        let k = <lieba::KanataniCamera as lieba::CameraModel>::PARAM_NAMES
+            .iter()
+            .position(|p| p == name)
+            .ok_or_else(|| {
+                lieba::Error::InvalidOption(format!(
+                    "--fix {name}: expected one of {}",
+                    <lieba::KanataniCamera as lieba::CameraModel>::PARAM_NAMES.join(", ")
+                ))
+            })?;
+        for c in 0..seq.problem.num_cameras() {
+            seq.problem.fix(c, k);
+        }
+    }
+    let quiet = args.quiet;
+    if !quiet {
+        println!(
+            "{} cameras, {} points, {} observations; strategy {}",
+            seq.problem.num_cameras(),
+            seq.problem.num_points(),
+            seq.problem.num_observations(),
+            options.strategy
+        );
+        println!(
+            "{:>5} {:>12} {:>16} {:>10} {:>4} {:>9}",
+            "iter", "e [px]", "E", "damping", "acc", "time [s]"
+        );
+    }
+    let mut out = std::io::stdout();
+    let mut summary =
+        lieba::solve_with_callback(&mut seq.problem, &options, |r: &IterationRecord| {
+            if !quiet {
+                let _ = writeln!(out, "{}", row(r));
+            }
+            true
+        })?;
+    summary.initialisation = Some(seq.report.clone());
+    print!("{}", summary.full());
+    if let Some(path) = &args.json {
+        write_json(path, &summary)?;
+    }
+    if let Some(dir) = &args.output {
+        lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
+        println!("wrote {}", dir.display());
+    }
+    Ok(())
+}
+
+fn row(r: &IterationRecord) -> String {
+    let e = r.e_px.map_or("-".to_string(), |v| format!("{v:.6}"));
+    let c = r.cost.map_or("-".to_string(), |v| format!("{v:.10e}"));
+    format!(
+        "{:>5} {:>12} {:>16} {:>10.3e} {:>4} {:>9.4}",
+        r.iteration,
+        e,
+        c,
+        r.damping,
+        if r.accepted { "yes" } else { "no" },
+        r.seconds
+    )
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> lieba::Result<()> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| lieba::Error::InvalidOption(format!("cannot encode JSON: {e}")))?;
+    lieba::io::write_atomic(path, text.as_bytes())
+}
+
+fn bench(args: BenchArgs) -> lieba::Result<()> {
+    let input = InputArgs {
+        tracks: None,
+        projections: None,
+        f0: 600.0,
+    };
+    let seq = load(&input)?;
+    let configs = [
+        ("paper", Strategy::Paper, GaugeAxis::Y),
+        ("default", Strategy::Default, GaugeAxis::Auto),
+    ];
+    println!(
+        "Oxford dinosaur: {} cameras, {} points, {} observations; {} threads, {} runs each (reading excluded)",
+        seq.problem.num_cameras(),
+        seq.problem.num_points(),
+        seq.problem.num_observations(),
+        args.threads,
+        args.repeat
+    );
+    println!(
+        "{:<8} {:>5} {:>6} {:>11} {:>10} {:>10} {:>9} {:>9} {:>9} {:>9}",
+        "strategy",
+        "iter",
+        "solves",
+        "final e",
+        "median s",
+        "min s",
+        "evaluate",
+        "schur",
+        "solve",
+        "update"
+    );
+    let mut results = Vec::new();
+    for (name, strategy, axis) in configs {
+        let options = Options {
+            strategy,
+            gauge_axis: axis,
+            threads: args.threads,
+            ..Options::default()
+        };
+        let mut runs: Vec<Summary> = Vec::new();
+        for _ in 0..args.repeat.max(1) {
+            let mut p = seq.problem.clone();
+            runs.push(lieba::solve(&mut p, &options)?);
+        }
+        runs.sort_by(|a, b| a.seconds.total.total_cmp(&b.seconds.total));
+        let med = &runs[runs.len() / 2];
+        let s = &med.seconds;
+        println!(
+            "{:<8} {:>5} {:>6} {:>11.6} {:>10.4} {:>10.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
+            name,
+            med.iterations,
+            med.linear_solves,
+            med.final_e_px,
+            s.total,
+            runs[0].seconds.total,
+            s.evaluate,
+            s.schur,
+            s.solve,
+            s.update
+        );
+        results.push(serde_json::json!({
+            "strategy": name,
+            "threads": args.threads,
+            "iterations": med.iterations,
+            "linear_solves": med.linear_solves,
+            "final_e_px": med.final_e_px,
+            "median_seconds": s,
+            "min_total_seconds": runs[0].seconds.total,
+        }));
+    }
+    if let Some(path) = &args.json {
+        write_json(path, &results)?;
+    }
+    Ok(())
+}

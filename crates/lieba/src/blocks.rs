@@ -1,0 +1,181 @@
+//! Storage of the block-sparse normal equations (method.md §6).
+//!
+//! Only blocks that exist are stored. With J_c (2×D) and J_p (2×3) the
+//! Jacobians of one observation's residual ρ (pixels) with respect to its
+//! camera and point:
+//!
+//! ```text
+//!     E_α  = Σ_κ J_pᵀ J_p            3×3 per point        (paper's E)
+//!     W_ακ = J_pᵀ J_c                3×D per observation  (paper's F, never dense)
+//!     G_κ  = Σ_α J_cᵀ J_c            D×D per camera       (paper's G)
+//!     g_α  = Σ_κ J_pᵀ ρ,  g_κ = Σ_α J_cᵀ ρ
+//! ```
+//!
+//! plus the camera–camera blocks of the reduced system, one per co-visible
+//! pair (κ < λ). The gradient and Gauss–Newton Hessian of method.md §3 are
+//! these times 2/f0²; the common factor cancels in every LM step.
+//!
+//! The points are split into as many contiguous chunks as threads. Each
+//! [`Chunk`] owns the blocks of its points and observations and its own
+//! partial sums of the camera blocks, so chunks run in parallel without
+//! sharing, and the partial sums are added in chunk order: the result is
+//! the same on every run with the same thread count.
+
+use crate::camera::CameraModel;
+use crate::problem::Problem;
+use std::collections::HashMap;
+use std::ops::Range;
+
+/// The co-visibility pattern of the reduced camera system: fixed for a
+/// problem, built once.
+#[derive(Debug)]
+pub(crate) struct Pattern {
+    /// Camera pairs (κ, λ), κ < λ, seen together by some point.
+    pub pairs: Vec<(u32, u32)>,
+    /// For point α, `pair_start[α]..pair_start[α+1]` indexes `point_pairs`,
+    /// the pair of every (i, j), i < j, of its observations in row order.
+    pub pair_start: Vec<usize>,
+    pub point_pairs: Vec<u32>,
+    /// The largest number of observations of one point.
+    pub max_track: usize,
+}
+
+impl Pattern {
+    pub fn new<C: CameraModel>(problem: &Problem<C>) -> Self {
+        let mut index: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut pairs = Vec::new();
+        let mut pair_start = Vec::with_capacity(problem.num_points() + 1);
+        let mut point_pairs = Vec::new();
+        let mut max_track = 0;
+        pair_start.push(0);
+        for a in 0..problem.num_points() {
+            let obs = problem.observations_of(a);
+            max_track = max_track.max(obs.len());
+            for i in 0..obs.len() {
+                for j in i + 1..obs.len() {
+                    let key = (obs[i].camera, obs[j].camera);
+                    let id = *index.entry(key).or_insert_with(|| {
+                        pairs.push(key);
+                        (pairs.len() - 1) as u32
+                    });
+                    point_pairs.push(id);
+                }
+            }
+            pair_start.push(point_pairs.len());
+        }
+        Pattern {
+            pairs,
+            pair_start,
+            point_pairs,
+            max_track,
+        }
+    }
+}
+
+/// The blocks of one contiguous range of points.
+#[derive(Debug)]
+pub(crate) struct Chunk {
+    pub points: Range<usize>,
+    pub obs: Range<usize>,
+    // Per observation (indexed from obs.start).
+    pub residual: Vec<f64>, // 2
+    pub jc: Vec<f64>,       // 2×D
+    pub jp: Vec<f64>,       // 6
+    pub w: Vec<f64>,        // 3×D
+    // Per point (indexed from points.start).
+    pub e: Vec<f64>,         // 3×3
+    pub e_diag_gn: Vec<f64>, // 3: diag of J_pᵀJ_p, the damping scale
+    pub gp: Vec<f64>,        // 3
+    pub e_inv: Vec<f64>,     // 3×3: (E_α + damping)⁻¹ from the last elimination
+    // Partial sums over this chunk's points, per camera or pair.
+    pub g: Vec<f64>,         // D×D per camera
+    pub g_diag_gn: Vec<f64>, // D per camera
+    pub gc: Vec<f64>,        // D per camera
+    pub s_diag: Vec<f64>,    // D×D per camera: −Σ Wᵀ E⁻¹ W
+    pub s_pairs: Vec<f64>,   // D×D per pair
+    pub rhs: Vec<f64>,       // D per camera: Σ Wᵀ E⁻¹ g_α
+    pub y: Vec<f64>,         // scratch: E⁻¹ W of one point's observations
+    pub h_local: Vec<f64>,   // scratch: (D+3)² residual Hessian of one observation
+    // The step and candidate of this chunk's points.
+    pub dp: Vec<f64>,         // 3 per point
+    pub x_new: Vec<[f64; 3]>, // per point
+    pub touched_cameras: Vec<u32>,
+    pub touched_pairs: Vec<u32>,
+    /// ½ Σ ρ² over this chunk at the last evaluation (pixels²).
+    pub cost: f64,
+}
+
+impl Chunk {
+    fn new(
+        dim: usize,
+        points: Range<usize>,
+        obs: Range<usize>,
+        problem_cameras: usize,
+        pattern: &Pattern,
+        cameras_of_obs: impl Iterator<Item = u32>,
+    ) -> Self {
+        let (np, no) = (points.len(), obs.len());
+        let mut touched_cameras: Vec<u32> = cameras_of_obs.collect();
+        touched_cameras.sort_unstable();
+        touched_cameras.dedup();
+        let mut touched_pairs: Vec<u32> = pattern.point_pairs
+            [pattern.pair_start[points.start]..pattern.pair_start[points.end]]
+            .to_vec();
+        touched_pairs.sort_unstable();
+        touched_pairs.dedup();
+        Chunk {
+            residual: vec![0.0; 2 * no],
+            jc: vec![0.0; 2 * dim * no],
+            jp: vec![0.0; 6 * no],
+            w: vec![0.0; 3 * dim * no],
+            e: vec![0.0; 9 * np],
+            e_diag_gn: vec![0.0; 3 * np],
+            gp: vec![0.0; 3 * np],
+            e_inv: vec![0.0; 9 * np],
+            g: vec![0.0; dim * dim * problem_cameras],
+            g_diag_gn: vec![0.0; dim * problem_cameras],
+            gc: vec![0.0; dim * problem_cameras],
+            s_diag: vec![0.0; dim * dim * problem_cameras],
+            s_pairs: vec![0.0; dim * dim * pattern.pairs.len()],
+            rhs: vec![0.0; dim * problem_cameras],
+            y: vec![0.0; 3 * dim * pattern.max_track],
+            h_local: vec![0.0; (dim + 3) * (dim + 3)],
+            dp: vec![0.0; 3 * np],
+            x_new: vec![[0.0; 3]; np],
+            touched_cameras,
+            touched_pairs,
+            cost: 0.0,
+            points,
+            obs,
+        }
+    }
+
+    /// Splits the problem's points into `n` contiguous chunks of about equal
+    /// observation counts.
+    pub fn split<C: CameraModel>(problem: &Problem<C>, pattern: &Pattern, n: usize) -> Vec<Chunk> {
+        let ranges = problem.point_ranges();
+        let total = problem.num_observations();
+        let np = problem.num_points();
+        let mut chunks = Vec::with_capacity(n);
+        let mut start = 0;
+        for k in 0..n {
+            let target = total * (k + 1) / n;
+            let mut end = start;
+            while end < np && (ranges[end + 1] <= target || k + 1 == n) {
+                end += 1;
+            }
+            let obs = ranges[start]..ranges[end];
+            let cams = problem.observations[obs.clone()].iter().map(|o| o.camera);
+            chunks.push(Chunk::new(
+                C::DIM,
+                start..end,
+                obs.clone(),
+                problem.num_cameras(),
+                pattern,
+                cams,
+            ));
+            start = end;
+        }
+        chunks
+    }
+}

@@ -1,0 +1,62 @@
+//! Camera models: the projection of a world point and its analytic
+//! derivatives with respect to the camera's tangent-space correction and the
+//! point.
+//!
+//! The solver is generic over [`CameraModel`] and monomorphised, so a model
+//! pays only for its own parameters: `DIM` is a constant and every loop
+//! over it unrolls.
+
+mod kanatani;
+
+pub use kanatani::KanataniCamera;
+
+/// A camera model with analytic derivatives.
+///
+/// A camera's state lives on a manifold (its rotation is a matrix); its
+/// correction is a vector δ of `DIM` numbers in the tangent space, applied
+/// by [`CameraModel::retract`]. The Jacobians are those of the predicted
+/// pixel (x, y) with respect to δ at δ = 0 and to the world point.
+pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
+    /// Number of tangent-space parameters.
+    const DIM: usize;
+    /// Their names, in order, as used by `--fix` and in summaries.
+    const PARAM_NAMES: &'static [&'static str];
+
+    /// Predicted pixel of world point `x`, or `None` when the point is not in
+    /// front of the camera (depth not positive), where the model is undefined.
+    fn project(&self, x: &[f64; 3]) -> Option<[f64; 2]>;
+
+    /// Predicted pixel and its Jacobians: `jc` is 2×DIM row-major
+    /// (∂(x, y)/∂δ), `jp` is 2×3 row-major (∂(x, y)/∂X). `None` as for
+    /// [`CameraModel::project`].
+    fn project_with_jacobians(
+        &self,
+        x: &[f64; 3],
+        jc: &mut [f64],
+        jp: &mut [f64; 6],
+    ) -> Option<[f64; 2]>;
+
+    /// Adds ρx·∇²x + ρy·∇²y to `h`, the (DIM+3)×(DIM+3) row-major Hessian
+    /// over (δ, X) at δ = 0, where ρ = (ρx, ρy) is the residual. These are
+    /// the second-order terms that Gauss–Newton drops. Returns `false` when
+    /// the model does not provide them (the solver then stays Gauss–Newton).
+    fn add_residual_hessian(&self, _x: &[f64; 3], _rho: [f64; 2], _h: &mut [f64]) -> bool {
+        false
+    }
+
+    /// The camera moved by the tangent-space correction `delta` (len DIM).
+    fn retract(&self, delta: &[f64]) -> Self;
+
+    /// Index in the tangent vector of the three optical-centre parameters
+    /// and of the three rotation parameters (the gauge of method.md §5 holds
+    /// some of them constant).
+    const CENTRE: usize;
+    const ROTATION: usize;
+
+    /// Optical centre in the world frame.
+    fn centre(&self) -> [f64; 3];
+    /// Orientation: columns are the camera axes in the world frame.
+    fn rotation(&self) -> crate::so3::Mat3;
+    /// The same camera in the world frame X′ = Rᵀ(X − t)/s (Eq. 27).
+    fn in_frame(&self, r: &crate::so3::Mat3, t: &[f64; 3], s: f64) -> Self;
+}

@@ -1,0 +1,157 @@
+//! Residuals, analytic Jacobians and the blocks of the normal equations
+//! (method.md §3 and §6) for one chunk of points.
+//!
+//! For each observation, ρ = (x̂ − x, ŷ − y) in pixels and its Jacobians J_c,
+//! J_p come from the camera model; the blocks of [`crate::blocks`] are
+//! accumulated from them. Parameters the caller or the gauge holds constant
+//! have their Jacobian columns set to zero, so they receive no step.
+//!
+//! With `second_order`, the residual curvature Σ ρ·∇²ρ that Gauss–Newton
+//! drops is added to E_α, W_ακ and G_κ: the blocks are then those of the
+//! exact Hessian of ½Σρ², with the same sparsity (each residual involves
+//! one camera and one point). The diagonals of the Gauss–Newton part are
+//! kept apart as the damping scale.
+
+use crate::blocks::Chunk;
+use crate::camera::CameraModel;
+use crate::problem::Problem;
+
+/// A point went behind a camera that observes it (depth ≤ 0).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BehindCamera {
+    pub point: usize,
+    pub camera: usize,
+}
+
+impl Chunk {
+    /// Evaluates residuals, Jacobians and blocks at the problem's state.
+    /// `fixed[κ]` has bit k set for every constant parameter of camera κ.
+    pub fn evaluate<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        fixed: &[u32],
+        second_order: bool,
+    ) -> Result<(), BehindCamera> {
+        let dim = C::DIM;
+        for &k in &self.touched_cameras {
+            let k = k as usize;
+            self.g[k * dim * dim..(k + 1) * dim * dim].fill(0.0);
+            self.g_diag_gn[k * dim..(k + 1) * dim].fill(0.0);
+            self.gc[k * dim..(k + 1) * dim].fill(0.0);
+        }
+        self.cost = 0.0;
+        let n = dim + 3;
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let xa = &problem.points[a];
+            let mut e = [0.0; 9];
+            let mut gp = [0.0; 3];
+            let mut e_diag = [0.0; 3];
+            let range = problem.point_ranges()[a]..problem.point_ranges()[a + 1];
+            for oi in range {
+                let o = &problem.observations[oi];
+                let lo = oi - self.obs.start;
+                let cam = o.camera as usize;
+                let jc = &mut self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+                let jp: &mut [f64; 6] = (&mut self.jp[lo * 6..lo * 6 + 6]).try_into().unwrap();
+                let pred = problem.cameras[cam]
+                    .project_with_jacobians(xa, jc, jp)
+                    .ok_or(BehindCamera {
+                        point: a,
+                        camera: cam,
+                    })?;
+                let mask = fixed[cam];
+                if mask != 0 {
+                    for k in 0..dim {
+                        if mask & (1 << k) != 0 {
+                            jc[k] = 0.0;
+                            jc[dim + k] = 0.0;
+                        }
+                    }
+                }
+                let rho = [pred[0] - o.xy[0], pred[1] - o.xy[1]];
+                self.residual[lo * 2] = rho[0];
+                self.residual[lo * 2 + 1] = rho[1];
+                self.cost += 0.5 * (rho[0] * rho[0] + rho[1] * rho[1]);
+                // E_α += J_pᵀJ_p, g_α += J_pᵀρ
+                for i in 0..3 {
+                    gp[i] += jp[i] * rho[0] + jp[3 + i] * rho[1];
+                    for j in 0..3 {
+                        e[i * 3 + j] += jp[i] * jp[j] + jp[3 + i] * jp[3 + j];
+                    }
+                    e_diag[i] += jp[i] * jp[i] + jp[3 + i] * jp[3 + i];
+                }
+                // W_ακ = J_pᵀJ_c
+                let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                for i in 0..3 {
+                    for k in 0..dim {
+                        w[i * dim + k] = jp[i] * jc[k] + jp[3 + i] * jc[dim + k];
+                    }
+                }
+                // G_κ += J_cᵀJ_c, g_κ += J_cᵀρ
+                let g = &mut self.g[cam * dim * dim..(cam + 1) * dim * dim];
+                let gc = &mut self.gc[cam * dim..(cam + 1) * dim];
+                let gd = &mut self.g_diag_gn[cam * dim..(cam + 1) * dim];
+                for k in 0..dim {
+                    gc[k] += jc[k] * rho[0] + jc[dim + k] * rho[1];
+                    gd[k] += jc[k] * jc[k] + jc[dim + k] * jc[dim + k];
+                    for l in 0..dim {
+                        g[k * dim + l] += jc[k] * jc[l] + jc[dim + k] * jc[dim + l];
+                    }
+                }
+                if second_order {
+                    let h = &mut self.h_local;
+                    h.fill(0.0);
+                    if problem.cameras[cam].add_residual_hessian(xa, rho, h) {
+                        if mask != 0 {
+                            for k in 0..dim {
+                                if mask & (1 << k) != 0 {
+                                    for l in 0..n {
+                                        h[k * n + l] = 0.0;
+                                        h[l * n + k] = 0.0;
+                                    }
+                                }
+                            }
+                        }
+                        for k in 0..dim {
+                            for l in 0..dim {
+                                g[k * dim + l] += h[k * n + l];
+                            }
+                        }
+                        for i in 0..3 {
+                            for k in 0..dim {
+                                w[i * dim + k] += h[(dim + i) * n + k];
+                            }
+                            for j in 0..3 {
+                                e[i * 3 + j] += h[(dim + i) * n + dim + j];
+                            }
+                        }
+                    }
+                }
+            }
+            self.e[la * 9..la * 9 + 9].copy_from_slice(&e);
+            self.gp[la * 3..la * 3 + 3].copy_from_slice(&gp);
+            self.e_diag_gn[la * 3..la * 3 + 3].copy_from_slice(&e_diag);
+        }
+        Ok(())
+    }
+
+    /// ½ Σ ρ² of this chunk's observations with the candidate cameras and
+    /// this chunk's candidate points (`x_new`); +∞ when a point is behind a
+    /// camera that sees it.
+    pub fn candidate_cost<C: CameraModel>(&self, problem: &Problem<C>, cameras: &[C]) -> f64 {
+        let mut cost = 0.0;
+        for oi in self.obs.clone() {
+            let o = &problem.observations[oi];
+            let x = &self.x_new[o.point as usize - self.points.start];
+            match cameras[o.camera as usize].project(x) {
+                Some(p) => {
+                    let (dx, dy) = (p[0] - o.xy[0], p[1] - o.xy[1]);
+                    cost += 0.5 * (dx * dx + dy * dy);
+                }
+                None => return f64::INFINITY,
+            }
+        }
+        cost
+    }
+}

@@ -1,0 +1,187 @@
+//! Initial values (method.md §8): cameras from projection matrices
+//! (Appendix A) and points by linear triangulation (Appendix B).
+
+pub(crate) mod decompose;
+pub(crate) mod triangulate;
+
+pub use decompose::{decompose, Decomposition};
+pub use triangulate::triangulate;
+
+use crate::camera::{CameraModel, KanataniCamera};
+use crate::error::{Error, Result};
+use crate::io::Tracks;
+use crate::problem::{Observation, Problem};
+use crate::summary::InitReport;
+
+/// A VGG sequence turned into a problem with Appendix A/B initial values.
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    pub problem: Problem<KanataniCamera>,
+    pub report: InitReport,
+    /// Per problem point, the tracks-file row (0-based) it came from.
+    pub track_rows: Vec<usize>,
+    /// Per problem point, the tracks-file line it came from.
+    pub track_lines: Vec<usize>,
+    /// Warnings for the user, one line each.
+    pub warnings: Vec<String>,
+}
+
+/// Builds the initial problem: each P decomposed (Appendix A) into the
+/// paper's camera with f = (fx + fy)/2, and each track triangulated
+/// (Appendix B) with the model's projection matrices. Tracks seen in fewer
+/// than two frames, and points that triangulate behind a camera that sees
+/// them or not at all, are skipped with a warning and counted in the report.
+pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Result<Sequence> {
+    if projections.len() != tracks.num_frames {
+        return Err(Error::InvalidProblem(format!(
+            "the tracks have {} frames but there are {} projection matrices",
+            tracks.num_frames,
+            projections.len()
+        )));
+    }
+    let mut cameras = Vec::with_capacity(projections.len());
+    let mut report = InitReport {
+        focal_rule: "f = (fx + fy)/2 of the decomposed K; u0, v0 from K; skew dropped".into(),
+        aspect_min: f64::INFINITY,
+        aspect_max: f64::NEG_INFINITY,
+        ..Default::default()
+    };
+    for (frame, p) in projections.iter().enumerate() {
+        let d = decompose(p).map_err(|m| {
+            Error::InvalidProblem(format!("projection matrix of frame {}: {m}", frame + 1))
+        })?;
+        report.max_abs_skew_px = report.max_abs_skew_px.max(d.skew().abs());
+        let aspect = d.fy() / d.fx();
+        report.aspect_min = report.aspect_min.min(aspect);
+        report.aspect_max = report.aspect_max.max(aspect);
+        cameras.push(d.camera());
+    }
+    let model_p: Vec<_> = cameras.iter().map(|c| c.projection_matrix(f0)).collect();
+    // Triangulate every track seen twice (Appendix B).
+    let mut candidates: Vec<(usize, [f64; 3])> = Vec::new();
+    let mut views = Vec::new();
+    let mut pv = Vec::new();
+    for (row, track) in tracks.rows.iter().enumerate() {
+        views.clear();
+        views.extend(
+            track
+                .iter()
+                .enumerate()
+                .filter_map(|(k, xy)| xy.map(|xy| (k, xy))),
+        );
+        if views.len() < 2 {
+            report.skipped_single_view_tracks += 1;
+            continue;
+        }
+        pv.clear();
+        pv.extend(views.iter().map(|&(k, xy)| (model_p[k], xy)));
+        match triangulate(&pv, f0) {
+            Some(x) => candidates.push((row, x)),
+            None => report.skipped_untriangulable += 1,
+        }
+    }
+    // A projection matrix fixes the image only up to sign, so a metric
+    // reconstruction may come out mirrored: det Q > 0 and every point at
+    // negative depth (the Oxford dinosaur is such a case). Its mirror image
+    // X ↦ −X, t ↦ −t (R unchanged) projects identically and has the points
+    // in front; after the gauge normalisation of Eq. 27 the two problems are
+    // the same, so the solve does not depend on this choice.
+    let (mut front, mut back) = (0usize, 0usize);
+    for &(row, x) in &candidates {
+        for (k, xy) in tracks.rows[row].iter().enumerate() {
+            if xy.is_some() {
+                if cameras[k].to_camera(&x)[2] > 0.0 {
+                    front += 1;
+                } else {
+                    back += 1;
+                }
+            }
+        }
+    }
+    if back > front {
+        report.mirrored = true;
+        for c in &mut cameras {
+            c.t = [-c.t[0], -c.t[1], -c.t[2]];
+        }
+        for (_, x) in &mut candidates {
+            *x = [-x[0], -x[1], -x[2]];
+        }
+    }
+    let mut points = Vec::new();
+    let mut observations = Vec::new();
+    let mut track_rows = Vec::new();
+    let mut track_lines = Vec::new();
+    let mut warnings = Vec::new();
+    let mut behind_examples = Vec::new();
+    if report.mirrored {
+        warnings.push(
+            "the projection matrices put the points behind the cameras: reconstructing the \
+             mirror image X -> -X, which projects identically (outputs are in that frame)"
+                .to_string(),
+        );
+    }
+    for (row, x) in candidates {
+        let track = &tracks.rows[row];
+        if track
+            .iter()
+            .enumerate()
+            .any(|(k, xy)| xy.is_some() && cameras[k].project(&x).is_none())
+        {
+            report.skipped_points_behind += 1;
+            if behind_examples.len() < 5 {
+                behind_examples.push(tracks.lines[row]);
+            }
+            continue;
+        }
+        let id = points.len() as u32;
+        points.push(x);
+        track_rows.push(row);
+        track_lines.push(tracks.lines[row]);
+        for (k, xy) in track.iter().enumerate() {
+            if let Some(xy) = xy {
+                observations.push(Observation {
+                    camera: k as u32,
+                    point: id,
+                    xy: *xy,
+                });
+            }
+        }
+    }
+    if report.skipped_untriangulable > 0 {
+        warnings.push(format!(
+            "skipped {} tracks whose rays do not determine a point",
+            report.skipped_untriangulable
+        ));
+    }
+    if report.skipped_single_view_tracks > 0 {
+        warnings.push(format!(
+            "skipped {} tracks seen in fewer than two frames",
+            report.skipped_single_view_tracks
+        ));
+    }
+    if report.skipped_points_behind > 0 {
+        warnings.push(format!(
+            "skipped {} tracks that triangulate behind a camera that sees them (lines {:?}{})",
+            report.skipped_points_behind,
+            behind_examples,
+            if report.skipped_points_behind > behind_examples.len() {
+                ", …"
+            } else {
+                ""
+            }
+        ));
+    }
+    if points.is_empty() {
+        return Err(Error::InvalidProblem(
+            "no track is seen in two frames: nothing to reconstruct".into(),
+        ));
+    }
+    let problem = Problem::new(cameras, points, observations)?;
+    Ok(Sequence {
+        problem,
+        report,
+        track_rows,
+        track_lines,
+        warnings,
+    })
+}

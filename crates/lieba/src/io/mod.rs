@@ -1,0 +1,16 @@
+//! Reading and writing problems, one file per format.
+
+pub(crate) mod atomic;
+pub(crate) mod mat;
+pub(crate) mod output;
+pub(crate) mod text;
+pub(crate) mod vgg;
+
+pub use output::write_reconstruction;
+pub use vgg::{parse_projections, parse_tracks, read_projections, read_tracks, Tracks};
+
+/// Writes a file atomically: a temporary name in the same directory, then a
+/// rename.
+pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> crate::Result<()> {
+    atomic::write(path, contents)
+}

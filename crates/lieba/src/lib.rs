@@ -1,0 +1,29 @@
+//! lieba: bundle adjustment in the formulation of Kanatani and Sugaya
+//! (../shared/docs/method.md) — rotations corrected in so(3), analytic
+//! derivatives, Levenberg–Marquardt, the gauge fixed by normalisation, the
+//! points eliminated by the Schur complement.
+//!
+//! The modules below are listed in the order data flows through a solve:
+//! read → initial values → gauge → evaluate → Schur → linear solve → LM →
+//! summary.
+
+mod blocks;
+pub mod camera;
+mod error;
+mod evaluate;
+mod gauge;
+pub mod init;
+pub mod io;
+mod linear;
+mod lm;
+mod problem;
+mod schur;
+pub mod so3;
+mod summary;
+
+pub use camera::{CameraModel, KanataniCamera};
+pub use error::{Error, Location, Result};
+pub use gauge::GaugeAxis;
+pub use lm::{solve, solve_with_callback, Options, Strategy};
+pub use problem::{Observation, Problem};
+pub use summary::{InitReport, IterationRecord, Seconds, Summary, Termination};

@@ -1,0 +1,147 @@
+//! The reduced camera system assembled as a dense matrix and solved by
+//! faer's Cholesky factorisation, for problems with few cameras (the
+//! dinosaur's S is 324 × 324). The matrix, right-hand side and factorisation
+//! workspace are allocated once; each LM trial refills them in place.
+//!
+//! Assembly adds, in chunk order, the damped camera blocks G_κ + λ·diag,
+//! each chunk's −Σ Wᵀ E⁻¹ W, and the pair blocks into the lower triangle
+//! (the only one the factorisation reads). Parameters held constant have
+//! zero rows and columns; their diagonal is set to 1 so the system stays
+//! definite and their step is exactly 0.
+
+use crate::blocks::{Chunk, Pattern};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::{Conj, Mat, Par};
+
+/// The factorisation found a pivot ≤ 0: S is not positive definite.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NotPositiveDefinite;
+
+pub(crate) struct DenseSystem {
+    dim: usize,
+    mat: Mat<f64>,
+    rhs: Mat<f64>,
+    buffer: MemBuffer,
+    par: Par,
+}
+
+impl DenseSystem {
+    pub fn new(num_cameras: usize, dim: usize, threads: usize) -> Self {
+        let n = num_cameras * dim;
+        // Below a few hundred unknowns threading the factorisation costs more
+        // than it saves.
+        let par = if n >= 1024 && threads > 1 {
+            Par::rayon(threads)
+        } else {
+            Par::Seq
+        };
+        let req = llt::factor::cholesky_in_place_scratch::<f64>(n, par, Default::default())
+            .or(llt::solve::solve_in_place_scratch::<f64>(n, 1, par));
+        DenseSystem {
+            dim,
+            mat: Mat::zeros(n, n),
+            rhs: Mat::zeros(n, 1),
+            buffer: MemBuffer::new(req),
+            par,
+        }
+    }
+
+    /// Fills S (lower triangle) and b = −g_c + Σ Wᵀ E⁻¹ g_α.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        &mut self,
+        g: &[f64],
+        g_diag_gn: &[f64],
+        gc: &[f64],
+        lambda: f64,
+        fixed: &[u32],
+        chunks: &[Chunk],
+        pattern: &Pattern,
+    ) {
+        let dim = self.dim;
+        let dd = dim * dim;
+        let nc = fixed.len();
+        for c in 0..nc {
+            for k in 0..dim {
+                for l in 0..=k {
+                    let mut v = g[c * dd + k * dim + l];
+                    if k == l {
+                        v += lambda * g_diag_gn[c * dim + k];
+                    }
+                    for ch in chunks {
+                        v += ch.s_diag[c * dd + k * dim + l];
+                    }
+                    self.mat[(c * dim + k, c * dim + l)] = v;
+                }
+                let mut b = -gc[c * dim + k];
+                for ch in chunks {
+                    b += ch.rhs[c * dim + k];
+                }
+                self.rhs[(c * dim + k, 0)] = b;
+                if fixed[c] & (1 << k) != 0 {
+                    for l in 0..=k {
+                        self.mat[(c * dim + k, c * dim + l)] = 0.0;
+                    }
+                    for l in k..dim {
+                        self.mat[(c * dim + l, c * dim + k)] = 0.0;
+                    }
+                    self.mat[(c * dim + k, c * dim + k)] = 1.0;
+                    self.rhs[(c * dim + k, 0)] = 0.0;
+                }
+            }
+        }
+        // Blocks of camera pairs nobody sees together stay zero: clear every
+        // off-diagonal block first, then add the pairs.
+        for c in 0..nc {
+            for r in (c + 1) * dim..nc * dim {
+                for k in 0..dim {
+                    self.mat[(r, c * dim + k)] = 0.0;
+                }
+            }
+        }
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            for k in 0..dim {
+                for l in 0..dim {
+                    let mut v = 0.0;
+                    for ch in chunks {
+                        v += ch.s_pairs[p * dd + k * dim + l];
+                    }
+                    // Block (a, b) holds S_ab[k][l]; the lower triangle is (b, a).
+                    if fixed[a] & (1 << k) != 0 || fixed[b] & (1 << l) != 0 {
+                        v = 0.0;
+                    }
+                    self.mat[(b * dim + l, a * dim + k)] = v;
+                }
+            }
+        }
+    }
+
+    /// Factorises S in place and overwrites b with the solution.
+    pub fn solve(&mut self) -> Result<&[f64], NotPositiveDefinite> {
+        let stack = MemStack::new(&mut self.buffer);
+        llt::factor::cholesky_in_place(
+            self.mat.as_mut(),
+            Default::default(),
+            self.par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|_| NotPositiveDefinite)?;
+        let stack = MemStack::new(&mut self.buffer);
+        llt::solve::solve_in_place_with_conj(
+            self.mat.as_ref(),
+            Conj::No,
+            self.rhs.as_mut(),
+            self.par,
+            stack,
+        );
+        let x = self.rhs.col_as_slice(0);
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(NotPositiveDefinite)
+        }
+    }
+}

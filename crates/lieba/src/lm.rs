@@ -1,0 +1,521 @@
+//! Levenberg–Marquardt on the block-sparse normal equations.
+//!
+//! Each iteration evaluates the residuals and blocks at the current state,
+//! then tries damped steps until one is accepted:
+//!
+//! ```text
+//!     (H + λ·D) Δ = −g      D = diag of the Gauss–Newton Hessian   (§4, step 3)
+//! ```
+//!
+//! solved by eliminating the points ([`crate::schur`]) and solving the
+//! reduced camera system ([`crate::linear`]); the candidate moves points and
+//! linear parameters additively and rotations by R ← exp([ω]×) R (Eq. 24).
+//!
+//! Two strategies:
+//!
+//! * `paper` — method.md §4 exactly: H Gauss–Newton, λ₀ = 1e-4, λ ← 10λ on
+//!   Ẽ > E, accept otherwise and λ ← λ/10, stop when |Ẽ − E| ≤ δ with
+//!   δ = n·ε²/f0² (Sec. 6.4).
+//! * `default` — the same linear algebra with two changes that address why
+//!   the paper's rule creeps on real data. (1) The Hessian is exact: the
+//!   residual curvature Σ ρ·∇²ρ that Gauss–Newton drops is added to the
+//!   blocks. The dinosaur is a large-residual problem (outlier tracks of tens
+//!   of pixels, two-view points with poorly determined depth); there the
+//!   Gauss–Newton Hessian is wrong in exactly the directions that converge
+//!   slowly, so Gauss–Newton converges only linearly with a rate near 1,
+//!   while Newton converges quadratically once close. (2) The damping
+//!   follows the gain ratio ρ = actual/predicted decrease (Nielsen 1999):
+//!   λ ← λ·max(1/3, 1 − (2ρ − 1)³) after a success, λ ← λ·ν, ν ← 2ν after a
+//!   failure, so λ falls quickly where the model is good instead of
+//!   oscillating by factors of 10, and an indefinite Hessian far from the
+//!   minimum is met by raising λ until the damped system is definite. It
+//!   stops when the relative decrease |ΔE|/E falls below
+//!   `function_tolerance` (1e-10), i.e. at the minimum itself.
+
+use crate::blocks::{Chunk, Pattern};
+use crate::camera::CameraModel;
+use crate::error::{Error, Result};
+use crate::gauge::{Gauge, GaugeAxis};
+use crate::linear::dense::DenseSystem;
+use crate::problem::Problem;
+use crate::summary::{IterationRecord, Seconds, Summary, Termination};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The LM variant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Strategy {
+    /// method.md §4 as the paper states it.
+    Paper,
+    /// Exact Hessian and gain-ratio damping; see the module documentation.
+    #[default]
+    Default,
+}
+
+impl std::str::FromStr for Strategy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Strategy::Paper),
+            "default" => Ok(Strategy::Default),
+            _ => Err(Error::InvalidOption(format!(
+                "strategy '{s}': expected paper or default"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Strategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Strategy::Paper => "paper",
+            Strategy::Default => "default",
+        })
+    }
+}
+
+/// Solver options. `Options::default()` is lieba's default configuration.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub strategy: Strategy,
+    pub gauge_axis: GaugeAxis,
+    /// ε of the paper's stopping rule: stop when |ΔE| ≤ δ = n·ε²/f0²
+    /// (Sec. 6.4), n the number of observations. Pixels.
+    pub epsilon_px: f64,
+    /// The default strategy stops when |ΔE| ≤ function_tolerance · E.
+    pub function_tolerance: f64,
+    /// Scale constant f0 of Eq. 1, pixels.
+    pub f0: f64,
+    /// Upper bound on accepted iterations.
+    pub max_iterations: usize,
+    /// Worker threads; 0 = one per core.
+    pub threads: usize,
+    /// λ₀ (the paper's c = 0.0001).
+    pub initial_damping: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            strategy: Strategy::Default,
+            gauge_axis: GaugeAxis::Auto,
+            epsilon_px: 0.01,
+            function_tolerance: 1e-10,
+            f0: 600.0,
+            max_iterations: 10_000,
+            threads: 0,
+            initial_damping: 1e-4,
+        }
+    }
+}
+
+impl Options {
+    /// Says what is wrong with the options, if anything.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidOption(m));
+        if !(self.epsilon_px >= 0.0) || !self.epsilon_px.is_finite() {
+            return bad(format!(
+                "epsilon {} px: must be finite and ≥ 0",
+                self.epsilon_px
+            ));
+        }
+        if !(self.f0 > 0.0) || !self.f0.is_finite() {
+            return bad(format!("f0 {}: must be finite and > 0", self.f0));
+        }
+        if !(self.function_tolerance >= 0.0) || !self.function_tolerance.is_finite() {
+            return bad(format!(
+                "function tolerance {}: must be finite and ≥ 0",
+                self.function_tolerance
+            ));
+        }
+        if !(self.initial_damping > 0.0) || !self.initial_damping.is_finite() {
+            return bad(format!(
+                "initial damping {}: must be finite and > 0",
+                self.initial_damping
+            ));
+        }
+        if self.threads > 1024 {
+            return bad(format!("threads {}: at most 1024", self.threads));
+        }
+        Ok(())
+    }
+
+    pub(crate) fn resolved_threads(&self) -> usize {
+        if self.threads == 0 {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        } else {
+            self.threads
+        }
+    }
+}
+
+/// Above this damping no step will be found: the problem is stuck.
+const MAX_DAMPING: f64 = 1e32;
+
+/// Solves `problem` in place: on return its cameras and points are the
+/// refined ones, in the frame they were given in.
+pub fn solve<C: CameraModel>(problem: &mut Problem<C>, options: &Options) -> Result<Summary> {
+    solve_with_callback(problem, options, |_| true)
+}
+
+/// As [`solve`], calling `callback` after every LM trial; returning `false`
+/// stops the solve at the best state reached (termination `interrupted`).
+pub fn solve_with_callback<C: CameraModel>(
+    problem: &mut Problem<C>,
+    options: &Options,
+    callback: impl FnMut(&IterationRecord) -> bool + Send,
+) -> Result<Summary> {
+    options.validate()?;
+    let threads = options.resolved_threads();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::InvalidOption(format!("cannot start {threads} threads: {e}")))?;
+    pool.install(|| run(problem, options, threads, callback))
+}
+
+struct Solver<'a, C: CameraModel> {
+    pattern: Pattern,
+    chunks: Vec<Chunk>,
+    fixed: Vec<u32>,
+    g: Vec<f64>,
+    g_diag_gn: Vec<f64>,
+    gc: Vec<f64>,
+    dense: DenseSystem,
+    cameras_new: Vec<C>,
+    problem: &'a mut Problem<C>,
+}
+
+/// Outcome of one trial step.
+enum Trial {
+    /// Candidate cost (½Σρ², +∞ if invalid) and predicted decrease.
+    Step { cost: f64, predicted: f64 },
+    /// The damped system was not positive definite.
+    Indefinite,
+}
+
+impl<'a, C: CameraModel> Solver<'a, C> {
+    fn evaluate(&mut self, second_order: bool) -> Result<f64> {
+        let problem = &*self.problem;
+        let fixed = &self.fixed;
+        let failed = self
+            .chunks
+            .par_iter_mut()
+            .map(|c| c.evaluate(problem, fixed, second_order).err())
+            .collect_into_first();
+        if let Some(b) = failed {
+            return Err(Error::InvalidProblem(format!(
+                "point {} is behind camera {} that observes it",
+                b.point, b.camera
+            )));
+        }
+        // Reduce the chunks' camera blocks in chunk order.
+        self.g.fill(0.0);
+        self.g_diag_gn.fill(0.0);
+        self.gc.fill(0.0);
+        let dim = C::DIM;
+        let mut cost = 0.0;
+        for ch in &self.chunks {
+            cost += ch.cost;
+            for &k in &ch.touched_cameras {
+                let k = k as usize;
+                for i in k * dim * dim..(k + 1) * dim * dim {
+                    self.g[i] += ch.g[i];
+                }
+                for i in k * dim..(k + 1) * dim {
+                    self.g_diag_gn[i] += ch.g_diag_gn[i];
+                    self.gc[i] += ch.gc[i];
+                }
+            }
+        }
+        Ok(cost)
+    }
+
+    /// Solves the damped system, forms the candidate and returns its cost.
+    fn trial(&mut self, lambda: f64, seconds: &mut Seconds) -> Trial {
+        let t0 = Instant::now();
+        let problem = &*self.problem;
+        let pattern = &self.pattern;
+        let failed = self
+            .chunks
+            .par_iter_mut()
+            .map(|c| c.eliminate(problem, pattern, lambda).err())
+            .collect_into_first();
+        if failed.is_some() {
+            seconds.schur += t0.elapsed().as_secs_f64();
+            return Trial::Indefinite;
+        }
+        self.dense.assemble(
+            &self.g,
+            &self.g_diag_gn,
+            &self.gc,
+            lambda,
+            &self.fixed,
+            &self.chunks,
+            &self.pattern,
+        );
+        let t1 = Instant::now();
+        seconds.schur += (t1 - t0).as_secs_f64();
+        let dc = match self.dense.solve() {
+            Ok(dc) => dc,
+            Err(_) => {
+                seconds.solve += t1.elapsed().as_secs_f64();
+                return Trial::Indefinite;
+            }
+        };
+        let t2 = Instant::now();
+        seconds.solve += (t2 - t1).as_secs_f64();
+        // Cameras: the candidate on the manifold, and the camera part of the
+        // predicted decrease ½(−gᵀΔ + λΔᵀDΔ).
+        let dim = C::DIM;
+        let (mut gd, mut dd) = (0.0, 0.0);
+        for (k, cam) in problem.cameras.iter().enumerate() {
+            let d = &dc[k * dim..(k + 1) * dim];
+            self.cameras_new[k] = cam.retract(d);
+            for i in 0..dim {
+                gd += self.gc[k * dim + i] * d[i];
+                dd += lambda * self.g_diag_gn[k * dim + i] * d[i] * d[i];
+            }
+        }
+        let cameras_new = &self.cameras_new;
+        let parts: Vec<(f64, f64, f64)> = self
+            .chunks
+            .par_iter_mut()
+            .map(|c| {
+                let (g, d) = c.back_substitute(problem, dc, lambda);
+                (g, d, c.candidate_cost(problem, cameras_new))
+            })
+            .collect();
+        let mut cost = 0.0;
+        for (g, d, c) in parts {
+            gd += g;
+            dd += d;
+            cost += c;
+        }
+        seconds.update += t2.elapsed().as_secs_f64();
+        Trial::Step {
+            cost,
+            predicted: 0.5 * (-gd + dd),
+        }
+    }
+
+    fn accept(&mut self) {
+        self.problem.cameras.copy_from_slice(&self.cameras_new);
+        for ch in &self.chunks {
+            self.problem.points[ch.points.clone()].copy_from_slice(&ch.x_new);
+        }
+    }
+}
+
+trait CollectFirst<T> {
+    /// The first `Some` in chunk order (deterministic), after running all.
+    fn collect_into_first(self) -> Option<T>;
+}
+
+impl<T: Send, I: IndexedParallelIterator<Item = Option<T>>> CollectFirst<T> for I {
+    fn collect_into_first(self) -> Option<T> {
+        let all: Vec<Option<T>> = self.collect();
+        all.into_iter().flatten().next()
+    }
+}
+
+fn run<C: CameraModel>(
+    problem: &mut Problem<C>,
+    options: &Options,
+    threads: usize,
+    mut callback: impl FnMut(&IterationRecord) -> bool,
+) -> Result<Summary> {
+    let start = Instant::now();
+    let mut seconds = Seconds::default();
+    let f0 = options.f0;
+    let gauge = Gauge::choose(problem, options.gauge_axis)?;
+    gauge.normalise(problem);
+    let fixed: Vec<u32> = problem
+        .fixed
+        .iter()
+        .zip(&gauge.fixed)
+        .map(|(a, b)| a | b)
+        .collect();
+    let n = problem.num_observations();
+    let num_unknowns = 3 * problem.num_points() + problem.num_free_camera_params(&gauge.fixed);
+    let dof = 2 * n as i64 - num_unknowns as i64;
+    // e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33); cost is ½Σρ² in px².
+    let e_px = |cost: f64| (2.0 * cost / dof.max(1) as f64).sqrt();
+    let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
+    let pattern = Pattern::new(problem);
+    let chunks = Chunk::split(problem, &pattern, threads);
+    let nc = problem.num_cameras();
+    let dim = C::DIM;
+    let mut solver = Solver {
+        chunks,
+        fixed,
+        g: vec![0.0; dim * dim * nc],
+        g_diag_gn: vec![0.0; dim * nc],
+        gc: vec![0.0; dim * nc],
+        dense: DenseSystem::new(nc, dim, threads),
+        cameras_new: problem.cameras.clone(),
+        pattern,
+        problem,
+    };
+    let paper = options.strategy == Strategy::Paper;
+    let second_order = !paper;
+
+    let t = Instant::now();
+    let mut cost = solver.evaluate(second_order)?;
+    seconds.evaluate += t.elapsed().as_secs_f64();
+    let initial_cost = cost;
+    // δ = n·ε²/f0² in units of E; in ½Σρ² units that is ½·n·ε².
+    let delta_e = n as f64 * options.epsilon_px.powi(2) / (f0 * f0);
+    let mut lambda = options.initial_damping;
+    let mut nu = 2.0;
+    let mut iterations = 0;
+    let mut linear_solves = 0;
+    let record =
+        |iteration, cost: Option<f64>, damping, accepted, start: &Instant| IterationRecord {
+            iteration,
+            e_px: cost.map(e_px),
+            cost: cost.map(big_e),
+            cost_px2: cost,
+            damping,
+            accepted,
+            seconds: start.elapsed().as_secs_f64(),
+        };
+    let mut history = vec![record(0, Some(cost), lambda, true, &start)];
+    let termination = 'outer: loop {
+        if iterations >= options.max_iterations {
+            break Termination {
+                reason: "max_iterations".into(),
+                value: iterations as f64,
+                threshold: options.max_iterations as f64,
+            };
+        }
+        // Find an acceptable step at the current linearisation.
+        let (new_cost, used_lambda) = loop {
+            if lambda > MAX_DAMPING {
+                break 'outer Termination {
+                    reason: "damping_limit".into(),
+                    value: lambda,
+                    threshold: MAX_DAMPING,
+                };
+            }
+            linear_solves += 1;
+            let trial = solver.trial(lambda, &mut seconds);
+            let (cand, predicted) = match trial {
+                Trial::Step { cost, predicted } => (cost, predicted),
+                Trial::Indefinite => (f64::INFINITY, 0.0),
+            };
+            let valid = cand.is_finite();
+            let accepted = if paper {
+                valid && cand <= cost
+            } else {
+                valid && cand < cost || (valid && cand == cost && predicted <= 0.0)
+            };
+            let rec = record(
+                iterations + usize::from(accepted),
+                valid.then_some(cand),
+                lambda,
+                accepted,
+                &start,
+            );
+            history.push(rec);
+            let go_on = callback(history.last().unwrap());
+            let used = lambda;
+            if accepted {
+                if paper {
+                    lambda /= 10.0;
+                } else {
+                    let rho = if predicted > 0.0 {
+                        (cost - cand) / predicted
+                    } else {
+                        1.0
+                    };
+                    lambda *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
+                    nu = 2.0;
+                }
+                if !go_on {
+                    solver.accept();
+                    iterations += 1;
+                    cost = cand;
+                    break 'outer interrupted(iterations);
+                }
+                break (cand, used);
+            }
+            if !go_on {
+                break 'outer interrupted(iterations);
+            }
+            if paper {
+                lambda *= 10.0;
+            } else {
+                lambda *= nu;
+                nu *= 2.0;
+            }
+        };
+        let _ = used_lambda;
+        solver.accept();
+        iterations += 1;
+        let change = cost - new_cost;
+        let old_cost = cost;
+        cost = new_cost;
+        if paper {
+            // |Ẽ − E| ≤ δ, both in units of E.
+            let value = big_e(change.abs());
+            if value <= delta_e {
+                break Termination {
+                    reason: "converged".into(),
+                    value,
+                    threshold: delta_e,
+                };
+            }
+        } else {
+            let value = change.abs() / old_cost.max(f64::MIN_POSITIVE);
+            if value <= options.function_tolerance {
+                break Termination {
+                    reason: "function_tolerance".into(),
+                    value,
+                    threshold: options.function_tolerance,
+                };
+            }
+        }
+        let t = Instant::now();
+        cost = solver.evaluate(second_order)?;
+        seconds.evaluate += t.elapsed().as_secs_f64();
+    };
+    let problem = solver.problem;
+    gauge.restore(problem);
+    seconds.total = start.elapsed().as_secs_f64();
+    Ok(Summary {
+        strategy: options.strategy.to_string(),
+        threads,
+        num_cameras: problem.num_cameras(),
+        num_points: problem.num_points(),
+        num_observations: n,
+        num_unknowns,
+        dof,
+        f0,
+        gauge_axis: ["x", "y", "z"][gauge.axis].to_string(),
+        gauge_scale: gauge.scale,
+        gauge_fixed_value: gauge.fixed_value,
+        initial_cost: big_e(initial_cost),
+        final_cost: big_e(cost),
+        initial_cost_px2: initial_cost,
+        final_cost_px2: cost,
+        initial_e_px: e_px(initial_cost),
+        final_e_px: e_px(cost),
+        iterations,
+        linear_solves,
+        termination,
+        seconds,
+        history,
+        initialisation: None,
+    })
+}
+
+fn interrupted(iterations: usize) -> Termination {
+    Termination {
+        reason: "interrupted".into(),
+        value: iterations as f64,
+        threshold: 0.0,
+    }
+}

@@ -1,0 +1,226 @@
+//! Elimination of the points: the Schur complement (method.md §6, Eqs. 30–31).
+//!
+//! The damped normal equations, cameras c and points p, are
+//!
+//! ```text
+//!     ┌ G   Wᵀ ┐ ┌Δc┐     ┌g_c┐       G = blockdiag(G_κ) + damping
+//!     └ W   E  ┘ └Δp┘ = − └g_p┘       E = blockdiag(E_α) + damping
+//! ```
+//!
+//! E is block diagonal (3×3 per point), so the points are eliminated one at
+//! a time. The reduced camera system (Eq. 30) is
+//!
+//! ```text
+//!     S Δc = −g_c + Σ_α W_αᵀ E_α⁻¹ g_α,    S = G − Σ_α W_αᵀ E_α⁻¹ W_α
+//! ```
+//!
+//! where point α contributes −W_ακᵀ E_α⁻¹ W_αλ to block (κ, λ) for every
+//! pair of cameras that both see it; and back substitution (Eq. 31) is
+//!
+//! ```text
+//!     Δp_α = −E_α⁻¹ (g_α + Σ_κ W_ακ Δc_κ).
+//! ```
+//!
+//! Damping multiplies each diagonal element by (1 + λ) in the paper's form
+//! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
+//! the Gauss–Newton part, which is never negative.
+
+use crate::blocks::{Chunk, Pattern};
+use crate::camera::CameraModel;
+use crate::problem::Problem;
+
+/// A damped point block E_α + λ·D_α was not positive definite.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NotPositiveDefinite {
+    pub point: usize,
+}
+
+/// Inverse of a symmetric 3×3 matrix by Cholesky, `None` unless positive
+/// definite (every pivot above 0 and finite).
+fn spd_inverse3(m: &[f64; 9]) -> Option<[f64; 9]> {
+    let l00 = m[0].sqrt();
+    if !(l00 > 0.0) || !l00.is_finite() {
+        return None;
+    }
+    let l10 = m[3] / l00;
+    let l20 = m[6] / l00;
+    let d1 = m[4] - l10 * l10;
+    if !(d1 > 0.0) {
+        return None;
+    }
+    let l11 = d1.sqrt();
+    let l21 = (m[7] - l20 * l10) / l11;
+    let d2 = m[8] - l20 * l20 - l21 * l21;
+    if !(d2 > 0.0) {
+        return None;
+    }
+    let l22 = d2.sqrt();
+    // L⁻¹ (lower triangular), then M⁻¹ = L⁻ᵀ L⁻¹.
+    let i00 = 1.0 / l00;
+    let i11 = 1.0 / l11;
+    let i22 = 1.0 / l22;
+    let i10 = -l10 * i00 * i11;
+    let i21 = -l21 * i11 * i22;
+    let i20 = -(l20 * i00 + l21 * i10) * i22;
+    let inv = [
+        i00 * i00 + i10 * i10 + i20 * i20,
+        i10 * i11 + i20 * i21,
+        i20 * i22,
+        i10 * i11 + i20 * i21,
+        i11 * i11 + i21 * i21,
+        i21 * i22,
+        i20 * i22,
+        i21 * i22,
+        i22 * i22,
+    ];
+    inv.iter().all(|v| v.is_finite()).then_some(inv)
+}
+
+impl Chunk {
+    /// Eliminates this chunk's points with damping λ: fills `e_inv`, and the
+    /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
+    /// (Σ Wᵀ E⁻¹ g_α).
+    pub fn eliminate<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        pattern: &Pattern,
+        lambda: f64,
+    ) -> Result<(), NotPositiveDefinite> {
+        let dim = C::DIM;
+        let dd = dim * dim;
+        for &k in &self.touched_cameras {
+            let k = k as usize;
+            self.s_diag[k * dd..(k + 1) * dd].fill(0.0);
+            self.rhs[k * dim..(k + 1) * dim].fill(0.0);
+        }
+        for &p in &self.touched_pairs {
+            let p = p as usize;
+            self.s_pairs[p * dd..(p + 1) * dd].fill(0.0);
+        }
+        let ranges = problem.point_ranges();
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let mut m: [f64; 9] = self.e[la * 9..la * 9 + 9].try_into().unwrap();
+            for i in 0..3 {
+                m[i * 4] += lambda * self.e_diag_gn[la * 3 + i];
+            }
+            let inv = spd_inverse3(&m).ok_or(NotPositiveDefinite { point: a })?;
+            self.e_inv[la * 9..la * 9 + 9].copy_from_slice(&inv);
+            let gp = &self.gp[la * 3..la * 3 + 3];
+            // v = E⁻¹ g_α
+            let v = [
+                inv[0] * gp[0] + inv[1] * gp[1] + inv[2] * gp[2],
+                inv[3] * gp[0] + inv[4] * gp[1] + inv[5] * gp[2],
+                inv[6] * gp[0] + inv[7] * gp[1] + inv[8] * gp[2],
+            ];
+            let o0 = ranges[a] - self.obs.start;
+            let count = ranges[a + 1] - ranges[a];
+            // Y_i = E⁻¹ W_i, and the diagonal blocks and right-hand side.
+            for i in 0..count {
+                let cam = problem.observations[ranges[a] + i].camera as usize;
+                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                let y = &mut self.y[i * 3 * dim..(i + 1) * 3 * dim];
+                for r in 0..3 {
+                    for k in 0..dim {
+                        y[r * dim + k] = inv[r * 3] * w[k]
+                            + inv[r * 3 + 1] * w[dim + k]
+                            + inv[r * 3 + 2] * w[2 * dim + k];
+                    }
+                }
+                let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+                for k in 0..dim {
+                    rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                }
+                let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                sub_wt_y::<C>(s, w, y);
+            }
+            // Off-diagonal blocks for every pair i < j of this point's views.
+            let mut pid = pattern.pair_start[a];
+            for i in 0..count {
+                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                for j in i + 1..count {
+                    let p = pattern.point_pairs[pid] as usize;
+                    pid += 1;
+                    let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
+                    sub_wt_y::<C>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Back substitution (Eq. 31) for this chunk's points given the camera
+    /// step `dc` (DIM per camera), and the candidate points X + ΔX. Returns
+    /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease.
+    pub fn back_substitute<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        dc: &[f64],
+        lambda: f64,
+    ) -> (f64, f64) {
+        let dim = C::DIM;
+        let ranges = problem.point_ranges();
+        let (mut gdp, mut dpd) = (0.0, 0.0);
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let mut b: [f64; 3] = self.gp[la * 3..la * 3 + 3].try_into().unwrap();
+            for oi in ranges[a]..ranges[a + 1] {
+                let cam = problem.observations[oi].camera as usize;
+                let w =
+                    &self.w[(oi - self.obs.start) * 3 * dim..(oi - self.obs.start + 1) * 3 * dim];
+                let d = &dc[cam * dim..(cam + 1) * dim];
+                for r in 0..3 {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s += w[r * dim + k] * d[k];
+                    }
+                    b[r] += s;
+                }
+            }
+            let inv = &self.e_inv[la * 9..la * 9 + 9];
+            let x = &problem.points[a];
+            let mut xn = [0.0; 3];
+            for r in 0..3 {
+                let dp = -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2]);
+                self.dp[la * 3 + r] = dp;
+                xn[r] = x[r] + dp;
+                gdp += self.gp[la * 3 + r] * dp;
+                dpd += lambda * self.e_diag_gn[la * 3 + r] * dp * dp;
+            }
+            self.x_new[la] = xn;
+        }
+        (gdp, dpd)
+    }
+}
+
+/// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
+#[inline(always)]
+fn sub_wt_y<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
+    let dim = C::DIM;
+    for k in 0..dim {
+        let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
+        let row = &mut s[k * dim..(k + 1) * dim];
+        for l in 0..dim {
+            row[l] -= w0 * y[l] + w1 * y[dim + l] + w2 * y[2 * dim + l];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spd_inverse3_inverts_and_rejects_indefinite() {
+        let m = [4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0];
+        let inv = spd_inverse3(&m).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                let v: f64 = (0..3).map(|k| m[i * 3 + k] * inv[k * 3 + j]).sum();
+                assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-14);
+            }
+        }
+        assert!(spd_inverse3(&[1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]).is_none());
+        assert!(spd_inverse3(&[f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).is_none());
+    }
+}
