@@ -360,7 +360,7 @@ fn run<C: CameraModel>(
         problem,
     };
     let paper = options.strategy == Strategy::Paper;
-    let second_order = !paper;
+    let second_order = !paper && std::env::var("LIEBA_GN").is_err();
 
     let t = Instant::now();
     let mut cost = solver.evaluate(second_order)?;

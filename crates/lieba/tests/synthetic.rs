@@ -1,0 +1,218 @@
+//! Seeded synthetic scenes: noise-free data converges to E ≈ 0 and recovers
+//! the truth up to the gauge; Gaussian noise σ gives e ≈ σ (method.md §7).
+
+use lieba::{so3, CameraModel, GaugeAxis, KanataniCamera, Observation, Options, Problem, Strategy};
+
+/// xorshift64* and Box–Muller: reproducible without a dependency.
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.uniform().max(1e-300), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+/// Cameras on a ring looking at a cloud of points at the origin.
+fn scene(num_cameras: usize, num_points: usize, seed: u64) -> (Vec<KanataniCamera>, Vec<[f64; 3]>) {
+    let mut rng = Rng(seed);
+    let cameras = (0..num_cameras)
+        .map(|k| {
+            // Varied elevations and rolls: circular motion with varying
+            // focal lengths is a critical configuration.
+            let a = 2.0 * k as f64 / num_cameras as f64;
+            let b = 0.6 * (rng.uniform() - 0.5);
+            let d = 4.0 + rng.uniform();
+            let centre = [d * a.sin() * b.cos(), d * b.sin(), -d * a.cos() * b.cos()];
+            // Look near the origin: optical axes through one common point
+            // are critical for varying focal lengths (Sturm), so aim each
+            // camera at its own point.
+            let target = [0.4 * rng.normal(), 0.4 * rng.normal(), 0.4 * rng.normal()];
+            let z = {
+                let v = [
+                    target[0] - centre[0],
+                    target[1] - centre[1],
+                    target[2] - centre[2],
+                ];
+                let n = so3::dot(&v, &v).sqrt();
+                [v[0] / n, v[1] / n, v[2] / n]
+            };
+            let roll = 0.5 * rng.normal();
+            let x = so3::cross(&[roll.sin(), roll.cos(), 0.0], &z);
+            let nx = so3::dot(&x, &x).sqrt();
+            let x = [x[0] / nx, x[1] / nx, x[2] / nx];
+            let y = so3::cross(&z, &x);
+            KanataniCamera {
+                f: 600.0 + 50.0 * rng.normal(),
+                u0: 320.0 + 5.0 * rng.normal(),
+                v0: 240.0 + 5.0 * rng.normal(),
+                t: centre,
+                r: [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]],
+            }
+        })
+        .collect();
+    let points = (0..num_points)
+        .map(|_| [rng.normal(), rng.normal(), rng.normal()])
+        .collect();
+    (cameras, points)
+}
+
+fn observe(
+    cameras: &[KanataniCamera],
+    points: &[[f64; 3]],
+    sigma: f64,
+    seed: u64,
+) -> Vec<Observation> {
+    let mut rng = Rng(seed);
+    let mut obs = Vec::new();
+    for (a, x) in points.iter().enumerate() {
+        for (k, c) in cameras.iter().enumerate() {
+            let p = c.project(x).unwrap();
+            obs.push(Observation {
+                camera: k as u32,
+                point: a as u32,
+                xy: [p[0] + sigma * rng.normal(), p[1] + sigma * rng.normal()],
+            });
+        }
+    }
+    obs
+}
+
+/// The truth perturbed (camera 1 kept, so the gauge frame is the truth's).
+fn perturbed(
+    cameras: &[KanataniCamera],
+    points: &[[f64; 3]],
+    seed: u64,
+) -> (Vec<KanataniCamera>, Vec<[f64; 3]>) {
+    let mut rng = Rng(seed);
+    let mut cams = cameras.to_vec();
+    for c in cams.iter_mut().skip(1) {
+        c.f += 5.0 * rng.normal();
+        c.u0 += 2.0 * rng.normal();
+        c.v0 += 2.0 * rng.normal();
+        for v in &mut c.t {
+            *v += 0.02 * rng.normal();
+        }
+        c.r = so3::mul(
+            &so3::exp(&[
+                0.005 * rng.normal(),
+                0.005 * rng.normal(),
+                0.005 * rng.normal(),
+            ]),
+            &c.r,
+        );
+    }
+    // Keep camera 2's fixed coordinate (the gauge holds it).
+    cams[1].t = cameras[1].t;
+    let pts = points
+        .iter()
+        .map(|x| {
+            [
+                x[0] + 0.01 * rng.normal(),
+                x[1] + 0.01 * rng.normal(),
+                x[2] + 0.01 * rng.normal(),
+            ]
+        })
+        .collect();
+    (cams, pts)
+}
+
+#[test]
+fn noise_free_data_converges_to_zero_and_recovers_the_truth() {
+    for strategy in [Strategy::Paper, Strategy::Default] {
+        let (cams, pts) = scene(6, 60, 7);
+        let obs = observe(&cams, &pts, 0.0, 1);
+        let (c0, p0) = perturbed(&cams, &pts, 3);
+        let mut problem = Problem::new(c0, p0, obs).unwrap();
+        let options = Options {
+            strategy,
+            gauge_axis: GaugeAxis::X,
+            epsilon_px: 0.0,
+            max_iterations: 200,
+            function_tolerance: 0.0,
+            threads: 2,
+            ..Options::default()
+        };
+        let s = lieba::solve(&mut problem, &options).unwrap();
+        assert!(s.final_e_px < 1e-6, "{strategy}: e = {}", s.final_e_px);
+        // Camera 1 and camera 2's x coordinate are the gauge; with them at
+        // the truth, the rest is the truth.
+        for (got, want) in problem.cameras.iter().zip(&cams) {
+            assert!(
+                (got.f - want.f).abs() < 1e-5,
+                "{strategy}: e {} f {:?} vs {:?}",
+                s.final_e_px,
+                problem.cameras.iter().map(|c| c.f).collect::<Vec<_>>(),
+                cams.iter().map(|c| c.f).collect::<Vec<_>>()
+            );
+            assert!((got.u0 - want.u0).abs() < 1e-5);
+            for i in 0..3 {
+                assert!((got.t[i] - want.t[i]).abs() < 1e-8);
+                for j in 0..3 {
+                    assert!((got.r[i][j] - want.r[i][j]).abs() < 1e-8);
+                }
+            }
+        }
+        for (got, want) in problem.points.iter().zip(&pts) {
+            for i in 0..3 {
+                assert!((got[i] - want[i]).abs() < 1e-8);
+            }
+        }
+    }
+}
+
+#[test]
+fn gaussian_noise_gives_e_near_sigma() {
+    // e²/σ² ~ χ²(dof)/dof: mean 1, standard deviation sqrt(2/dof).
+    for (sigma, seed) in [(0.5, 11u64), (1.0, 12), (2.0, 13)] {
+        let (cams, pts) = scene(8, 150, seed);
+        let obs = observe(&cams, &pts, sigma, seed + 100);
+        let (c0, p0) = perturbed(&cams, &pts, seed + 200);
+        let mut problem = Problem::new(c0, p0, obs).unwrap();
+        let s = lieba::solve(
+            &mut problem,
+            &Options {
+                threads: 1,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        let ratio = (s.final_e_px / sigma).powi(2);
+        let sd = (2.0 / s.dof as f64).sqrt();
+        assert!(
+            (ratio - 1.0).abs() < 4.0 * sd,
+            "σ {sigma}: e²/σ² = {ratio}, sd {sd}"
+        );
+    }
+}
+
+#[test]
+fn fixed_parameters_stay_fixed() {
+    let (cams, pts) = scene(5, 40, 21);
+    let obs = observe(&cams, &pts, 0.3, 5);
+    let (c0, p0) = perturbed(&cams, &pts, 6);
+    let mut problem = Problem::new(c0.clone(), p0, obs).unwrap();
+    for c in 0..5 {
+        problem.fix(c, 1); // u0
+        problem.fix(c, 2); // v0
+    }
+    let s = lieba::solve(
+        &mut problem,
+        &Options {
+            threads: 2,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.num_unknowns, 3 * 40 + 5 * 7 - 7);
+    for (got, start) in problem.cameras.iter().zip(&c0) {
+        assert_eq!(got.u0, start.u0);
+        assert_eq!(got.v0, start.v0);
+    }
+    assert!(s.final_e_px < s.initial_e_px);
+}
