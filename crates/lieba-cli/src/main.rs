@@ -50,7 +50,7 @@ struct InputArgs {
 struct SolveArgs {
     #[command(flatten)]
     input: InputArgs,
-    /// paper = method.md §4 exactly; default = exact Hessian with gain-ratio damping.
+    /// paper = method.md §4 exactly; default = geodesic acceleration with gain-ratio damping.
     #[arg(long, default_value = "default")]
     strategy: Strategy,
     /// Axis of camera 2's position fixed to 1 by the gauge.
@@ -62,6 +62,9 @@ struct SolveArgs {
     /// The default strategy stops when |ΔE|/E falls below this.
     #[arg(long, default_value_t = 1e-10)]
     function_tolerance: f64,
+    /// Add the residual curvature to the Gauss–Newton Hessian (exact Hessian).
+    #[arg(long)]
+    exact_hessian: bool,
     /// Maximum accepted iterations.
     #[arg(long, default_value_t = 10_000)]
     max_iterations: usize,
@@ -131,6 +134,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         f0: args.input.f0,
         max_iterations: args.max_iterations,
         threads: args.threads,
+        exact_hessian: args.exact_hessian,
         ..Options::default()
     };
     options.validate()?;

@@ -83,10 +83,11 @@ pub(crate) struct Chunk {
     pub jp: Vec<f64>,       // 6
     pub w: Vec<f64>,        // 3×D
     // Per point (indexed from points.start).
-    pub e: Vec<f64>,         // 3×3
-    pub e_diag_gn: Vec<f64>, // 3: diag of J_pᵀJ_p, the damping scale
-    pub gp: Vec<f64>,        // 3
-    pub e_inv: Vec<f64>,     // 3×3: (E_α + damping)⁻¹ from the last elimination
+    pub e: Vec<f64>,            // 3×3
+    pub e_diag_gn: Vec<f64>,    // 3: diag of J_pᵀJ_p, the damping scale
+    pub gp: Vec<f64>,           // 3
+    pub e_inv: Vec<f64>,        // 3×3: (E_α + damping)⁻¹ from the last elimination
+    pub lambda_point: Vec<f64>, // the damping each point got in the last elimination
     // Partial sums over this chunk's points, per camera or pair.
     pub g: Vec<f64>,         // D×D per camera
     pub g_diag_gn: Vec<f64>, // D per camera
@@ -103,6 +104,19 @@ pub(crate) struct Chunk {
     pub touched_pairs: Vec<u32>,
     /// ½ Σ ρ² over this chunk at the last evaluation (pixels²).
     pub cost: f64,
+    /// Results of the last parallel stage, read back in chunk order (kept
+    /// here so that the LM loop allocates nothing).
+    pub behind: Option<crate::evaluate::BehindCamera>,
+    pub indefinite: bool,
+    /// g_pᵀΔp and λ·Δpᵀ D_p Δp of the last back substitution.
+    pub step_dot: (f64, f64),
+    // Geodesic acceleration: the second right-hand side and its solution.
+    pub gc2: Vec<f64>,  // D per camera: J_cᵀ r_vv
+    pub rhs2: Vec<f64>, // D per camera: Σ Wᵀ E⁻¹ J_pᵀ r_vv
+    pub gp2: Vec<f64>,  // 3 per point: J_pᵀ r_vv
+    pub dp2: Vec<f64>,  // 3 per point
+    /// ½ Σ ρ² at the candidate.
+    pub candidate_cost: f64,
 }
 
 impl Chunk {
@@ -132,6 +146,7 @@ impl Chunk {
             e_diag_gn: vec![0.0; 3 * np],
             gp: vec![0.0; 3 * np],
             e_inv: vec![0.0; 9 * np],
+            lambda_point: vec![0.0; np],
             g: vec![0.0; dim * dim * problem_cameras],
             g_diag_gn: vec![0.0; dim * problem_cameras],
             gc: vec![0.0; dim * problem_cameras],
@@ -145,6 +160,14 @@ impl Chunk {
             touched_cameras,
             touched_pairs,
             cost: 0.0,
+            behind: None,
+            indefinite: false,
+            step_dot: (0.0, 0.0),
+            gc2: vec![0.0; dim * problem_cameras],
+            rhs2: vec![0.0; dim * problem_cameras],
+            gp2: vec![0.0; 3 * np],
+            dp2: vec![0.0; 3 * np],
+            candidate_cost: 0.0,
             points,
             obs,
         }

@@ -31,9 +31,11 @@ use crate::problem::Problem;
 
 /// A damped point block E_α + λ·D_α was not positive definite.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct NotPositiveDefinite {
-    pub point: usize,
-}
+pub(crate) struct NotPositiveDefinite;
+
+/// Beyond this a point's own damping gives up: its block is not made
+/// definite by any reasonable damping (not finite, or zero scale).
+const MAX_POINT_DAMPING: f64 = 1e16;
 
 /// Inverse of a symmetric 3×3 matrix by Cholesky, `None` unless positive
 /// definite (every pivot above 0 and finite).
@@ -85,6 +87,7 @@ impl Chunk {
         problem: &Problem<C>,
         pattern: &Pattern,
         lambda: f64,
+        adaptive: bool,
     ) -> Result<(), NotPositiveDefinite> {
         let dim = C::DIM;
         let dd = dim * dim;
@@ -100,11 +103,27 @@ impl Chunk {
         let ranges = problem.point_ranges();
         for a in self.points.clone() {
             let la = a - self.points.start;
-            let mut m: [f64; 9] = self.e[la * 9..la * 9 + 9].try_into().unwrap();
-            for i in 0..3 {
-                m[i * 4] += lambda * self.e_diag_gn[la * 3 + i];
-            }
-            let inv = spd_inverse3(&m).ok_or(NotPositiveDefinite { point: a })?;
+            // E_α + λ_α D_α. With second-order terms E_α can be indefinite
+            // (a point with a large residual); then this point alone gets
+            // more damping, ×10 at a time, so that one outlier does not hold
+            // the damping of every other unknown high. The quadratic model
+            // stays exact: its damping is per point.
+            let e: [f64; 9] = self.e[la * 9..la * 9 + 9].try_into().unwrap();
+            let mut lambda_a = lambda;
+            let inv = loop {
+                let mut m = e;
+                for i in 0..3 {
+                    m[i * 4] += lambda_a * self.e_diag_gn[la * 3 + i];
+                }
+                if let Some(inv) = spd_inverse3(&m) {
+                    break inv;
+                }
+                if !adaptive || lambda_a > MAX_POINT_DAMPING {
+                    return Err(NotPositiveDefinite);
+                }
+                lambda_a = (lambda_a * 10.0).max(1e-8);
+            };
+            self.lambda_point[la] = lambda_a;
             self.e_inv[la * 9..la * 9 + 9].copy_from_slice(&inv);
             let gp = &self.gp[la * 3..la * 3 + 3];
             // v = E⁻¹ g_α
@@ -150,13 +169,12 @@ impl Chunk {
     }
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
-    /// step `dc` (DIM per camera), and the candidate points X + ΔX. Returns
+    /// step `dc` (DIM per camera), into `dp`. Returns
     /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease.
     pub fn back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         dc: &[f64],
-        lambda: f64,
     ) -> (f64, f64) {
         let dim = C::DIM;
         let ranges = problem.point_ranges();
@@ -178,18 +196,133 @@ impl Chunk {
                 }
             }
             let inv = &self.e_inv[la * 9..la * 9 + 9];
-            let x = &problem.points[a];
-            let mut xn = [0.0; 3];
             for r in 0..3 {
                 let dp = -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2]);
                 self.dp[la * 3 + r] = dp;
-                xn[r] = x[r] + dp;
                 gdp += self.gp[la * 3 + r] * dp;
-                dpd += lambda * self.e_diag_gn[la * 3 + r] * dp * dp;
+                dpd += self.lambda_point[la] * self.e_diag_gn[la * 3 + r] * dp * dp;
             }
-            self.x_new[la] = xn;
         }
         (gdp, dpd)
+    }
+
+    /// The candidate points X + α·ΔX.
+    pub fn move_points<C: CameraModel>(&mut self, problem: &Problem<C>, alpha: f64) {
+        for (la, a) in self.points.clone().enumerate() {
+            let x = &problem.points[a];
+            let dp = &self.dp[la * 3..la * 3 + 3];
+            self.x_new[la] = [
+                x[0] + alpha * dp[0],
+                x[1] + alpha * dp[1],
+                x[2] + alpha * dp[2],
+            ];
+        }
+    }
+}
+
+impl Chunk {
+    /// Geodesic acceleration, first half: with the candidate at X + hΔ in
+    /// `x_new` and `cameras_h`, the directional second derivative of every
+    /// residual along Δ by finite differences,
+    ///
+    /// ```text
+    ///     r_vv ≈ (2/h) [ (r(x + hΔ) − r(x))/h − J Δ ]
+    /// ```
+    ///
+    /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
+    /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
+    pub fn acceleration_rhs<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        cameras_h: &[C],
+        dc: &[f64],
+        h: f64,
+    ) {
+        let dim = C::DIM;
+        for &k in &self.touched_cameras {
+            let k = k as usize;
+            self.gc2[k * dim..(k + 1) * dim].fill(0.0);
+            self.rhs2[k * dim..(k + 1) * dim].fill(0.0);
+        }
+        let ranges = problem.point_ranges();
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let xh = self.x_new[la];
+            let dp = [self.dp[la * 3], self.dp[la * 3 + 1], self.dp[la * 3 + 2]];
+            let mut gp2 = [0.0; 3];
+            for oi in ranges[a]..ranges[a + 1] {
+                let o = &problem.observations[oi];
+                let lo = oi - self.obs.start;
+                let cam = o.camera as usize;
+                let pred = cameras_h[cam].project(&xh).unwrap_or([f64::NAN; 2]);
+                let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+                let jp = &self.jp[lo * 6..lo * 6 + 6];
+                let d = &dc[cam * dim..(cam + 1) * dim];
+                let mut rvv = [0.0; 2];
+                for r in 0..2 {
+                    let mut jd = jp[r * 3] * dp[0] + jp[r * 3 + 1] * dp[1] + jp[r * 3 + 2] * dp[2];
+                    for k in 0..dim {
+                        jd += jc[r * dim + k] * d[k];
+                    }
+                    let rh = pred[r] - o.xy[r];
+                    rvv[r] = (2.0 / h) * ((rh - self.residual[lo * 2 + r]) / h - jd);
+                }
+                for k in 0..dim {
+                    self.gc2[cam * dim + k] += jc[k] * rvv[0] + jc[dim + k] * rvv[1];
+                }
+                for i in 0..3 {
+                    gp2[i] += jp[i] * rvv[0] + jp[3 + i] * rvv[1];
+                }
+            }
+            self.gp2[la * 3..la * 3 + 3].copy_from_slice(&gp2);
+            let inv = &self.e_inv[la * 9..la * 9 + 9];
+            let v = [
+                inv[0] * gp2[0] + inv[1] * gp2[1] + inv[2] * gp2[2],
+                inv[3] * gp2[0] + inv[4] * gp2[1] + inv[5] * gp2[2],
+                inv[6] * gp2[0] + inv[7] * gp2[1] + inv[8] * gp2[2],
+            ];
+            for oi in ranges[a]..ranges[a + 1] {
+                let cam = problem.observations[oi].camera as usize;
+                let lo = oi - self.obs.start;
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                for k in 0..dim {
+                    self.rhs2[cam * dim + k] +=
+                        w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                }
+            }
+        }
+    }
+
+    /// Geodesic acceleration, second half: Δp₂ = −E⁻¹(gp2 + W Δc₂).
+    pub fn acceleration_back_substitute<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        dc2: &[f64],
+    ) {
+        let dim = C::DIM;
+        let ranges = problem.point_ranges();
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let mut b = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
+            for oi in ranges[a]..ranges[a + 1] {
+                let cam = problem.observations[oi].camera as usize;
+                let lo = oi - self.obs.start;
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let d = &dc2[cam * dim..(cam + 1) * dim];
+                for r in 0..3 {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s += w[r * dim + k] * d[k];
+                    }
+                    b[r] += s;
+                }
+            }
+            let inv = &self.e_inv[la * 9..la * 9 + 9];
+            for r in 0..3 {
+                self.dp2[la * 3 + r] =
+                    -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2]);
+            }
+        }
     }
 }
 

@@ -115,3 +115,38 @@ fn lm_never_accepts_an_increase_and_threads_agree() {
     assert_eq!(s2.final_cost.to_bits(), s3.final_cost.to_bits());
     assert_eq!(two.problem.points, again.problem.points);
 }
+
+#[test]
+fn default_strategy_reaches_the_minimum_in_fewer_iterations_than_the_paper() {
+    let mut seq = dinosaur("dino_Ps.mat");
+    let mut tight = seq.clone();
+    let s = lieba::solve(
+        &mut seq.problem,
+        &Options {
+            threads: 2,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.termination.reason, "function_tolerance");
+    assert!(s.termination.value <= 1e-10);
+    assert!(s.iterations < 149, "{} iterations", s.iterations);
+    // Clearly below the paper's stopping point, and at the minimum: a run
+    // to a 10⁴ times tighter tolerance does not go meaningfully lower.
+    assert!(s.final_e_px < 1.6005, "e = {}", s.final_e_px);
+    let t = lieba::solve(
+        &mut tight.problem,
+        &Options {
+            threads: 2,
+            function_tolerance: 1e-14,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert!((s.final_cost - t.final_cost) / t.final_cost < 1e-9);
+    let mut last = f64::INFINITY;
+    for r in s.history.iter().filter(|r| r.accepted) {
+        assert!(r.cost_px2.unwrap() <= last);
+        last = r.cost_px2.unwrap();
+    }
+}

@@ -118,6 +118,23 @@ impl DenseSystem {
         }
     }
 
+    /// Solves S x = b again with the factor of the last successful
+    /// [`DenseSystem::solve`], overwriting `b` with x.
+    pub fn solve_again(&mut self, b: &mut [f64]) {
+        for (i, v) in b.iter().enumerate() {
+            self.rhs[(i, 0)] = *v;
+        }
+        let stack = MemStack::new(&mut self.buffer);
+        llt::solve::solve_in_place_with_conj(
+            self.mat.as_ref(),
+            Conj::No,
+            self.rhs.as_mut(),
+            self.par,
+            stack,
+        );
+        b.copy_from_slice(self.rhs.col_as_slice(0));
+    }
+
     /// Factorises S in place and overwrites b with the solution.
     pub fn solve(&mut self) -> Result<&[f64], NotPositiveDefinite> {
         let stack = MemStack::new(&mut self.buffer);
