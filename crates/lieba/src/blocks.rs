@@ -174,17 +174,22 @@ impl Chunk {
     }
 
     /// Splits the problem's points into `n` contiguous chunks of about equal
-    /// observation counts.
+    /// work: a point costs its observations plus its camera pairs (the
+    /// Schur complement's work grows with the square of the track length).
     pub fn split<C: CameraModel>(problem: &Problem<C>, pattern: &Pattern, n: usize) -> Vec<Chunk> {
         let ranges = problem.point_ranges();
-        let total = problem.num_observations();
         let np = problem.num_points();
+        let work = |a: usize| {
+            (ranges[a + 1] - ranges[a]) + (pattern.pair_start[a + 1] - pattern.pair_start[a])
+        };
+        let total: usize = (0..np).map(work).sum();
         let mut chunks = Vec::with_capacity(n);
-        let mut start = 0;
+        let (mut start, mut done) = (0, 0);
         for k in 0..n {
             let target = total * (k + 1) / n;
             let mut end = start;
-            while end < np && (ranges[end + 1] <= target || k + 1 == n) {
+            while end < np && (done + work(end) <= target || k + 1 == n) {
+                done += work(end);
                 end += 1;
             }
             let obs = ranges[start]..ranges[end];

@@ -95,7 +95,9 @@ impl Chunk {
                 for k in 0..dim {
                     gc[k] += jc[k] * rho[0] + jc[dim + k] * rho[1];
                     gd[k] += jc[k] * jc[k] + jc[dim + k] * jc[dim + k];
-                    for l in 0..dim {
+                    // Only the lower triangle: G_κ is symmetric and only
+                    // that half is assembled.
+                    for l in 0..=k {
                         g[k * dim + l] += jc[k] * jc[l] + jc[dim + k] * jc[dim + l];
                     }
                 }

@@ -151,7 +151,7 @@ impl Chunk {
                     rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
                 }
                 let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                sub_wt_y::<C>(s, w, y);
+                sub_wt_y_lower::<C>(s, w, y);
             }
             // Off-diagonal blocks for every pair i < j of this point's views.
             let mut pid = pattern.pair_start[a];
@@ -326,6 +326,20 @@ impl Chunk {
     }
 }
 
+/// The lower triangle (l ≤ k) of S −= Wᵀ Y: diagonal blocks are symmetric
+/// and only their lower triangle is assembled.
+#[inline(always)]
+fn sub_wt_y_lower<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
+    let dim = C::DIM;
+    for k in 0..dim {
+        let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
+        let row = &mut s[k * dim..k * dim + k + 1];
+        for (l, v) in row.iter_mut().enumerate() {
+            *v -= w0 * y[l] + w1 * y[dim + l] + w2 * y[2 * dim + l];
+        }
+    }
+}
+
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
 #[inline(always)]
 fn sub_wt_y<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
@@ -355,5 +369,148 @@ mod tests {
         }
         assert!(spd_inverse3(&[1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]).is_none());
         assert!(spd_inverse3(&[f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).is_none());
+    }
+}
+
+#[cfg(test)]
+mod schur_equals_dense {
+    use crate::blocks::{Chunk, Pattern};
+    use crate::camera::{CameraModel, KanataniCamera};
+    use crate::linear::dense::DenseSystem;
+    use crate::problem::{Observation, Problem};
+    use crate::so3;
+
+    /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
+    fn problem() -> Problem<KanataniCamera> {
+        let cams: Vec<KanataniCamera> = (0..4)
+            .map(|k| KanataniCamera {
+                f: 500.0 + 20.0 * k as f64,
+                u0: 320.0 + k as f64,
+                v0: 240.0 - k as f64,
+                t: [k as f64 - 1.5, 0.2 * k as f64, -5.0],
+                r: so3::exp(&[0.02 * k as f64, -0.05 * k as f64, 0.01]),
+            })
+            .collect();
+        let mut points = Vec::new();
+        let mut obs = Vec::new();
+        for a in 0..12u32 {
+            let x = [
+                (a as f64 * 0.37).sin(),
+                (a as f64 * 0.71).cos(),
+                0.3 * (a as f64 * 1.3).sin(),
+            ];
+            points.push(x);
+            for k in 0..4u32 {
+                if (a + k) % 5 == 4 {
+                    continue; // not every camera sees every point
+                }
+                let p = cams[k as usize].project(&x).unwrap();
+                // A residual, so the gradient is not zero.
+                let n = [((a * 7 + k) as f64).sin(), ((a * 3 + k) as f64).cos()];
+                obs.push(Observation {
+                    camera: k,
+                    point: a,
+                    xy: [p[0] + n[0], p[1] + n[1]],
+                });
+            }
+        }
+        Problem::new(cams, points, obs).unwrap()
+    }
+
+    #[test]
+    fn schur_path_equals_a_dense_solve_of_the_full_normal_equations() {
+        let problem = problem();
+        let d = KanataniCamera::DIM;
+        let (nc, np) = (problem.num_cameras(), problem.num_points());
+        let mut fixed = vec![0u32; nc];
+        fixed[0] = 0b111_111_000; // camera 1's t and ω, as the gauge does
+        fixed[1] = 1 << 4;
+        let lambda = 1e-3;
+        let pattern = Pattern::new(&problem);
+        let mut chunks = Chunk::split(&problem, &pattern, 3);
+        let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
+        for ch in &mut chunks {
+            ch.evaluate(&problem, &fixed, false).unwrap();
+        }
+        for ch in &chunks {
+            for i in 0..g.len() {
+                g[i] += ch.g[i];
+            }
+            for i in 0..gd.len() {
+                gd[i] += ch.g_diag_gn[i];
+                gc[i] += ch.gc[i];
+            }
+        }
+        for ch in &mut chunks {
+            ch.eliminate(&problem, &pattern, lambda, false).unwrap();
+        }
+        let mut dense = DenseSystem::new(nc, d, 1);
+        dense.assemble(&g, &gd, &gc, lambda, &fixed, &chunks, &pattern);
+        let dc = dense.solve().unwrap().to_vec();
+        let mut dp = vec![0.0; 3 * np];
+        for ch in &mut chunks {
+            ch.back_substitute(&problem, &dc);
+            dp[ch.points.start * 3..ch.points.end * 3].copy_from_slice(&ch.dp);
+        }
+
+        // The full (9M + 3N)² system from the same Jacobians.
+        let n = d * nc + 3 * np;
+        let mut h = faer::Mat::<f64>::zeros(n, n);
+        let mut b = faer::Mat::<f64>::zeros(n, 1);
+        for ch in &chunks {
+            for oi in ch.obs.clone() {
+                let o = &problem.observations[oi];
+                let lo = oi - ch.obs.start;
+                let mut row = vec![(0usize, 0.0f64); d + 3];
+                for r in 0..2 {
+                    for k in 0..d {
+                        row[k] = (o.camera as usize * d + k, ch.jc[lo * 2 * d + r * d + k]);
+                    }
+                    for i in 0..3 {
+                        row[d + i] = (d * nc + 3 * o.point as usize + i, ch.jp[lo * 6 + r * 3 + i]);
+                    }
+                    let res = ch.residual[lo * 2 + r];
+                    for &(i, vi) in &row {
+                        b[(i, 0)] -= vi * res;
+                        for &(j, vj) in &row {
+                            h[(i, j)] += vi * vj;
+                        }
+                    }
+                }
+            }
+        }
+        for i in 0..n {
+            h[(i, i)] *= 1.0 + lambda;
+        }
+        for c in 0..nc {
+            for k in 0..d {
+                if fixed[c] & (1 << k) != 0 {
+                    let i = c * d + k;
+                    for j in 0..n {
+                        h[(i, j)] = 0.0;
+                        h[(j, i)] = 0.0;
+                    }
+                    h[(i, i)] = 1.0;
+                    b[(i, 0)] = 0.0;
+                }
+            }
+        }
+        use faer::linalg::solvers::Solve;
+        let x = h.llt(faer::Side::Lower).unwrap().solve(&b);
+        let scale = (0..n).map(|i| x[(i, 0)].abs()).fold(0.0, f64::max);
+        for i in 0..d * nc {
+            assert!(
+                (x[(i, 0)] - dc[i]).abs() < 1e-9 * scale,
+                "camera unknown {i}: {} vs {}",
+                x[(i, 0)],
+                dc[i]
+            );
+        }
+        for i in 0..3 * np {
+            assert!(
+                (x[(d * nc + i, 0)] - dp[i]).abs() < 1e-9 * scale,
+                "point unknown {i}"
+            );
+        }
     }
 }
