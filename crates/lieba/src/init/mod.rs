@@ -185,3 +185,60 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
         warnings,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::so3;
+
+    /// Two cameras on the x axis looking along +z; a track of a point at
+    /// z = −5 projects to valid pixels (the formula does not care) but
+    /// triangulates behind both: skipped and counted, not reconstructed.
+    #[test]
+    fn points_behind_the_cameras_are_skipped_and_counted() {
+        let f0 = 600.0;
+        let cams: Vec<KanataniCamera> = [-1.0, 1.0]
+            .iter()
+            .map(|&x| KanataniCamera {
+                f: 600.0,
+                u0: 300.0,
+                v0: 300.0,
+                t: [x, 0.0, 0.0],
+                r: so3::IDENTITY,
+            })
+            .collect();
+        let project = |c: &KanataniCamera, x: [f64; 3]| {
+            let a = c.to_camera(&x);
+            [c.f * a[0] / a[2] + c.u0, c.f * a[1] / a[2] + c.v0]
+        };
+        let pts = [
+            [0.1, 0.2, 5.0],
+            [0.3, -0.1, 6.0],
+            [0.0, 0.1, 5.5],
+            [0.2, 0.2, -5.0],
+        ];
+        let rows = pts
+            .iter()
+            .map(|&x| cams.iter().map(|c| Some(project(c, x))).collect())
+            .collect();
+        let tracks = Tracks {
+            num_frames: 2,
+            rows,
+            lines: vec![1, 2, 3, 4],
+        };
+        let ps: Vec<_> = cams.iter().map(|c| c.projection_matrix(1.0)).collect();
+        let seq = from_vgg(&tracks, &ps, f0).unwrap();
+        assert_eq!(seq.report.skipped_points_behind, 1);
+        assert!(!seq.report.mirrored);
+        assert_eq!(seq.track_lines, vec![1, 2, 3]);
+        assert!(seq
+            .warnings
+            .iter()
+            .any(|w| w.contains("behind a camera") && w.contains("[4]")));
+        for (got, want) in seq.problem.points.iter().zip(&pts) {
+            for i in 0..3 {
+                assert!((got[i] - want[i]).abs() < 1e-9);
+            }
+        }
+    }
+}
