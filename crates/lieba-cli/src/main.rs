@@ -153,7 +153,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
                 ))
             })?;
         for c in 0..seq.problem.num_cameras() {
-            seq.problem.fix(c, k);
+            seq.problem.fix(c, k)?;
         }
     }
     let quiet = args.quiet;

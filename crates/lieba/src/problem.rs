@@ -19,11 +19,12 @@ pub struct Observation {
 pub struct Problem<C: CameraModel> {
     pub cameras: Vec<C>,
     pub points: Vec<[f64; 3]>,
-    /// Sorted by (point, camera); see [`Problem::new`].
-    pub observations: Vec<Observation>,
+    /// Sorted by (point, camera); see [`Problem::new`]. Read-only outside
+    /// the crate, since `point_start` indexes it.
+    pub(crate) observations: Vec<Observation>,
     /// Per camera, bit k set = tangent parameter k held constant
     /// (`C::PARAM_NAMES[k]`). The gauge adds its own 7 bits when solving.
-    pub fixed: Vec<u32>,
+    pub(crate) fixed: Vec<u32>,
     /// `point_start[α]..point_start[α+1]` are point α's observations.
     point_start: Vec<usize>,
 }
@@ -102,6 +103,16 @@ impl<C: CameraModel> Problem<C> {
         self.observations.len()
     }
 
+    /// All observations, sorted by (point, camera).
+    pub fn observations(&self) -> &[Observation] {
+        &self.observations
+    }
+
+    /// Per camera, the mask of constant parameters (bit k = parameter k).
+    pub fn fixed(&self) -> &[u32] {
+        &self.fixed
+    }
+
     /// The observations of point α.
     pub fn observations_of(&self, point: usize) -> &[Observation] {
         &self.observations[self.point_start[point]..self.point_start[point + 1]]
@@ -111,9 +122,18 @@ impl<C: CameraModel> Problem<C> {
         &self.point_start
     }
 
-    /// Holds tangent parameter `param` of camera `camera` constant.
-    pub fn fix(&mut self, camera: usize, param: usize) {
+    /// Holds tangent parameter `param` (an index into `C::PARAM_NAMES`) of
+    /// camera `camera` constant.
+    pub fn fix(&mut self, camera: usize, param: usize) -> Result<()> {
+        if camera >= self.cameras.len() || param >= C::DIM {
+            return Err(Error::InvalidOption(format!(
+                "cannot fix parameter {param} of camera {camera}: there are {} cameras with {} parameters",
+                self.cameras.len(),
+                C::DIM
+            )));
+        }
         self.fixed[camera] |= 1 << param;
+        Ok(())
     }
 
     /// Number of free camera parameters given the extra `gauge` mask bits.

@@ -198,8 +198,8 @@ fn fixed_parameters_stay_fixed() {
     let (c0, p0) = perturbed(&cams, &pts, 6);
     let mut problem = Problem::new(c0.clone(), p0, obs).unwrap();
     for c in 0..5 {
-        problem.fix(c, 1); // u0
-        problem.fix(c, 2); // v0
+        problem.fix(c, 1).unwrap(); // u0
+        problem.fix(c, 2).unwrap(); // v0
     }
     let s = lieba::solve(
         &mut problem,
