@@ -38,13 +38,19 @@ Configurations
 --------------
 cookbook : ftol=1e-4, everything else as in the SciPy cookbook (lsmr).
 tight    : ftol=xtol=gtol=1e-10, max_nfev=300 -- the best e SciPy reaches.
-cookbook-fd (only with --with-fd): the literal cookbook, finite-difference
-           Jacobian with jac_sparsity; for reference, not the peer number.
+Optional extras, for reference only (not the peer numbers):
+tight-inner (--with-inner-tight): 'tight' with LSMR atol=btol=1e-8 instead
+           of SciPy's default 1e-6 inner tolerance, max_nfev=100.
+cookbook-fd (--with-fd): the literal cookbook, finite-difference Jacobian
+           with jac_sparsity.
+With an analytic Jacobian, jac_sparsity is not needed (SciPy uses it only
+for finite differences); the returned CSR matrix carries the pattern.
 
 Usage
 -----
   .venv/bin/python scipy_dino.py [--tracks viff.xy] [--projections P.txt]
-      [--threads 2] [--json out.json] [--check-jacobian] [--with-fd]
+      [--threads 2] [--json out.json] [--check-jacobian]
+      [--with-inner-tight] [--with-fd]
 """
 
 import argparse
@@ -73,6 +79,9 @@ def parse_args():
     p.add_argument("--with-fd", action="store_true",
                    help="also run the literal cookbook (finite-difference "
                         "Jacobian with jac_sparsity)")
+    p.add_argument("--with-inner-tight", action="store_true",
+                   help="also run 'tight' with LSMR atol=btol=1e-8 (slow: "
+                        "4-7 min; shows what tighter inner solves buy)")
     return p.parse_args()
 
 
@@ -285,16 +294,22 @@ class DinoBA:
 # --------------------------------------------------------------------------
 # Checks and runs
 # --------------------------------------------------------------------------
-def check_jacobian(prob, n_cols=60, seed=0):
-    """Central differences on random columns, at x0 and at a perturbed x."""
+def check_jacobian(prob, n_cols=80, seed=0):
+    """Central differences on random columns (half of them camera columns),
+    at x0 (all w = 0) and at a perturbed x0 (w != 0)."""
     rng = np.random.default_rng(seed)
+    n_cam = int(np.sum(prob.free < 9 * prob.m))       # free camera unknowns
+    picks = np.concatenate([
+        rng.choice(n_cam, n_cols // 2, replace=False),
+        rng.choice(np.arange(n_cam, prob.n_unknowns), n_cols // 2,
+                   replace=False)])
     x1 = prob.x0() * (1 + 1e-3 * rng.standard_normal(prob.n_unknowns))
     is_w = (prob.free < 9 * prob.m) & (prob.free % 9 < 3)
     x1[is_w] = 0.1 * rng.standard_normal(is_w.sum())   # rotations w != 0
     for label, x in (("x0", prob.x0()), ("perturbed x0", x1)):
         J = prob.jacobian(x).tocsc()
         worst = 0.0
-        for j in rng.choice(prob.n_unknowns, n_cols, replace=False):
+        for j in picks:
             h = 1e-6 * max(1.0, abs(x[j]))
             xp, xm = x.copy(), x.copy()
             xp[j] += h
@@ -330,8 +345,10 @@ def run(prob, name, **kw):
         "status": int(res.status),
         "message": res.message,
         "peak_rss_mib": peak_rss_mib(),
-        "options": {k: v for k, v in kw.items()
-                    if isinstance(v, (int, float, str))},
+        "jacobian": "analytic" if callable(kw["jac"]) else kw["jac"],
+        "options": dict({"method": "trf", "x_scale": "jac"},
+                        **{k: v for k, v in kw.items()
+                           if k not in ("jac", "jac_sparsity")}),
     }
 
 
@@ -356,7 +373,7 @@ def main(args):
           f"threads {args.threads}")
     print(f"cameras {prob.m}, points {prob.npts}, observations {prob.nobs}, "
           f"unknowns {prob.n_unknowns}")
-    print(f"initial e = {e0:.6f} px (reference {REFERENCE_INITIAL_E:.6f})")
+    print(f"initial e = {e0:.12f} px (reference {REFERENCE_INITIAL_E})")
     if abs(e0 - REFERENCE_INITIAL_E) > 5e-7:
         sys.exit("initial e does not match the reference: set-up differs")
     if args.check_jacobian:
@@ -368,6 +385,11 @@ def main(args):
         run(prob, "tight", jac=jac, ftol=1e-10, xtol=1e-10, gtol=1e-10,
             max_nfev=300, tr_solver="lsmr"),
     ]
+    if args.with_inner_tight:
+        configs.append(run(prob, "tight-inner", jac=jac, ftol=1e-10,
+                           xtol=1e-10, gtol=1e-10, max_nfev=100,
+                           tr_solver="lsmr",
+                           tr_options={"atol": 1e-8, "btol": 1e-8}))
     if args.with_fd:
         configs.append(run(prob, "cookbook-fd", jac="2-point",
                            jac_sparsity=prob.sparsity(), ftol=1e-4))

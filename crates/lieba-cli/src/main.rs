@@ -28,6 +28,12 @@ struct Cli {
 enum Command {
     /// Bundle-adjust a VGG sequence (the bundled Oxford dinosaur by default).
     Solve(SolveArgs),
+    /// Two views: from correspondences (x y x' y' per line) to the optimal
+    /// reconstruction.
+    TwoView(TwoViewArgs),
+    /// Simulations of the paper's experiments.
+    #[command(subcommand)]
+    Experiment(ExperimentCommand),
     /// Time the paper's and the default strategy on the bundled dinosaur
     /// (reading and initial values excluded) and print the per-phase split.
     Bench(BenchArgs),
@@ -87,6 +93,62 @@ struct SolveArgs {
 }
 
 #[derive(Args)]
+struct TwoViewArgs {
+    /// Correspondences: one per line, x y x' y' in pixels.
+    matches: PathBuf,
+    /// Image width and height, pixels (the default principal points are the centre).
+    #[arg(long, num_args = 2, value_names = ["W", "H"], default_values_t = [600.0, 600.0])]
+    image_size: Vec<f64>,
+    /// Principal point of camera 1 (default: image centre).
+    #[arg(long, num_args = 2, value_names = ["U0", "V0"])]
+    principal_point: Option<Vec<f64>>,
+    /// Principal point of camera 2 (default: that of camera 1).
+    #[arg(long, num_args = 2, value_names = ["U0", "V0"])]
+    principal_point2: Option<Vec<f64>>,
+    /// Focal length used when the one from F is imaginary, pixels.
+    #[arg(long, default_value_t = 600.0)]
+    focal_guess: f64,
+    #[arg(long, default_value = "default")]
+    strategy: Strategy,
+    #[arg(long, default_value_t = 600.0)]
+    f0: f64,
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Write the summary as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write refined cameras, projection matrices and points (text + PLY).
+    #[arg(long)]
+    output: Option<PathBuf>,
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum ExperimentCommand {
+    /// The two-view experiment: 91 points on a curved grid, two 600 × 600
+    /// cameras with f = 600 px, Gaussian noise.
+    TwoView(ExperimentArgs),
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Noise standard deviation, pixels.
+    #[arg(long, default_value_t = 0.1)]
+    sigma: f64,
+    #[arg(long, default_value_t = 200)]
+    trials: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// LM strategy of the bundle adjustment.
+    #[arg(long, default_value = "paper")]
+    strategy: Strategy,
+    /// Write every trial's figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args)]
 struct BenchArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
@@ -104,6 +166,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Solve(args) => solve(args),
         Command::Bench(args) => bench(args),
+        Command::TwoView(args) => two_view(args),
+        Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -186,6 +250,149 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     if let Some(dir) = &args.output {
         lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
         println!("wrote {}", dir.display());
+    }
+    Ok(())
+}
+
+fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
+    let (matches, _lines) = lieba::io::read_matches(&args.matches)?;
+    let pair = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
+    let centre = [args.image_size[0] / 2.0, args.image_size[1] / 2.0];
+    let pp1 = pair(&args.principal_point).unwrap_or(centre);
+    let pp2 = pair(&args.principal_point2).unwrap_or(pp1);
+    let options = lieba::two_view::TwoViewOptions {
+        principal_points: Some([pp1, pp2]),
+        image_size: [args.image_size[0], args.image_size[1]],
+        focal_guess: args.focal_guess,
+        solve: Options {
+            strategy: args.strategy,
+            f0: args.f0,
+            threads: args.threads,
+            ..Options::default()
+        },
+    };
+    if !(args.focal_guess > 0.0) || !args.focal_guess.is_finite() {
+        return Err(lieba::Error::InvalidOption(format!(
+            "--focal-guess {}: must be > 0",
+            args.focal_guess
+        )));
+    }
+    let r = lieba::two_view::two_view(&matches, &options)?;
+    for w in &r.warnings {
+        eprintln!("lieba: warning: {w}");
+    }
+    if !args.quiet {
+        println!("{} correspondences", matches.len());
+        let f = |v: Option<f64>| v.map_or("imaginary".to_string(), |v| format!("{v:.4}"));
+        println!(
+            "focal lengths from the 8-point F: {}, {} px (started from {:.4}, {:.4})",
+            f(r.focal_from_f[0]),
+            f(r.focal_from_f[1]),
+            r.focal_initial[0],
+            r.focal_initial[1]
+        );
+        println!(
+            "{:>5} {:>12} {:>16} {:>10} {:>4} {:>9}",
+            "iter", "e [px]", "E", "damping", "acc", "time [s]"
+        );
+        for h in &r.summary.history {
+            println!("{}", row(h));
+        }
+    }
+    print!("{}", r.summary.full());
+    let cams = &r.problem.cameras;
+    println!(
+        "  focal        {:.6}, {:.6} px after bundle adjustment",
+        cams[0].f, cams[1].f
+    );
+    println!(
+        "  optimal F    e {:.6} px after {} + {} iterations (Sampson, geometric); |F_BA - F_opt| = {:.3e}",
+        r.optimal.e_px, r.optimal.sampson_iterations, r.optimal.iterations, r.f_distance
+    );
+    if let Some(path) = &args.json {
+        let mut v = serde_json::to_value(&r.summary)
+            .map_err(|e| lieba::Error::InvalidOption(format!("cannot encode JSON: {e}")))?;
+        v["two_view"] = serde_json::json!({
+            "focal_from_f": r.focal_from_f,
+            "focal_initial": r.focal_initial,
+            "focal_final": [cams[0].f, cams[1].f],
+            "optimal_f": r.optimal.f,
+            "optimal_f_e_px": r.optimal.e_px,
+            "optimal_f_e_px_history": r.optimal.e_px_history,
+            "optimal_f_iterations": r.optimal.iterations,
+            "sampson_iterations": r.optimal.sampson_iterations,
+            "f_bundle": r.f_bundle,
+            "f_distance": r.f_distance,
+            "warnings": r.warnings,
+        });
+        write_json(path, &v)?;
+    }
+    if let Some(dir) = &args.output {
+        let rows: Vec<usize> = (0..r.problem.num_points()).collect();
+        lieba::io::write_reconstruction(dir, &r.problem, &rows)?;
+        println!("wrote {}", dir.display());
+    }
+    Ok(())
+}
+
+fn experiment_two_view(args: ExperimentArgs) -> lieba::Result<()> {
+    let options = lieba::experiment::ExperimentOptions {
+        sigma: args.sigma,
+        trials: args.trials,
+        seed: args.seed,
+        strategy: args.strategy,
+    };
+    let rep = lieba::experiment::two_view_experiment(&options)?;
+    let first = &rep.results[0];
+    println!(
+        "two-view experiment: {} points, sigma {} px, {} trials from seed {}, BA strategy {}",
+        rep.num_points, rep.sigma, rep.trials, rep.seed, args.strategy
+    );
+    println!("trial 1 (seed {}): e per iteration [px]", first.seed);
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|e| format!("{e:.8}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "  bundle adjustment ({} iterations): {}",
+        first.ba_iterations,
+        fmt(&first.ba_e_px)
+    );
+    println!(
+        "  optimal F ({} Sampson + {} geometric iterations): {}",
+        first.sampson_iterations,
+        first.optimal_f_iterations,
+        fmt(&first.optimal_f_e_px)
+    );
+    println!(
+        "  |e_BA - e_F|/e_F = {:.3e}, |F_BA - F_opt| = {:.3e}, focal BA {:.6} {:.6}, from F {:?}, rotation diff {:.3e} rad, translation diff {:.3e} rad",
+        first.e_relative_difference,
+        first.f_distance,
+        first.focal_ba[0],
+        first.focal_ba[1],
+        first.focal_optimal_f,
+        first.rotation_difference,
+        first.translation_difference
+    );
+    println!("over {} trials:", rep.trials);
+    println!(
+        "  mean e^2/sigma^2 = {:.5} +- {:.5} (standard error); |mean - 1| = {:.2} SE",
+        rep.mean_e2_over_sigma2,
+        rep.standard_error,
+        (rep.mean_e2_over_sigma2 - 1.0).abs() / rep.standard_error
+    );
+    println!(
+        "  mean focal-length error {:.4} px (truth 600)",
+        rep.mean_focal_error_px
+    );
+    println!(
+        "  mean iterations: BA {:.2}, optimal F {:.2}; max |e_BA - e_F|/e_F {:.3e}",
+        rep.mean_ba_iterations, rep.mean_optimal_f_iterations, rep.max_e_relative_difference
+    );
+    if let Some(path) = &args.json {
+        write_json(path, &rep)?;
     }
     Ok(())
 }

@@ -20,6 +20,8 @@ mod problem;
 mod schur;
 pub mod so3;
 mod summary;
+pub mod two_view;
+pub mod experiment;
 
 pub use camera::{CameraModel, KanataniCamera};
 pub use error::{Error, Location, Result};

@@ -6,7 +6,7 @@
 //! pays only for its own parameters: `DIM` is a constant and every loop
 //! over it unrolls.
 
-mod kanatani;
+pub(crate) mod kanatani;
 
 pub use kanatani::KanataniCamera;
 

@@ -2,10 +2,12 @@
 
 pub(crate) mod atomic;
 pub(crate) mod mat;
+pub(crate) mod matches;
 pub(crate) mod output;
 pub(crate) mod text;
 pub(crate) mod vgg;
 
+pub use matches::{parse_matches, read_matches};
 pub use output::write_reconstruction;
 pub use vgg::{parse_projections, parse_tracks, read_projections, read_tracks, Tracks};
 
