@@ -326,3 +326,73 @@ fn bad_options_are_refused() {
     assert_fails(&lieba(&["solve", "--strategy", "fast"]), &["fast"]);
     assert_fails(&lieba(&["solve", "--fix", "k9"]), &["--fix k9"]);
 }
+
+fn write_matches(dir: &Path, rows: &[[f64; 4]], name: &str) -> PathBuf {
+    let text: String = rows
+        .iter()
+        .map(|m| format!("{} {} {} {}\n", m[0], m[1], m[2], m[3]))
+        .collect();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn two_view_command_solves_and_reports() {
+    let dir = scratch("twoview");
+    let m = write_matches(&dir, &lieba::experiment::simulate(0.1, 3), "matches.txt");
+    let json = dir.join("tv.json");
+    let out = dir.join("out");
+    let o = lieba(&[
+        "two-view",
+        m.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["num_points"], 91);
+    assert_eq!(v["num_unknowns"], 3 * 91 + 7);
+    assert_eq!(v["dof"], 91 - 7);
+    let e_ba = v["final_e_px"].as_f64().unwrap();
+    let e_f = v["two_view"]["optimal_f_e_px"].as_f64().unwrap();
+    assert!((e_ba - e_f).abs() < 1e-6 * e_f);
+    assert!(out.join("points.ply").is_file());
+
+    let o = lieba(&[
+        "experiment",
+        "two-view",
+        "--trials",
+        "3",
+        "--json",
+        dir.join("exp.json").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("mean e^2/sigma^2"));
+}
+
+#[test]
+fn two_view_bad_input_is_refused() {
+    let dir = scratch("twoviewbad");
+    let m = lieba::experiment::simulate(0.1, 3);
+    let few = write_matches(&dir, &m[..7], "few.txt");
+    assert_fails(&lieba(&["two-view", few.to_str().unwrap()]), &["7"]);
+    let p = dir.join("bad.txt");
+    std::fs::write(&p, "1 2 3 4\n1 2 3\n").unwrap();
+    assert_fails(
+        &lieba(&["two-view", p.to_str().unwrap()]),
+        &["bad.txt", "line 2", "x y x' y'"],
+    );
+    std::fs::write(&p, "1 2 3 4\n1 2 inf 4\n").unwrap();
+    assert_fails(
+        &lieba(&["two-view", p.to_str().unwrap()]),
+        &["line 2", "finite"],
+    );
+    assert_fails(
+        &lieba(&["experiment", "two-view", "--sigma=-1"]),
+        &["sigma"],
+    );
+}

@@ -11,6 +11,7 @@ mod blocks;
 pub mod camera;
 mod error;
 mod evaluate;
+pub mod experiment;
 mod gauge;
 pub mod init;
 pub mod io;
@@ -21,7 +22,6 @@ mod schur;
 pub mod so3;
 mod summary;
 pub mod two_view;
-pub mod experiment;
 
 pub use camera::{CameraModel, KanataniCamera};
 pub use error::{Error, Location, Result};

@@ -3,6 +3,8 @@
 //! it, the relative pose, and the points by linear triangulation (§8,
 //! Appendix B).
 //!
+//! Equations E1–E10 are numbered in this file; "Eq. n" alone is the paper's.
+//!
 //! # Epipolar constraint
 //!
 //! With x = (x, y, 1)ᵀ a pixel in image 1 and x′ = (x′, y′, 1)ᵀ its match
@@ -28,7 +30,7 @@
 //! f is the right singular vector of A for its smallest singular value σ9.
 //! When σ8 ≤ 1e-10·σ1 the null space is (numerically) more than one-
 //! dimensional and F is not determined: all points on a plane under a
-//! homography, or any scene under a pure rotation (then every F = H⁻ᵀ[e]×
+//! homography, or any scene under a pure rotation (then every `F = H⁻ᵀ[e]×`
 //! fits). F̂ is projected to rank 2 by zeroing its smallest singular value,
 //! and F = T′ᵀ F̂ T.
 //!
@@ -59,8 +61,9 @@
 //!     F = U diag(cos φ, sin φ, 0) Vᵀ,   U, V ∈ SO(3)                      (E5)
 //! ```
 //!
-//! corrected like every rotation in lieba (method.md §2): U ← exp([ω]×) U,
-//! V ← exp([ω′]×) V, φ ← φ + Δφ. The derivatives of F at the current point are
+//! corrected like every rotation in lieba (method.md §2):
+//! `U ← exp([ω]×) U`, `V ← exp([ω′]×) V`, `φ ← φ + Δφ`. The derivatives of F
+//! at the current point are
 //!
 //! ```text
 //!     ∂F/∂ω_k = [e_k]× F,   ∂F/∂ω′_k = −F [e_k]×,
@@ -806,7 +809,7 @@ impl RankTwo {
         self.with_diag([self.phi.cos(), self.phi.sin()])
     }
 
-    /// U ← exp([ω]×) U, V ← exp([ω′]×) V, φ ← φ + Δφ, θ = (ω, ω′, Δφ).
+    /// `U ← exp([ω]×) U`, `V ← exp([ω′]×) V`, `φ ← φ + Δφ`, θ = (ω, ω′, Δφ).
     fn retract(&self, d: &[f64; 7]) -> Self {
         RankTwo {
             u: so3::mul(&so3::exp(&[d[0], d[1], d[2]]), &self.u),
@@ -949,7 +952,7 @@ fn translation(p: [f64; 2]) -> Mat3 {
 /// as a cosine, den / (‖p′ × e′‖ ‖ĨFĨFᵀp′‖) (0 when the optical axes meet).
 fn bougnoux(f: &Mat3, p: &[f64; 3], p2: &[f64; 3], e2: &[f64; 3]) -> (f64, f64, f64) {
     let i_tilde = |v: [f64; 3]| [v[0], v[1], 0.0];
-    // p′ᵀ [e′]× = (e′ × p′)ᵀ up to sign: p′ᵀ [e′]× v = p′ · (e′ × v) = (p′ × e′) · v.
+    // The row vector p′ᵀ [e′]×: p′ᵀ [e′]× v = p′ · (e′ × v) = (p′ × e′) · v.
     let left = so3::cross(p2, e2);
     let fp = so3::mul_vec(f, p);
     let ftp2 = so3::mul_t_vec(f, p2);
