@@ -30,9 +30,14 @@ rows += [(f"scipy {c['name']}", c["final_e_px"], c["seconds"]) for c in scipy["c
 for name, e, s in rows:
     print(f"{name:<28} {e:>11.6f} {s:>9.3f}")
 print()
+print("time for lieba to reach the peer's final e (from its per-iteration history), and the ratio:")
 for r in lieba:
     for c in scipy["configs"]:
-        print(f"lieba {r['strategy']} vs scipy {c['name']}: lieba {r['median_seconds']['total']/c['seconds']:.4f} of the time "
-              f"({c['seconds']/r['median_seconds']['total']:.1f}x faster), e {r['final_e_px']:.6f} vs {c['final_e_px']:.6f} px")
+        reach = next((s for e, s in r["history"] if e is not None and e <= c["final_e_px"]), None)
+        if reach is None:
+            print(f"  lieba {r['strategy']:<8} never reaches scipy {c['name']} e {c['final_e_px']:.6f}")
+            continue
+        print(f"  lieba {r['strategy']:<8} reaches scipy {c['name']:<9} e {c['final_e_px']:.6f} px after {reach:.4f} s: "
+              f"{reach / c['seconds']:.5f} of scipy's {c['seconds']:.3f} s ({c['seconds'] / reach:.0f}x faster)")
 PY
 rm -rf "$out"

@@ -71,6 +71,9 @@ struct SolveArgs {
     /// Add the residual curvature to the Gauss–Newton Hessian (exact Hessian).
     #[arg(long)]
     exact_hessian: bool,
+    /// Default strategy without geodesic acceleration (for comparison).
+    #[arg(long)]
+    no_acceleration: bool,
     /// Maximum accepted iterations.
     #[arg(long, default_value_t = 10_000)]
     max_iterations: usize,
@@ -199,6 +202,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         max_iterations: args.max_iterations,
         threads: args.threads,
         exact_hessian: args.exact_hessian,
+        geodesic_acceleration: !args.no_acceleration,
         ..Options::default()
     };
     options.validate()?;
@@ -486,6 +490,9 @@ fn bench(args: BenchArgs) -> lieba::Result<()> {
             "final_e_px": med.final_e_px,
             "median_seconds": s,
             "min_total_seconds": runs[0].seconds.total,
+            // (e after each accepted iteration, seconds since the start).
+            "history": med.history.iter().filter(|h| h.accepted)
+                .map(|h| (h.e_px, h.seconds)).collect::<Vec<_>>(),
         }));
     }
     if let Some(path) = &args.json {

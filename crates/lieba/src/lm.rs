@@ -38,11 +38,12 @@
 //!   wastes a solve on almost every paper iteration.
 //!   It stops at the minimum itself: |ΔE|/E ≤ `function_tolerance` (1e-10).
 //!   On the dinosaur it needs 127 iterations (138 solves) where the paper's
-//!   rule stops after 149 at a higher error, and plain Gauss–Newton with
-//!   the same damping needs 1657. The exact Hessian (`exact_hessian`, the
-//!   residual curvature added to the blocks) is available but slower there
-//!   (835 iterations with acceleration): along the valley it has negative
-//!   curvature, which keeps λ up.
+//!   rule stops after 149 at a higher error (and needs 3713 to converge),
+//!   and plain Gauss–Newton with the same damping (`geodesic_acceleration:
+//!   false`) needs 1657. The exact Hessian (`exact_hessian`, the residual
+//!   curvature added to the blocks) is available but slower there (848
+//!   iterations with acceleration, 5054 without): along the valley it has
+//!   negative curvature, which keeps λ up. BENCHMARKS.md has the commands.
 
 use crate::blocks::{Chunk, Pattern};
 use crate::camera::CameraModel;
@@ -108,6 +109,9 @@ pub struct Options {
     /// (the exact Hessian of ½Σρ²). Off by default; see the module
     /// documentation for why.
     pub exact_hessian: bool,
+    /// Geodesic acceleration in the default strategy (on by default; off
+    /// leaves Gauss–Newton with gain-ratio damping).
+    pub geodesic_acceleration: bool,
 }
 
 impl Default for Options {
@@ -122,6 +126,7 @@ impl Default for Options {
             threads: 0,
             initial_damping: 1e-4,
             exact_hessian: false,
+            geodesic_acceleration: true,
         }
     }
 }
@@ -479,7 +484,7 @@ fn run<C: CameraModel>(
             }
             linear_solves += 1;
             let (cand, predicted) = match solver.trial(lambda, &mut seconds) {
-                Trial::Step { cost, predicted } if !paper => {
+                Trial::Step { predicted, .. } if !paper && options.geodesic_acceleration => {
                     // Geodesic acceleration: keep Δ + ½Δ₂ only while the
                     // correction is small against the step, 2‖Δ₂‖/‖Δ‖ ≤ α.
                     let t = Instant::now();
@@ -490,7 +495,6 @@ fn run<C: CameraModel>(
                         f64::INFINITY
                     };
                     seconds.update += t.elapsed().as_secs_f64();
-                    let _ = cost;
                     (cand, predicted)
                 }
                 Trial::Step { cost, predicted } => (cost, predicted),
