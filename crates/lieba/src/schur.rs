@@ -176,34 +176,50 @@ impl Chunk {
         problem: &Problem<C>,
         dc: &[f64],
     ) -> (f64, f64) {
-        let dim = C::DIM;
-        let ranges = problem.point_ranges();
         let (mut gdp, mut dpd) = (0.0, 0.0);
         for a in self.points.clone() {
             let la = a - self.points.start;
-            let mut b: [f64; 3] = self.gp[la * 3..la * 3 + 3].try_into().unwrap();
-            for oi in ranges[a]..ranges[a + 1] {
-                let cam = problem.observations[oi].camera as usize;
-                let w =
-                    &self.w[(oi - self.obs.start) * 3 * dim..(oi - self.obs.start + 1) * 3 * dim];
-                let d = &dc[cam * dim..(cam + 1) * dim];
-                for r in 0..3 {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s += w[r * dim + k] * d[k];
-                    }
-                    b[r] += s;
-                }
-            }
-            let inv = &self.e_inv[la * 9..la * 9 + 9];
+            let g = [self.gp[la * 3], self.gp[la * 3 + 1], self.gp[la * 3 + 2]];
+            let dp = self.point_step(problem, a, g, dc);
             for r in 0..3 {
-                let dp = -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2]);
-                self.dp[la * 3 + r] = dp;
-                gdp += self.gp[la * 3 + r] * dp;
-                dpd += self.lambda_point[la] * self.e_diag_gn[la * 3 + r] * dp * dp;
+                self.dp[la * 3 + r] = dp[r];
+                gdp += g[r] * dp[r];
+                dpd += self.lambda_point[la] * self.e_diag_gn[la * 3 + r] * dp[r] * dp[r];
             }
         }
         (gdp, dpd)
+    }
+
+    /// −E_α⁻¹ (g + Σ_κ W_ακ Δc_κ) for point α, with the E_α⁻¹ of the last
+    /// elimination.
+    fn point_step<C: CameraModel>(
+        &self,
+        problem: &Problem<C>,
+        a: usize,
+        g: [f64; 3],
+        dc: &[f64],
+    ) -> [f64; 3] {
+        let dim = C::DIM;
+        let ranges = problem.point_ranges();
+        let mut b = g;
+        for oi in ranges[a]..ranges[a + 1] {
+            let cam = problem.observations[oi].camera as usize;
+            let lo = oi - self.obs.start;
+            let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            let d = &dc[cam * dim..(cam + 1) * dim];
+            for r in 0..3 {
+                let mut s = 0.0;
+                for k in 0..dim {
+                    s += w[r * dim + k] * d[k];
+                }
+                b[r] += s;
+            }
+        }
+        let la = a - self.points.start;
+        let inv = &self.e_inv[la * 9..la * 9 + 9];
+        std::array::from_fn(|r| {
+            -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2])
+        })
     }
 
     /// The candidate points X + α·ΔX.
@@ -299,29 +315,11 @@ impl Chunk {
         problem: &Problem<C>,
         dc2: &[f64],
     ) {
-        let dim = C::DIM;
-        let ranges = problem.point_ranges();
         for a in self.points.clone() {
             let la = a - self.points.start;
-            let mut b = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
-            for oi in ranges[a]..ranges[a + 1] {
-                let cam = problem.observations[oi].camera as usize;
-                let lo = oi - self.obs.start;
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
-                let d = &dc2[cam * dim..(cam + 1) * dim];
-                for r in 0..3 {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s += w[r * dim + k] * d[k];
-                    }
-                    b[r] += s;
-                }
-            }
-            let inv = &self.e_inv[la * 9..la * 9 + 9];
-            for r in 0..3 {
-                self.dp2[la * 3 + r] =
-                    -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2]);
-            }
+            let g = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
+            let dp = self.point_step(problem, a, g, dc2);
+            self.dp2[la * 3..la * 3 + 3].copy_from_slice(&dp);
         }
     }
 }

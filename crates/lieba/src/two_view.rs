@@ -270,54 +270,36 @@ pub fn geometric_error(f: &Mat3, c: &[Correspondence]) -> f64 {
 
 /// Minimises the geometric error over rank-2 F, from the Sampson optimum:
 /// F = U diag(cos φ, sin φ, 0) Vᵀ with U ← exp([a]×)U, V ← exp([b]×)V and φ
-/// (7 parameters), by Levenberg–Marquardt on the per-point correction
-/// distances with central-difference derivatives.
+/// (7 parameters, [`tv::RankTwo`]), by Levenberg–Marquardt on the per-point
+/// correction distances with central-difference derivatives.
 pub fn optimal_f(c: &[Correspondence]) -> Result<OptimalF> {
     let start = tv::optimal_f(c).map_err(two_view_error)?;
     let n = c.len();
     let dof = (n as f64 - 7.0).max(1.0);
-    let (mut u, mut v, mut phi) = rank2_parameters(&start.f)?;
-    let build = |u: &Mat3, v: &Mat3, phi: f64| -> Mat3 {
-        let d = [phi.cos(), phi.sin(), 0.0];
-        let mut f = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                f[i][j] = (0..3).map(|k| u[i][k] * d[k] * v[j][k]).sum();
-            }
-        }
-        f
-    };
-    let residuals = |f: &Mat3, out: &mut Vec<f64>| {
+    let mut f = tv::RankTwo::from_matrix(&start.f)
+        .ok_or_else(|| Error::InvalidProblem("two views: the optimal F is zero".into()))?;
+    let residuals = |f: &tv::RankTwo, out: &mut Vec<f64>| {
+        let m = f.matrix();
         out.clear();
-        out.extend(c.iter().map(|p| optimal_correction(f, p).sqrt()));
-    };
-    let moved = |u: &Mat3, v: &Mat3, phi: f64, p: &[f64; 7]| -> (Mat3, Mat3, f64) {
-        (
-            so3::mul(&so3::exp(&[p[0], p[1], p[2]]), u),
-            so3::mul(&so3::exp(&[p[3], p[4], p[5]]), v),
-            phi + p[6],
-        )
+        out.extend(c.iter().map(|p| optimal_correction(&m, p).sqrt()));
     };
     let mut r = Vec::with_capacity(n);
-    residuals(&build(&u, &v, phi), &mut r);
+    residuals(&f, &mut r);
     let mut cost: f64 = r.iter().map(|x| x * x).sum();
     let mut history = vec![(cost / dof).sqrt()];
     let mut lambda = 1e-3;
     let mut iterations = 0;
-    let mut rp = Vec::with_capacity(n);
-    let mut rm = Vec::with_capacity(n);
+    let (mut rp, mut rm, mut r2) = (Vec::new(), Vec::new(), Vec::new());
+    let mut jac = vec![[0.0; 7]; n];
     for _ in 0..100 {
         // Jacobian (n × 7) by central differences.
-        let mut jac = vec![[0.0; 7]; n];
         for k in 0..7 {
             let h = 1e-7;
             let mut p = [0.0; 7];
             p[k] = h;
-            let (a, b, ph) = moved(&u, &v, phi, &p);
-            residuals(&build(&a, &b, ph), &mut rp);
+            residuals(&f.retract(&p), &mut rp);
             p[k] = -h;
-            let (a, b, ph) = moved(&u, &v, phi, &p);
-            residuals(&build(&a, &b, ph), &mut rm);
+            residuals(&f.retract(&p), &mut rm);
             for i in 0..n {
                 jac[i][k] = (rp[i] - rm[i]) / (2.0 * h);
             }
@@ -326,7 +308,7 @@ pub fn optimal_f(c: &[Correspondence]) -> Result<OptimalF> {
         let mut jtr = [0.0; 7];
         for i in 0..n {
             for k in 0..7 {
-                jtr[k] += jac[i][k] * r[i];
+                jtr[k] -= jac[i][k] * r[i];
                 for l in 0..7 {
                     jtj[k][l] += jac[i][k] * jac[i][l];
                 }
@@ -338,18 +320,18 @@ pub fn optimal_f(c: &[Correspondence]) -> Result<OptimalF> {
             for k in 0..7 {
                 a[k][k] *= 1.0 + lambda;
             }
-            let Some(step) = solve7(a, jtr.map(|x| -x)) else {
+            let Some(step) = tv::solve_spd7(&a, &jtr) else {
                 lambda *= 10.0;
                 continue;
             };
-            let (a2, b2, ph2) = moved(&u, &v, phi, &step);
-            let f2 = build(&a2, &b2, ph2);
-            let mut r2 = Vec::with_capacity(n);
-            residuals(&f2, &mut r2);
+            let moved = f.retract(&step);
+            residuals(&moved, &mut r2);
             let c2: f64 = r2.iter().map(|x| x * x).sum();
             if c2 <= cost {
                 let rel = (cost - c2) / cost.max(f64::MIN_POSITIVE);
-                (u, v, phi, r, cost) = (a2, b2, ph2, r2, c2);
+                f = moved;
+                std::mem::swap(&mut r, &mut r2);
+                cost = c2;
                 lambda = (lambda / 10.0).max(1e-12);
                 iterations += 1;
                 history.push((cost / dof).sqrt());
@@ -362,79 +344,11 @@ pub fn optimal_f(c: &[Correspondence]) -> Result<OptimalF> {
             break;
         }
     }
-    let f = normalise(build(&u, &v, phi));
     Ok(OptimalF {
-        f,
+        f: normalise(f.matrix()),
         iterations,
         sampson_iterations: start.iterations,
         e_px: (cost / dof).sqrt(),
         e_px_history: history,
     })
-}
-
-/// U, V (rotations) and φ with F ∝ U diag(cos φ, sin φ, 0) Vᵀ.
-fn rank2_parameters(f: &Mat3) -> Result<(Mat3, Mat3, f64)> {
-    let m = faer::Mat::<f64>::from_fn(3, 3, |i, j| f[i][j]);
-    let svd = m
-        .svd()
-        .map_err(|_| Error::InvalidProblem("two views: the SVD of F did not converge".into()))?;
-    let mut u = [[0.0; 3]; 3];
-    let mut v = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            u[i][j] = svd.U()[(i, j)];
-            v[i][j] = svd.V()[(i, j)];
-        }
-    }
-    // Make both proper rotations; flipping the third column changes nothing
-    // since the third singular value is 0.
-    if so3::det(&u) < 0.0 {
-        for row in &mut u {
-            row[2] = -row[2];
-        }
-    }
-    if so3::det(&v) < 0.0 {
-        for row in &mut v {
-            row[2] = -row[2];
-        }
-    }
-    let (s1, s2) = (svd.S()[0], svd.S()[1]);
-    Ok((u, v, s2.atan2(s1)))
-}
-
-/// Solves a 7×7 symmetric positive definite system by Cholesky.
-fn solve7(mut a: [[f64; 7]; 7], mut b: [f64; 7]) -> Option<[f64; 7]> {
-    for i in 0..7 {
-        let mut d = a[i][i];
-        for k in 0..i {
-            d -= a[i][k] * a[i][k];
-        }
-        if !(d > 0.0) {
-            return None;
-        }
-        let d = d.sqrt();
-        a[i][i] = d;
-        for j in i + 1..7 {
-            let mut s = a[j][i];
-            for k in 0..i {
-                s -= a[j][k] * a[i][k];
-            }
-            a[j][i] = s / d;
-        }
-    }
-    for i in 0..7 {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[i][k] * b[k];
-        }
-        b[i] = s / a[i][i];
-    }
-    for i in (0..7).rev() {
-        let mut s = b[i];
-        for k in i + 1..7 {
-            s -= a[k][i] * b[k];
-        }
-        b[i] = s / a[i][i];
-    }
-    b.iter().all(|x| x.is_finite()).then_some(b)
 }

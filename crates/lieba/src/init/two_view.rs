@@ -769,7 +769,7 @@ fn first_repeat(c: &[Correspondence]) -> Option<(usize, usize)> {
 
 /// F = U diag(cos φ, sin φ, 0) Vᵀ with U, V rotations.
 #[derive(Clone, Copy, Debug)]
-struct RankTwo {
+pub(crate) struct RankTwo {
     u: Mat3,
     v: Mat3,
     phi: f64,
@@ -777,7 +777,7 @@ struct RankTwo {
 
 impl RankTwo {
     /// The nearest rank-2 matrix of `f` (up to scale), as in Eq. E5.
-    fn from_matrix(f: &Mat3) -> Option<Self> {
+    pub(crate) fn from_matrix(f: &Mat3) -> Option<Self> {
         let (mut u, s, mut v) = svd3(f)?;
         // The third singular value is dropped, so the third columns may be
         // negated freely to make U and V proper rotations.
@@ -805,12 +805,12 @@ impl RankTwo {
         m
     }
 
-    fn matrix(&self) -> Mat3 {
+    pub(crate) fn matrix(&self) -> Mat3 {
         self.with_diag([self.phi.cos(), self.phi.sin()])
     }
 
     /// `U ← exp([ω]×) U`, `V ← exp([ω′]×) V`, `φ ← φ + Δφ`, θ = (ω, ω′, Δφ).
-    fn retract(&self, d: &[f64; 7]) -> Self {
+    pub(crate) fn retract(&self, d: &[f64; 7]) -> Self {
         RankTwo {
             u: so3::mul(&so3::exp(&[d[0], d[1], d[2]]), &self.u),
             v: so3::mul(&so3::exp(&[d[3], d[4], d[5]]), &self.v),
@@ -885,7 +885,7 @@ fn sampson_residual_and_gradient(
 
 /// Cholesky solve of the 7×7 symmetric positive definite system A x = b;
 /// `None` when a pivot is not positive or the result is not finite.
-fn solve_spd7(a: &[[f64; 7]; 7], b: &[f64; 7]) -> Option<[f64; 7]> {
+pub(crate) fn solve_spd7(a: &[[f64; 7]; 7], b: &[f64; 7]) -> Option<[f64; 7]> {
     let mut l = [[0.0; 7]; 7];
     for i in 0..7 {
         for j in 0..=i {

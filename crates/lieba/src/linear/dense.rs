@@ -124,6 +124,12 @@ impl DenseSystem {
         for (i, v) in b.iter().enumerate() {
             self.rhs[(i, 0)] = *v;
         }
+        self.substitute();
+        b.copy_from_slice(self.rhs.col_as_slice(0));
+    }
+
+    /// rhs ← (L Lᵀ)⁻¹ rhs with the factor in `mat`.
+    fn substitute(&mut self) {
         let stack = MemStack::new(&mut self.buffer);
         llt::solve::solve_in_place_with_conj(
             self.mat.as_ref(),
@@ -132,7 +138,6 @@ impl DenseSystem {
             self.par,
             stack,
         );
-        b.copy_from_slice(self.rhs.col_as_slice(0));
     }
 
     /// Factorises S in place and overwrites b with the solution.
@@ -146,14 +151,7 @@ impl DenseSystem {
             Default::default(),
         )
         .map_err(|_| NotPositiveDefinite)?;
-        let stack = MemStack::new(&mut self.buffer);
-        llt::solve::solve_in_place_with_conj(
-            self.mat.as_ref(),
-            Conj::No,
-            self.rhs.as_mut(),
-            self.par,
-            stack,
-        );
+        self.substitute();
         let x = self.rhs.col_as_slice(0);
         if x.iter().all(|v| v.is_finite()) {
             Ok(x)
