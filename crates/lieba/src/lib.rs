@@ -23,7 +23,7 @@ pub mod so3;
 mod summary;
 pub mod two_view;
 
-pub use camera::{CameraModel, KanataniCamera};
+pub use camera::{BalCamera, CameraModel, KanataniCamera};
 pub use error::{Error, Location, Result};
 pub use gauge::GaugeAxis;
 pub use lm::{solve, solve_with_callback, Options, Strategy};

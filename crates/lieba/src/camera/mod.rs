@@ -6,8 +6,10 @@
 //! pays only for its own parameters: `DIM` is a constant and every loop
 //! over it unrolls.
 
+pub(crate) mod bal;
 pub(crate) mod kanatani;
 
+pub use bal::BalCamera;
 pub use kanatani::KanataniCamera;
 
 /// A camera model with analytic derivatives.
