@@ -48,6 +48,7 @@ impl Chunk {
             let mut gp = [0.0; 3];
             let mut e_diag = [0.0; 3];
             let range = problem.point_ranges()[a]..problem.point_ranges()[a + 1];
+            let point_fixed = problem.fixed_points[a];
             for oi in range {
                 let o = &problem.observations[oi];
                 let lo = oi - self.obs.start;
@@ -60,6 +61,9 @@ impl Chunk {
                         point: a,
                         camera: cam,
                     })?;
+                if point_fixed {
+                    jp.fill(0.0);
+                }
                 let mask = fixed[cam];
                 if mask != 0 {
                     for k in 0..dim {
@@ -112,6 +116,14 @@ impl Chunk {
                                         h[k * n + l] = 0.0;
                                         h[l * n + k] = 0.0;
                                     }
+                                }
+                            }
+                        }
+                        if point_fixed {
+                            for k in dim..n {
+                                for l in 0..n {
+                                    h[k * n + l] = 0.0;
+                                    h[l * n + k] = 0.0;
                                 }
                             }
                         }

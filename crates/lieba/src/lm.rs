@@ -200,10 +200,23 @@ pub fn solve_with_callback<C: CameraModel>(
         .num_threads(threads)
         .build()
         .map_err(|e| Error::InvalidOption(format!("cannot start {threads} threads: {e}")))?;
-    pool.install(|| run(problem, options, threads, callback))
+    // The LM loop, and so the callback, runs on the caller's thread (a
+    // Python caller can then see its signals); only the parallel stages run
+    // in the pool.
+    run(problem, options, threads, pool, callback)
+}
+
+/// Runs `f` on every chunk in parallel in `pool`.
+fn for_each_chunk(
+    pool: &rayon::ThreadPool,
+    chunks: &mut [Chunk],
+    f: impl Fn(&mut Chunk) + Send + Sync,
+) {
+    pool.install(|| chunks.par_iter_mut().for_each(f));
 }
 
 struct Solver<'a, C: CameraModel> {
+    pool: rayon::ThreadPool,
     pattern: Pattern,
     chunks: Vec<Chunk>,
     fixed: Vec<u32>,
@@ -235,9 +248,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     fn evaluate(&mut self, second_order: bool) -> Result<f64> {
         let problem = &*self.problem;
         let fixed = &self.fixed;
-        self.chunks
-            .par_iter_mut()
-            .for_each(|c| c.behind = c.evaluate(problem, fixed, second_order).err());
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.behind = c.evaluate(problem, fixed, second_order).err()
+        });
         if let Some(b) = self.chunks.iter().find_map(|c| c.behind) {
             return Err(Error::InvalidProblem(format!(
                 "point {} is behind camera {} that observes it",
@@ -273,9 +286,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         let adaptive = self.adaptive_point_damping;
         let problem = &*self.problem;
         let pattern = &self.pattern;
-        self.chunks
-            .par_iter_mut()
-            .for_each(|c| c.indefinite = c.eliminate(problem, pattern, lambda, adaptive).is_err());
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.indefinite = c.eliminate(problem, pattern, lambda, adaptive).is_err()
+        });
         if self.chunks.iter().any(|c| c.indefinite) {
             seconds.schur += t0.elapsed().as_secs_f64();
             return Trial::Indefinite;
@@ -291,8 +304,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         );
         let t1 = Instant::now();
         seconds.schur += (t1 - t0).as_secs_f64();
-        match self.dense.solve() {
-            Ok(dc) => self.dc.copy_from_slice(dc),
+        let (pool, dense) = (&self.pool, &mut self.dense);
+        match pool.install(|| dense.solve()) {
+            Ok(()) => self.dc.copy_from_slice(self.dense.solution()),
             Err(_) => {
                 seconds.solve += t1.elapsed().as_secs_f64();
                 return Trial::Indefinite;
@@ -310,9 +324,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             }
         }
         let dc = &self.dc;
-        self.chunks
-            .par_iter_mut()
-            .for_each(|c| c.step_dot = c.back_substitute(problem, dc));
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.step_dot = c.back_substitute(problem, dc)
+        });
         for c in &self.chunks {
             gd += c.step_dot.0;
             dd += c.step_dot.1;
@@ -335,9 +349,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         self.candidate(H);
         let problem = &*self.problem;
         let (cams, dc) = (&self.cameras_new, &self.dc);
-        self.chunks
-            .par_iter_mut()
-            .for_each(|c| c.acceleration_rhs(problem, cams, dc, H));
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.acceleration_rhs(problem, cams, dc, H)
+        });
         for i in 0..self.dc2.len() {
             let (c, k) = (i / dim, i % dim);
             let mut b = -self.chunks.iter().map(|ch| ch.gc2[i]).sum::<f64>();
@@ -350,9 +364,9 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         }
         self.dense.solve_again(&mut self.dc2);
         let dc2 = &self.dc2;
-        self.chunks
-            .par_iter_mut()
-            .for_each(|c| c.acceleration_back_substitute(problem, dc2));
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.acceleration_back_substitute(problem, dc2)
+        });
         let (mut n1, mut n2) = (0.0, 0.0);
         for i in 0..self.dc.len() {
             n1 += self.g_diag_gn[i] * self.dc[i] * self.dc[i];
@@ -384,7 +398,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             self.cameras_new[k] = cam.retract(&self.scaled);
         }
         let cameras_new = &self.cameras_new;
-        self.chunks.par_iter_mut().for_each(|c| {
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.move_points(problem, alpha);
             c.candidate_cost = c.candidate_cost(problem, cameras_new);
         });
@@ -403,6 +417,7 @@ fn run<C: CameraModel>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
+    pool: rayon::ThreadPool,
     mut callback: impl FnMut(&IterationRecord) -> bool,
 ) -> Result<Summary> {
     let start = Instant::now();
@@ -417,7 +432,7 @@ fn run<C: CameraModel>(
         .map(|(a, b)| a | b)
         .collect();
     let n = problem.num_observations();
-    let num_unknowns = 3 * problem.num_points() + problem.num_free_camera_params(&gauge.fixed);
+    let num_unknowns = 3 * problem.num_free_points() + problem.num_free_camera_params(&gauge.fixed);
     let dof = 2 * n as i64 - num_unknowns as i64;
     // e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33); cost is ½Σρ² in px².
     let e_px = |cost: f64| (2.0 * cost / dof.max(1) as f64).sqrt();
@@ -427,6 +442,7 @@ fn run<C: CameraModel>(
     let nc = problem.num_cameras();
     let dim = C::DIM;
     let mut solver = Solver {
+        pool,
         chunks,
         fixed,
         g: vec![0.0; dim * dim * nc],

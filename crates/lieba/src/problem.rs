@@ -25,6 +25,8 @@ pub struct Problem<C: CameraModel> {
     /// Per camera, bit k set = tangent parameter k held constant
     /// (`C::PARAM_NAMES[k]`). The gauge adds its own 7 bits when solving.
     pub(crate) fixed: Vec<u32>,
+    /// Per point, `true` = held constant.
+    pub(crate) fixed_points: Vec<bool>,
     /// `point_start[α]..point_start[α+1]` are point α's observations.
     point_start: Vec<usize>,
 }
@@ -84,6 +86,7 @@ impl<C: CameraModel> Problem<C> {
         }
         Ok(Problem {
             fixed: vec![0; nc],
+            fixed_points: vec![false; np],
             cameras,
             points,
             observations,
@@ -134,6 +137,26 @@ impl<C: CameraModel> Problem<C> {
         }
         self.fixed[camera] |= 1 << param;
         Ok(())
+    }
+
+    /// Holds point `point` constant.
+    pub fn fix_point(&mut self, point: usize) -> Result<()> {
+        let n = self.points.len();
+        let slot = self.fixed_points.get_mut(point).ok_or_else(|| {
+            Error::InvalidOption(format!("cannot fix point {point}: there are {n}"))
+        })?;
+        *slot = true;
+        Ok(())
+    }
+
+    /// Per point, whether it is held constant.
+    pub fn fixed_points(&self) -> &[bool] {
+        &self.fixed_points
+    }
+
+    /// Number of points that are not held constant.
+    pub(crate) fn num_free_points(&self) -> usize {
+        self.fixed_points.iter().filter(|f| !**f).count()
     }
 
     /// Number of free camera parameters given the extra `gauge` mask bits.

@@ -108,6 +108,13 @@ impl Chunk {
             // more damping, ×10 at a time, so that one outlier does not hold
             // the damping of every other unknown high. The quadratic model
             // stays exact: its damping is per point.
+            if problem.fixed_points[a] {
+                // A constant point: no step (E⁻¹ = 0) and, its Jacobian
+                // being zero, nothing to eliminate.
+                self.e_inv[la * 9..la * 9 + 9].fill(0.0);
+                self.lambda_point[la] = 0.0;
+                continue;
+            }
             let e: [f64; 9] = self.e[la * 9..la * 9 + 9].try_into().unwrap();
             let mut lambda_a = lambda;
             let inv = loop {
@@ -444,7 +451,8 @@ mod schur_equals_dense {
         }
         let mut dense = DenseSystem::new(nc, d, 1);
         dense.assemble(&g, &gd, &gc, lambda, &fixed, &chunks, &pattern);
-        let dc = dense.solve().unwrap().to_vec();
+        dense.solve().unwrap();
+        let dc = dense.solution().to_vec();
         let mut dp = vec![0.0; 3 * np];
         for ch in &mut chunks {
             ch.back_substitute(&problem, &dc);

@@ -140,8 +140,13 @@ impl DenseSystem {
         );
     }
 
+    /// The solution of the last [`DenseSystem::solve`].
+    pub fn solution(&self) -> &[f64] {
+        self.rhs.col_as_slice(0)
+    }
+
     /// Factorises S in place and overwrites b with the solution.
-    pub fn solve(&mut self) -> Result<&[f64], NotPositiveDefinite> {
+    pub fn solve(&mut self) -> Result<(), NotPositiveDefinite> {
         let stack = MemStack::new(&mut self.buffer);
         llt::factor::cholesky_in_place(
             self.mat.as_mut(),
@@ -152,9 +157,8 @@ impl DenseSystem {
         )
         .map_err(|_| NotPositiveDefinite)?;
         self.substitute();
-        let x = self.rhs.col_as_slice(0);
-        if x.iter().all(|v| v.is_finite()) {
-            Ok(x)
+        if self.solution().iter().all(|v| v.is_finite()) {
+            Ok(())
         } else {
             Err(NotPositiveDefinite)
         }
