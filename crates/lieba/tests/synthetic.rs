@@ -196,23 +196,30 @@ fn fixed_parameters_stay_fixed() {
     let (cams, pts) = scene(5, 40, 21);
     let obs = observe(&cams, &pts, 0.3, 5);
     let (c0, p0) = perturbed(&cams, &pts, 6);
-    let mut problem = Problem::new(c0.clone(), p0, obs).unwrap();
+    let mut problem = Problem::new(c0.clone(), p0.clone(), obs).unwrap();
     for c in 0..5 {
         problem.fix(c, 1).unwrap(); // u0
         problem.fix(c, 2).unwrap(); // v0
     }
-    let s = lieba::solve(
-        &mut problem,
-        &Options {
-            threads: 2,
-            ..Options::default()
-        },
-    )
-    .unwrap();
-    assert_eq!(s.num_unknowns, 3 * 40 + 5 * 7 - 7);
+    for a in [3, 17, 28] {
+        problem.fix_point(a).unwrap();
+    }
+    assert!(problem.fix(5, 0).is_err());
+    assert!(problem.fix(0, 9).is_err());
+    assert!(problem.fix_point(40).is_err());
+    let options = Options {
+        threads: 2,
+        ..Options::default()
+    };
+    let s = lieba::solve(&mut problem, &options).unwrap();
+    assert_eq!(s.num_unknowns, 3 * 37 + 5 * 7 - 7);
     for (got, start) in problem.cameras.iter().zip(&c0) {
         assert_eq!(got.u0, start.u0);
         assert_eq!(got.v0, start.v0);
     }
+    for a in [3, 17, 28] {
+        assert_eq!(problem.points[a], p0[a]);
+    }
+    assert_ne!(problem.points[4], p0[4]);
     assert!(s.final_e_px < s.initial_e_px);
 }
