@@ -424,6 +424,12 @@ fn run<C: CameraModel>(
     let mut seconds = Seconds::default();
     let f0 = options.f0;
     let gauge = Gauge::choose(problem, options.gauge_axis)?;
+    // Constant points come back exactly as given, not through the rounding
+    // of the gauge's map and its inverse.
+    let constant_points: Vec<(usize, [f64; 3])> = (0..problem.num_points())
+        .filter(|&a| problem.fixed_points[a])
+        .map(|a| (a, problem.points[a]))
+        .collect();
     gauge.normalise(problem);
     let fixed: Vec<u32> = problem
         .fixed
@@ -591,6 +597,9 @@ fn run<C: CameraModel>(
     };
     let problem = solver.problem;
     gauge.restore(problem);
+    for (a, x) in constant_points {
+        problem.points[a] = x;
+    }
     seconds.total = start.elapsed().as_secs_f64();
     Ok(Summary {
         strategy: options.strategy.to_string(),
