@@ -3,7 +3,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use lieba::init::Sequence;
-use lieba::{GaugeAxis, IterationRecord, Options, Strategy, Summary};
+use lieba::{CameraModel, GaugeAxis, IterationRecord, Options, Strategy, Summary};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -41,6 +41,12 @@ enum Command {
 
 #[derive(Args)]
 struct InputArgs {
+    /// A problem file (BAL); without it, --tracks/--projections or the bundled dinosaur.
+    #[arg(conflicts_with_all = ["tracks", "projections"])]
+    problem: Option<PathBuf>,
+    /// Format of the problem file: bal (guessed from the content when omitted).
+    #[arg(long)]
+    format: Option<String>,
     /// Tracks file (x y pairs per frame, -1 -1 = missing), e.g. viff.xy.
     #[arg(long, requires = "projections")]
     tracks: Option<PathBuf>,
@@ -206,31 +212,90 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         ..Options::default()
     };
     options.validate()?;
+    if let Some(path) = &args.input.problem {
+        let text = std::fs::read_to_string(path).map_err(|e| lieba::Error::Io {
+            path: path.clone(),
+            source: e,
+        })?;
+        let format = match args.input.format.as_deref() {
+            Some(f) => f.to_string(),
+            None if lieba::io::looks_like_bal(&text) => "bal".to_string(),
+            None => {
+                return Err(lieba::Error::InvalidOption(format!(
+                    "{}: cannot tell the format; pass --format bal (VGG sequences use --tracks and --projections)",
+                    path.display()
+                )))
+            }
+        };
+        if format != "bal" {
+            return Err(lieba::Error::InvalidOption(format!(
+                "--format {format}: expected bal"
+            )));
+        }
+        let (mut problem, warnings) = lieba::io::parse_bal(path, &text)?;
+        for w in &warnings {
+            eprintln!("lieba: warning: {w}");
+        }
+        fix_all(&mut problem, &args.fix)?;
+        let summary = run_solve(&mut problem, &options, args.quiet)?;
+        finish(&args, &summary)?;
+        if let Some(dir) = &args.output {
+            std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
+                path: dir.clone(),
+                source: e,
+            })?;
+            let out = dir.join("problem.txt");
+            lieba::io::write_bal(&out, &problem)?;
+            println!("wrote {}", out.display());
+        }
+        return Ok(());
+    }
     let mut seq = load(&args.input)?;
     for w in &seq.warnings {
         eprintln!("lieba: warning: {w}");
     }
-    for name in &args.fix {
-        let k = <lieba::KanataniCamera as lieba::CameraModel>::PARAM_NAMES
+    fix_all(&mut seq.problem, &args.fix)?;
+    let mut summary = run_solve(&mut seq.problem, &options, args.quiet)?;
+    summary.initialisation = Some(seq.report.clone());
+    finish(&args, &summary)?;
+    if let Some(dir) = &args.output {
+        lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
+        println!("wrote {}", dir.display());
+    }
+    Ok(())
+}
+
+/// Holds the named parameters constant in every camera.
+fn fix_all<C: CameraModel>(problem: &mut lieba::Problem<C>, names: &[String]) -> lieba::Result<()> {
+    for name in names {
+        let k = C::PARAM_NAMES
             .iter()
             .position(|p| p == name)
             .ok_or_else(|| {
                 lieba::Error::InvalidOption(format!(
                     "--fix {name}: expected one of {}",
-                    <lieba::KanataniCamera as lieba::CameraModel>::PARAM_NAMES.join(", ")
+                    C::PARAM_NAMES.join(", ")
                 ))
             })?;
-        for c in 0..seq.problem.num_cameras() {
-            seq.problem.fix(c, k)?;
+        for c in 0..problem.num_cameras() {
+            problem.fix(c, k)?;
         }
     }
-    let quiet = args.quiet;
+    Ok(())
+}
+
+/// Solves with the live iteration table (unless quiet).
+fn run_solve<C: CameraModel>(
+    problem: &mut lieba::Problem<C>,
+    options: &Options,
+    quiet: bool,
+) -> lieba::Result<Summary> {
     if !quiet {
         println!(
             "{} cameras, {} points, {} observations; strategy {}",
-            seq.problem.num_cameras(),
-            seq.problem.num_points(),
-            seq.problem.num_observations(),
+            problem.num_cameras(),
+            problem.num_points(),
+            problem.num_observations(),
             options.strategy
         );
         println!(
@@ -239,21 +304,18 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         );
     }
     let mut out = std::io::stdout();
-    let mut summary =
-        lieba::solve_with_callback(&mut seq.problem, &options, |r: &IterationRecord| {
-            if !quiet {
-                let _ = writeln!(out, "{}", row(r));
-            }
-            true
-        })?;
-    summary.initialisation = Some(seq.report.clone());
+    lieba::solve_with_callback(problem, options, |r: &IterationRecord| {
+        if !quiet {
+            let _ = writeln!(out, "{}", row(r));
+        }
+        true
+    })
+}
+
+fn finish(args: &SolveArgs, summary: &Summary) -> lieba::Result<()> {
     print!("{}", summary.full());
     if let Some(path) = &args.json {
-        write_json(path, &summary)?;
-    }
-    if let Some(dir) = &args.output {
-        lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
-        println!("wrote {}", dir.display());
+        write_json(path, summary)?;
     }
     Ok(())
 }
@@ -423,6 +485,8 @@ fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> lieba::Result<()> 
 
 fn bench(args: BenchArgs) -> lieba::Result<()> {
     let input = InputArgs {
+        problem: None,
+        format: None,
         tracks: None,
         projections: None,
         f0: 600.0,

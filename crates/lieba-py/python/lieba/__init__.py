@@ -1,0 +1,300 @@
+"""lieba: bundle adjustment in the Kanatani-Sugaya formulation.
+
+Rotations corrected in so(3), analytic derivatives, Levenberg-Marquardt, the
+gauge fixed by normalisation, points eliminated by the Schur complement.
+The solver runs in Rust with the GIL released.
+
+Example (the bundled Oxford dinosaur, from a checkout)::
+
+    import lieba
+    problem = lieba.read_vgg("data/viff.xy", "data/dino_Ps.mat")
+    result = lieba.solve(problem, strategy="paper", gauge_axis="y", threads=2)
+    print(result.summary.final_e_px, result.summary.iterations)   # 1.625876..., 149
+    cameras, points = result.problem.cameras, result.problem.points  # (36, 15), (4983, 3)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+from . import _lieba
+
+__version__ = _lieba.__version__
+
+__all__ = [
+    "Problem",
+    "Result",
+    "Summary",
+    "read_bal",
+    "read_vgg",
+    "write_bal",
+    "solve",
+    "write_reconstruction",
+    "CAMERA_COLUMNS",
+]
+
+#: Column meaning of the camera array, per camera model.
+CAMERA_COLUMNS: Dict[str, List[str]] = {
+    # f, principal point, optical centre t (world), R row-major whose
+    # columns are the camera axes in the world: x = f (r1.d)/(r3.d) + u0, d = X - t
+    "kanatani": ["f", "u0", "v0", "tx", "ty", "tz",
+                 "r11", "r12", "r13", "r21", "r22", "r23", "r31", "r32", "r33"],
+    # as in a BAL file: angle-axis (world to camera), t, f, k1, k2
+    "bal": ["r1", "r2", "r3", "t1", "t2", "t3", "f", "k1", "k2"],
+}
+
+#: Tangent parameters that `fixed_cameras` masks, per camera model.
+CAMERA_PARAMETERS: Dict[str, List[str]] = {
+    "kanatani": ["f", "u0", "v0", "tx", "ty", "tz", "wx", "wy", "wz"],
+    "bal": ["wx", "wy", "wz", "tx", "ty", "tz", "f", "k1", "k2"],
+}
+
+
+def _float_array(name: str, value: Any, shape: tuple) -> np.ndarray:
+    """`value` as a C-contiguous float64 array of `shape` (-1 = any)."""
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # pragma: no cover - numpy's own message
+        raise ValueError(f"{name}: not convertible to an array ({exc})") from None
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name}: dtype {arr.dtype} is not numeric (expected float64)")
+    if arr.ndim != len(shape) or any(s != -1 and s != n for s, n in zip(shape, arr.shape)):
+        want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + ")"
+        raise ValueError(f"{name}: shape {arr.shape}, expected {want}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name}: non-finite value {arr[idx]} at index {idx}")
+    return arr
+
+
+def _bool_array(name: str, value: Any, shape: tuple) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype != np.bool_:
+        raise ValueError(f"{name}: dtype {arr.dtype}, expected bool")
+    if arr.shape != shape:
+        raise ValueError(f"{name}: shape {arr.shape}, expected {shape}")
+    return np.ascontiguousarray(arr)
+
+
+class Problem:
+    """A bundle-adjustment problem.
+
+    Parameters
+    ----------
+    cameras : array, shape (M, 15) for ``camera_model="kanatani"``
+        (f, u0, v0, tx, ty, tz, r11 ... r33: focal length and principal point
+        in pixels, optical centre t in the world, R row-major with the camera
+        axes as columns), or (M, 9) for ``"bal"`` (angle-axis r1 r2 r3 and
+        translation t of P = R X + t, f, k1, k2, as in a BAL file). float64.
+    points : array, shape (N, 3), float64 — world points.
+    observations : array, shape (n, 4), float64 — camera index, point index,
+        x, y (pixels). Indices must be integers in range; each camera may see
+        each point once.
+    camera_model : "kanatani" (the paper's camera) or "bal".
+    fixed_cameras : bool array, shape (M, 9), optional — True holds that
+        tangent parameter constant (order in ``CAMERA_PARAMETERS[model]``).
+    fixed_points : bool array, shape (N,), optional — True holds the point.
+
+    Raises ValueError naming the argument for a wrong shape, dtype, index or
+    a non-finite value.
+    """
+
+    def __init__(self, cameras: Any, points: Any, observations: Any,
+                 camera_model: str = "kanatani", fixed_cameras: Any = None,
+                 fixed_points: Any = None) -> None:
+        if camera_model not in CAMERA_COLUMNS:
+            raise ValueError(f'camera_model {camera_model!r}: expected "kanatani" or "bal"')
+        ncol = len(CAMERA_COLUMNS[camera_model])
+        cams = _float_array("cameras", cameras, (-1, ncol))
+        pts = _float_array("points", points, (-1, 3))
+        obs = _float_array("observations", observations, (-1, 4))
+        if len(cams) == 0 or len(pts) == 0 or len(obs) == 0:
+            raise ValueError("cameras, points and observations must not be empty")
+        for col, name, n in ((0, "camera", len(cams)), (1, "point", len(pts))):
+            idx = obs[:, col]
+            bad = np.flatnonzero((idx != np.floor(idx)) | (idx < 0) | (idx >= n))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(f"observations[{i}]: {name} index {float(idx[i])!r} is not an integer in [0, {n})")
+        if camera_model == "kanatani":
+            r = cams[:, 6:].reshape(-1, 3, 3)
+            err = np.abs(np.einsum("kij,kil->kjl", r, r) - np.eye(3)).max(axis=(1, 2))
+            bad = np.flatnonzero(err > 1e-6)
+            if bad.size:
+                raise ValueError(f"cameras[{int(bad[0])}]: R is not a rotation (|RᵀR - I| = {err[bad[0]]:.2e})")
+            if (np.linalg.det(r) < 0).any():
+                raise ValueError(f"cameras[{int(np.flatnonzero(np.linalg.det(r) < 0)[0])}]: det R < 0")
+        fc = None if fixed_cameras is None else _bool_array("fixed_cameras", fixed_cameras, (len(cams), 9))
+        fp = None if fixed_points is None else _bool_array("fixed_points", fixed_points, (len(pts),))
+        self._p = _lieba._Problem(camera_model, cams, pts, obs, fc, fp)
+
+    @classmethod
+    def _wrap(cls, inner: Any) -> "Problem":
+        self = cls.__new__(cls)
+        self._p = inner
+        return self
+
+    @property
+    def camera_model(self) -> str:
+        return self._p.camera_model
+
+    @property
+    def cameras(self) -> np.ndarray:
+        """(M, 15) or (M, 9) float64, as in the constructor."""
+        return self._p.cameras
+
+    @property
+    def points(self) -> np.ndarray:
+        """(N, 3) float64."""
+        return self._p.points
+
+    @property
+    def observations(self) -> np.ndarray:
+        """(n, 4) float64: camera, point, x, y — sorted by (point, camera)."""
+        return self._p.observations
+
+    @property
+    def track_rows(self) -> Optional[List[int]]:
+        """For VGG sequences, the tracks-file row of each point."""
+        return self._p.track_rows
+
+    @property
+    def initialisation(self) -> Optional[Dict[str, Any]]:
+        """For VGG sequences: what Appendix A/B discarded and skipped."""
+        s = self._p.init_json
+        return None if s is None else json.loads(s)
+
+    def cost_px2(self) -> Optional[float]:
+        """½ Σ squared pixel residuals at this state (None if a point is behind a camera)."""
+        return self._p.cost_px2()
+
+    def __repr__(self) -> str:
+        return (f"lieba.Problem({self.camera_model}: {len(self.cameras)} cameras, "
+                f"{len(self.points)} points, {len(self.observations)} observations)")
+
+
+class Summary:
+    """The solve's summary: the same fields as the CLI's ``--json``
+    (``initial_e_px``, ``final_e_px``, ``iterations``, ``termination``,
+    ``seconds``, ``history``, …) as attributes; ``to_dict()`` returns them."""
+
+    def __init__(self, data: Dict[str, Any]) -> None:
+        self._data = data
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self._data[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def to_dict(self) -> Dict[str, Any]:
+        return json.loads(json.dumps(self._data))
+
+    @property
+    def history(self) -> List[Dict[str, Any]]:
+        """Every LM trial: iteration, e_px, cost, cost_px2, damping, accepted, seconds."""
+        return self._data["history"]
+
+    def __repr__(self) -> str:
+        t = self._data["termination"]
+        return (f"lieba.Summary({self._data['strategy']}: e {self._data['initial_e_px']:.6f} -> "
+                f"{self._data['final_e_px']:.6f} px, {self._data['iterations']} iterations, {t['reason']})")
+
+
+@dataclass
+class Result:
+    """What `solve` returns: the refined problem, its summary, and whether
+    the solve was interrupted (Ctrl-C or the callback) — then ``problem``
+    holds the best state reached."""
+
+    problem: Problem
+    summary: Summary
+    interrupted: bool
+    stopped_by: Optional[str]
+
+    @property
+    def cameras(self) -> np.ndarray:
+        return self.problem.cameras
+
+    @property
+    def points(self) -> np.ndarray:
+        return self.problem.points
+
+
+def read_vgg(tracks: str, projections: str, f0: float = 600.0) -> Problem:
+    """Reads a VGG sequence (tracks file like viff.xy; projection matrices as
+    a MATLAB v5 file, stacked 3x4 text, or a directory of *.P files) and
+    computes the initial values (Appendix A decomposition, f = (fx + fy)/2;
+    Appendix B triangulation). Errors name the file and line."""
+    return Problem._wrap(_lieba.read_vgg(str(tracks), str(projections), float(f0)))
+
+
+def read_bal(path: str) -> Problem:
+    """Reads a "Bundle Adjustment in the Large" file as a "bal" problem.
+    Observations of points behind their camera are skipped; the reader's
+    warnings say how many (`warnings.warn` with a `UserWarning`)."""
+    inner, warnings_ = _lieba.read_bal(str(path))
+    if warnings_:
+        import warnings
+        for w in warnings_:
+            warnings.warn(f"{path}: {w}", UserWarning, stacklevel=2)
+    return Problem._wrap(inner)
+
+
+def write_bal(problem: Problem, path: str) -> None:
+    """Writes a "bal" problem as a BAL file (full precision, atomically)."""
+    _lieba.write_bal(problem._p, str(path))
+
+
+def write_reconstruction(problem: Problem, directory: str) -> None:
+    """Writes cameras.txt, projections.txt, points.txt and points.ply (the
+    CLI's ``--output``) for a "kanatani" problem, atomically."""
+    _lieba.write_reconstruction(problem._p, str(directory))
+
+
+def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "auto",
+          linear_solver: str = "auto", loss: Optional[str] = None,
+          threads: int = 0, max_iterations: int = 10_000, epsilon: float = 0.01,
+          function_tolerance: float = 1e-10, f0: float = 600.0,
+          exact_hessian: bool = False, geodesic_acceleration: bool = True,
+          callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None) -> Result:
+    """Bundle-adjusts a copy of `problem` (the input is not modified).
+
+    strategy : "default" (geodesic acceleration, gain-ratio damping, stops at
+        |ΔE|/E < function_tolerance) or "paper" (method.md §4, stops at
+        |ΔE| ≤ n ε²/f0²).
+    linear_solver : "auto" or "dense" (the reduced camera system by dense
+        Cholesky; sparse and iterative solvers are not available yet).
+    loss : None (least squares; robust losses are not available yet).
+    threads : worker threads, 0 = one per core. Results are bit-for-bit
+        repeatable for a given count.
+    callback : called after every LM trial with a dict (iteration, e_px,
+        cost, cost_px2, damping, accepted, seconds); returning False stops
+        the solve at the best state reached (``Result.interrupted``).
+
+    The GIL is released while solving. Ctrl-C stops the solve cleanly and
+    returns the best state reached, marked interrupted.
+    """
+    if linear_solver not in ("auto", "dense"):
+        raise ValueError(f"linear_solver {linear_solver!r}: only 'auto' and 'dense' are available")
+    if loss is not None:
+        raise ValueError(f"loss {loss!r}: robust losses are not available yet; pass None")
+    if not isinstance(threads, int) or threads < 0:
+        raise ValueError(f"threads {threads!r}: expected an integer >= 0")
+    if not isinstance(max_iterations, int) or max_iterations < 0:
+        raise ValueError(f"max_iterations {max_iterations!r}: expected an integer >= 0")
+    for name, v in (("epsilon", epsilon), ("function_tolerance", function_tolerance), ("f0", f0)):
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{name} {v!r}: expected a finite number")
+    inner, summary_json, stopped_by = _lieba.solve(
+        problem._p, strategy, gauge_axis, float(epsilon), float(function_tolerance), float(f0),
+        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), callback)
+    summary = Summary(json.loads(summary_json))
+    return Result(Problem._wrap(inner), summary, summary.termination["reason"] == "interrupted", stopped_by)

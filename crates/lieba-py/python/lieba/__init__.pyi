@@ -1,0 +1,85 @@
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+CAMERA_COLUMNS: Dict[str, List[str]]
+CAMERA_PARAMETERS: Dict[str, List[str]]
+
+class Problem:
+    def __init__(
+        self,
+        cameras: npt.ArrayLike,          # (M, 15) "kanatani" | (M, 9) "bal", float64
+        points: npt.ArrayLike,           # (N, 3) float64
+        observations: npt.ArrayLike,     # (n, 4) float64: camera, point, x, y
+        camera_model: str = ...,         # "kanatani" | "bal"
+        fixed_cameras: Optional[npt.ArrayLike] = ...,  # (M, 9) bool
+        fixed_points: Optional[npt.ArrayLike] = ...,   # (N,) bool
+    ) -> None: ...
+    @property
+    def camera_model(self) -> str: ...
+    @property
+    def cameras(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def points(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def observations(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def track_rows(self) -> Optional[List[int]]: ...
+    @property
+    def initialisation(self) -> Optional[Dict[str, Any]]: ...
+    def cost_px2(self) -> Optional[float]: ...
+
+class Summary:
+    initial_e_px: float
+    final_e_px: float
+    initial_cost: float
+    final_cost: float
+    initial_cost_px2: float
+    final_cost_px2: float
+    iterations: int
+    linear_solves: int
+    termination: Dict[str, Any]
+    strategy: str
+    threads: int
+    seconds: Dict[str, float]
+    num_cameras: int
+    num_points: int
+    num_observations: int
+    num_unknowns: int
+    dof: int
+    @property
+    def history(self) -> List[Dict[str, Any]]: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+
+class Result:
+    problem: Problem
+    summary: Summary
+    interrupted: bool
+    stopped_by: Optional[str]  # "callback" | "keyboard_interrupt" | None
+    @property
+    def cameras(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def points(self) -> npt.NDArray[np.float64]: ...
+
+def read_vgg(tracks: str, projections: str, f0: float = ...) -> Problem: ...
+def read_bal(path: str) -> Problem: ...
+def write_bal(problem: Problem, path: str) -> None: ...
+def write_reconstruction(problem: Problem, directory: str) -> None: ...
+def solve(
+    problem: Problem,
+    strategy: str = ...,
+    *,
+    gauge_axis: str = ...,
+    linear_solver: str = ...,
+    loss: Optional[str] = ...,
+    threads: int = ...,
+    max_iterations: int = ...,
+    epsilon: float = ...,
+    function_tolerance: float = ...,
+    f0: float = ...,
+    exact_hessian: bool = ...,
+    geodesic_acceleration: bool = ...,
+    callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = ...,
+) -> Result: ...

@@ -1,0 +1,401 @@
+//! PyO3 glue for lieba: conversions between NumPy arrays and
+//! `lieba::Problem`, the readers and writers, and `solve` with the GIL
+//! released. No mathematics here; validation with friendly messages is in
+//! python/lieba/__init__.py, and every problem is checked again by
+//! `lieba::Problem::new`.
+
+use lieba::{BalCamera, CameraModel, IterationRecord, KanataniCamera, Options};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+/// lieba's errors as Python exceptions: file errors are OSError, the rest
+/// ValueError, each with lieba's message (file, line, what is wrong).
+fn to_py(e: lieba::Error) -> PyErr {
+    match e {
+        lieba::Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+#[derive(Clone)]
+enum Inner {
+    Kanatani(lieba::Problem<KanataniCamera>),
+    Bal(lieba::Problem<BalCamera>),
+}
+
+/// A problem held by lieba (see `lieba.Problem` for the Python face).
+#[pyclass(module = "lieba._lieba", name = "_Problem")]
+#[derive(Clone)]
+struct PyProblem {
+    inner: Inner,
+    /// The tracks-file row of each point, for VGG sequences.
+    track_rows: Option<Vec<usize>>,
+    /// JSON of the initial-value report and warnings, for VGG sequences.
+    init_json: Option<String>,
+}
+
+fn camera_rows_kanatani(c: &KanataniCamera) -> [f64; 15] {
+    let mut row = [0.0; 15];
+    row[..6].copy_from_slice(&[c.f, c.u0, c.v0, c.t[0], c.t[1], c.t[2]]);
+    for i in 0..3 {
+        row[6 + 3 * i..9 + 3 * i].copy_from_slice(&c.r[i]);
+    }
+    row
+}
+
+fn observations_of<C: CameraModel>(obs: &[lieba::Observation]) -> Vec<f64> {
+    obs.iter()
+        .flat_map(|o| [o.camera as f64, o.point as f64, o.xy[0], o.xy[1]])
+        .collect()
+}
+
+fn build<C: CameraModel>(
+    cameras: Vec<C>,
+    points: &PyReadonlyArray2<f64>,
+    observations: &PyReadonlyArray2<f64>,
+    fixed_cameras: Option<PyReadonlyArray2<bool>>,
+    fixed_points: Option<PyReadonlyArray1<bool>>,
+) -> PyResult<lieba::Problem<C>> {
+    let pts: Vec<[f64; 3]> = points
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2]])
+        .collect();
+    let obs: Vec<lieba::Observation> = observations
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| lieba::Observation {
+            camera: r[0] as u32,
+            point: r[1] as u32,
+            xy: [r[2], r[3]],
+        })
+        .collect();
+    let mut p = lieba::Problem::new(cameras, pts, obs).map_err(to_py)?;
+    if let Some(mask) = fixed_cameras {
+        for (c, row) in mask.as_array().rows().into_iter().enumerate() {
+            for (k, &f) in row.iter().enumerate() {
+                if f {
+                    p.fix(c, k).map_err(to_py)?;
+                }
+            }
+        }
+    }
+    if let Some(mask) = fixed_points {
+        for (a, &f) in mask.as_array().iter().enumerate() {
+            if f {
+                p.fix_point(a).map_err(to_py)?;
+            }
+        }
+    }
+    Ok(p)
+}
+
+fn array2<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    cols: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rows = if cols == 0 { 0 } else { data.len() / cols };
+    Array2::from_shape_vec((rows, cols), data)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+#[pymethods]
+impl PyProblem {
+    /// Arrays already validated by the Python layer: cameras (M, 15) for
+    /// "kanatani" (f u0 v0 tx ty tz r11 … r33) or (M, 9) for "bal" (the
+    /// file's angle-axis, t, f, k1, k2); points (N, 3); observations (n, 4)
+    /// of camera, point, x, y.
+    #[new]
+    #[pyo3(signature = (camera_model, cameras, points, observations, fixed_cameras=None, fixed_points=None))]
+    fn new(
+        camera_model: &str,
+        cameras: PyReadonlyArray2<f64>,
+        points: PyReadonlyArray2<f64>,
+        observations: PyReadonlyArray2<f64>,
+        fixed_cameras: Option<PyReadonlyArray2<bool>>,
+        fixed_points: Option<PyReadonlyArray1<bool>>,
+    ) -> PyResult<Self> {
+        let cams = cameras.as_array();
+        let inner = match camera_model {
+            "kanatani" => {
+                let cs = cams
+                    .rows()
+                    .into_iter()
+                    .map(|r| KanataniCamera {
+                        f: r[0],
+                        u0: r[1],
+                        v0: r[2],
+                        t: [r[3], r[4], r[5]],
+                        r: [
+                            [r[6], r[7], r[8]],
+                            [r[9], r[10], r[11]],
+                            [r[12], r[13], r[14]],
+                        ],
+                    })
+                    .collect();
+                Inner::Kanatani(build(
+                    cs,
+                    &points,
+                    &observations,
+                    fixed_cameras,
+                    fixed_points,
+                )?)
+            }
+            "bal" => {
+                let cs = cams
+                    .rows()
+                    .into_iter()
+                    .map(|r| BalCamera::from_params(&std::array::from_fn(|k| r[k])))
+                    .collect();
+                Inner::Bal(build(
+                    cs,
+                    &points,
+                    &observations,
+                    fixed_cameras,
+                    fixed_points,
+                )?)
+            }
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "camera_model {other:?}: expected \"kanatani\" or \"bal\""
+                )))
+            }
+        };
+        Ok(PyProblem {
+            inner,
+            track_rows: None,
+            init_json: None,
+        })
+    }
+
+    #[getter]
+    fn camera_model(&self) -> &'static str {
+        match self.inner {
+            Inner::Kanatani(_) => "kanatani",
+            Inner::Bal(_) => "bal",
+        }
+    }
+
+    #[getter]
+    fn cameras<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        match &self.inner {
+            Inner::Kanatani(p) => array2(
+                py,
+                p.cameras.iter().flat_map(camera_rows_kanatani).collect(),
+                15,
+            ),
+            Inner::Bal(p) => array2(
+                py,
+                p.cameras.iter().flat_map(|c| c.to_params()).collect(),
+                9,
+            ),
+        }
+    }
+
+    #[getter]
+    fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let pts: Vec<f64> = match &self.inner {
+            Inner::Kanatani(p) => p.points.iter().flatten().copied().collect(),
+            Inner::Bal(p) => p.points.iter().flatten().copied().collect(),
+        };
+        array2(py, pts, 3)
+    }
+
+    #[getter]
+    fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let o = match &self.inner {
+            Inner::Kanatani(p) => observations_of::<KanataniCamera>(p.observations()),
+            Inner::Bal(p) => observations_of::<BalCamera>(p.observations()),
+        };
+        array2(py, o, 4)
+    }
+
+    #[getter]
+    fn track_rows(&self) -> Option<Vec<usize>> {
+        self.track_rows.clone()
+    }
+
+    #[getter]
+    fn init_json(&self) -> Option<String> {
+        self.init_json.clone()
+    }
+
+    /// ½ Σ squared pixel residuals, or None when a point is behind a camera.
+    fn cost_px2(&self) -> Option<f64> {
+        match &self.inner {
+            Inner::Kanatani(p) => p.sum_squared_residuals(),
+            Inner::Bal(p) => p.sum_squared_residuals(),
+        }
+        .map(|s| 0.5 * s)
+    }
+}
+
+/// Reads a VGG sequence and computes the initial values (Appendix A, B).
+#[pyfunction]
+#[pyo3(signature = (tracks, projections, f0=600.0))]
+fn read_vgg(tracks: PathBuf, projections: PathBuf, f0: f64) -> PyResult<PyProblem> {
+    let t = lieba::io::read_tracks(&tracks).map_err(to_py)?;
+    let ps = lieba::io::read_projections(&projections).map_err(to_py)?;
+    let seq = lieba::init::from_vgg(&t, &ps, f0).map_err(to_py)?;
+    let init = serde_json::json!({ "report": seq.report, "warnings": seq.warnings });
+    Ok(PyProblem {
+        inner: Inner::Kanatani(seq.problem),
+        track_rows: Some(seq.track_rows),
+        init_json: Some(init.to_string()),
+    })
+}
+
+/// Reads a BAL problem; returns it and the reader's warnings.
+#[pyfunction]
+fn read_bal(path: PathBuf) -> PyResult<(PyProblem, Vec<String>)> {
+    let (p, warnings) = lieba::io::read_bal(&path).map_err(to_py)?;
+    Ok((
+        PyProblem {
+            inner: Inner::Bal(p),
+            track_rows: None,
+            init_json: None,
+        },
+        warnings,
+    ))
+}
+
+/// Writes a "bal" problem as a BAL file, atomically.
+#[pyfunction]
+fn write_bal(problem: &PyProblem, path: PathBuf) -> PyResult<()> {
+    match &problem.inner {
+        Inner::Bal(p) => lieba::io::write_bal(&path, p).map_err(to_py),
+        Inner::Kanatani(_) => Err(PyValueError::new_err(
+            "write_bal writes BAL problems; this one has the paper's camera model",
+        )),
+    }
+}
+
+/// Writes cameras, projection matrices and points of a "kanatani" problem.
+#[pyfunction]
+fn write_reconstruction(problem: &PyProblem, directory: PathBuf) -> PyResult<()> {
+    match &problem.inner {
+        Inner::Kanatani(p) => {
+            let rows: Vec<usize> = problem
+                .track_rows
+                .clone()
+                .unwrap_or_else(|| (0..p.num_points()).collect());
+            lieba::io::write_reconstruction(&directory, p, &rows).map_err(to_py)
+        }
+        Inner::Bal(_) => Err(PyValueError::new_err(
+            "write_reconstruction writes the paper's camera model; use write_bal for BAL problems",
+        )),
+    }
+}
+
+fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("iteration", r.iteration)?;
+    d.set_item("e_px", r.e_px)?;
+    d.set_item("cost", r.cost)?;
+    d.set_item("cost_px2", r.cost_px2)?;
+    d.set_item("damping", r.damping)?;
+    d.set_item("accepted", r.accepted)?;
+    d.set_item("seconds", r.seconds)?;
+    Ok(d)
+}
+
+/// Solves a copy of `problem`; returns (refined problem, summary JSON,
+/// stop reason or None). The GIL is released while solving and taken back
+/// for a moment after every LM trial to look for Ctrl-C and to call
+/// `callback(record: dict)`; a callback returning False stops the solve.
+#[pyfunction]
+#[pyo3(signature = (problem, strategy, gauge_axis, epsilon, function_tolerance, f0, max_iterations, threads, exact_hessian, geodesic_acceleration, callback=None))]
+#[allow(clippy::too_many_arguments)]
+fn solve(
+    py: Python<'_>,
+    problem: &PyProblem,
+    strategy: &str,
+    gauge_axis: &str,
+    epsilon: f64,
+    function_tolerance: f64,
+    f0: f64,
+    max_iterations: usize,
+    threads: usize,
+    exact_hessian: bool,
+    geodesic_acceleration: bool,
+    callback: Option<Py<PyAny>>,
+) -> PyResult<(PyProblem, String, Option<&'static str>)> {
+    let options = Options {
+        strategy: strategy.parse().map_err(to_py)?,
+        gauge_axis: gauge_axis.parse().map_err(to_py)?,
+        epsilon_px: epsilon,
+        function_tolerance,
+        f0,
+        max_iterations,
+        threads,
+        exact_hessian,
+        geodesic_acceleration,
+        ..Options::default()
+    };
+    options.validate().map_err(to_py)?;
+    let mut out = problem.clone();
+    let mut stop: Option<&'static str> = None;
+    let mut failure: Option<PyErr> = None;
+    let result = {
+        let (stop, failure) = (&mut stop, &mut failure);
+        let mut on_trial = |r: &IterationRecord| -> bool {
+            Python::attach(|py| {
+                if let Err(e) = py.check_signals() {
+                    if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                        *stop = Some("keyboard_interrupt");
+                    } else {
+                        *failure = Some(e);
+                    }
+                    return false;
+                }
+                let Some(cb) = &callback else { return true };
+                let go_on = record_dict(py, r).and_then(|d| cb.call1(py, (d,)));
+                match go_on {
+                    Ok(v) => {
+                        // Only an explicit False stops; None and True go on.
+                        let stop_now = v.bind(py).is_instance_of::<pyo3::types::PyBool>()
+                            && !v.bind(py).is_truthy().unwrap_or(true);
+                        if stop_now {
+                            *stop = Some("callback");
+                        }
+                        !stop_now
+                    }
+                    Err(e) => {
+                        *failure = Some(e);
+                        false
+                    }
+                }
+            })
+        };
+        py.detach(|| match &mut out.inner {
+            Inner::Kanatani(p) => lieba::solve_with_callback(p, &options, &mut on_trial),
+            Inner::Bal(p) => lieba::solve_with_callback(p, &options, &mut on_trial),
+        })
+    };
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let summary = result.map_err(to_py)?;
+    let json = serde_json::to_string(&summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok((out, json, stop))
+}
+
+#[pymodule]
+fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyProblem>()?;
+    m.add_function(wrap_pyfunction!(read_vgg, m)?)?;
+    m.add_function(wrap_pyfunction!(read_bal, m)?)?;
+    m.add_function(wrap_pyfunction!(write_bal, m)?)?;
+    m.add_function(wrap_pyfunction!(write_reconstruction, m)?)?;
+    m.add_function(wrap_pyfunction!(solve, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,1034 @@
+//! The "Bundle Adjustment in the Large" text format (Agarwal, Snavely,
+//! Seitz, Szeliski, ECCV 2010):
+//!
+//! ```text
+//!     num_cameras num_points num_observations
+//!     cam_idx point_idx x y                  (num_observations lines)
+//!     r1 r2 r3 t1 t2 t3 f k1 k2              (per camera, 9 numbers)
+//!     X Y Z                                  (per point, 3 numbers)
+//! ```
+//!
+//! The official files put one parameter per line; any whitespace layout of
+//! the parameter block is accepted. Blank lines and `#` comment lines are
+//! skipped everywhere, as in the other readers.
+//!
+//! Points behind a camera. A BAL camera looks down −z: P = R X + t must
+//! have P.z < 0 for the projection to be defined. The official files do
+//! contain such observations (problem-49-7776-pre of ladybug has 31, all of
+//! 10 points that lie behind every camera observing them; dubrovnik
+//! problem-16-22106-pre has none), so they are not an error: the reader
+//! skips those observations, drops the points they leave with no
+//! observation (and points the file never observes, which the Schur
+//! complement could not invert), renumbers the remaining points in file
+//! order, and says so in the returned warnings (the solver needs every
+//! point in front of the cameras that observe it). Note that the published initial costs of
+//! ladybug (8.5091e5) include the skipped observations; after skipping, the
+//! initial cost is 8.5080e5.
+
+use super::{atomic, text};
+use crate::camera::BalCamera;
+use crate::error::{Error, Location, Result};
+use crate::problem::{Observation, Problem};
+use std::fmt::Write;
+use std::path::Path;
+
+/// An observation line is at least "0 0 1 2\n".
+const MIN_OBSERVATION_BYTES: u64 = 8;
+/// A parameter is at least one character and a separator.
+const MIN_PARAMETER_BYTES: u64 = 2;
+/// How many skipped observations a warning lists.
+const MAX_EXAMPLES: usize = 5;
+/// The names of a camera's 9 numbers, in file order.
+const CAMERA_PARAM_NAMES: [&str; 9] = ["r1", "r2", "r3", "t1", "t2", "t3", "f", "k1", "k2"];
+
+/// Reads a BAL file. Besides the problem, returns warnings for the user,
+/// one line each (observations skipped because their point is behind the
+/// camera, points dropped for want of observations); see the module
+/// documentation.
+pub fn read_bal(path: &Path) -> Result<(Problem<BalCamera>, Vec<String>)> {
+    let content = text::read_to_string(path)?;
+    parse_bal(path, &content)
+}
+
+/// Parses BAL text; `path` names it in errors. Returns the problem and
+/// warnings as [`read_bal`].
+pub fn parse_bal(path: &Path, content: &str) -> Result<(Problem<BalCamera>, Vec<String>)> {
+    let at = |line: usize, message: String| Error::parse(path, Location::Line(line), message);
+    let mut lines = text::data_lines(content);
+    let Some((header_line, header)) = lines.next() else {
+        return Err(Error::parse(
+            path,
+            Location::File,
+            "empty file: expected the header 'num_cameras num_points num_observations'",
+        ));
+    };
+    let [nc, np, no] = parse_header(path, header_line, header)?;
+    let num_params = check_size(path, header_line, [nc, np, no], content.len())?;
+    // The counts are now bounded by the file's length, so they fit in usize
+    // and the capacities below are at most a fraction of the file size.
+    let (nc, np, no) = (nc as usize, np as usize, no as usize);
+
+    let mut observations = Vec::with_capacity(no);
+    let mut obs_lines = Vec::with_capacity(no);
+    for k in 0..no {
+        let Some((line_no, line)) = lines.next() else {
+            return Err(at(
+                obs_lines.last().copied().unwrap_or(header_line),
+                format!(
+                    "the file ends after {k} of the {no} observation lines the header declares"
+                ),
+            ));
+        };
+        observations.push(parse_observation(path, line_no, line, k, no, nc, np)?);
+        obs_lines.push(line_no);
+    }
+
+    let mut params = Vec::with_capacity(num_params);
+    let mut last = obs_lines.last().copied().unwrap_or(header_line);
+    for (line_no, line) in lines {
+        for token in line.split_whitespace() {
+            if params.len() == num_params {
+                return Err(at(
+                    line_no,
+                    format!(
+                        "extra token '{}' after the {num_params} camera and point parameters \
+                         ({nc} cameras × 9 + {np} points × 3)",
+                        truncate(token)
+                    ),
+                ));
+            }
+            let what = || describe_param(params.len(), nc);
+            let v: f64 = token.parse().map_err(|_| {
+                at(
+                    line_no,
+                    format!("{} '{}' is not a number", what(), truncate(token)),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(at(
+                    line_no,
+                    format!("{} is {}, not a finite number", what(), truncate(token)),
+                ));
+            }
+            params.push(v);
+        }
+        last = line_no;
+    }
+    if params.len() < num_params {
+        return Err(at(
+            last,
+            format!(
+                "the file ends after {} of the {num_params} camera and point parameters \
+                 ({nc} cameras × 9 + {np} points × 3)",
+                params.len()
+            ),
+        ));
+    }
+
+    let (cam_params, point_params) = params.split_at(9 * nc);
+    let cameras: Vec<BalCamera> = cam_params
+        .chunks_exact(9)
+        .map(|c| {
+            let mut p = [0.0; 9];
+            p.copy_from_slice(c);
+            BalCamera::from_params(&p)
+        })
+        .collect();
+    let points: Vec<[f64; 3]> = point_params
+        .chunks_exact(3)
+        .map(|x| [x[0], x[1], x[2]])
+        .collect();
+    drop_unprojectable(path, cameras, points, observations, &obs_lines)
+}
+
+/// Skips the observations whose point is behind the camera, drops the
+/// points left without observations (renumbering the rest in order), and
+/// builds the problem.
+fn drop_unprojectable(
+    path: &Path,
+    cameras: Vec<BalCamera>,
+    points: Vec<[f64; 3]>,
+    observations: Vec<Observation>,
+    obs_lines: &[usize],
+) -> Result<(Problem<BalCamera>, Vec<String>)> {
+    let (nc, np, no) = (cameras.len(), points.len(), observations.len());
+    let mut warnings = Vec::new();
+    let mut kept = Vec::with_capacity(no);
+    let mut skipped = Vec::new();
+    let mut seen = vec![false; np];
+    let mut seen_any = vec![false; np];
+    for (o, &line) in observations.iter().zip(obs_lines) {
+        let c = &cameras[o.camera as usize];
+        let x = &points[o.point as usize];
+        let z = c.r[2][0] * x[0] + c.r[2][1] * x[1] + c.r[2][2] * x[2] + c.t[2];
+        seen_any[o.point as usize] = true;
+        // A NaN (from overflowing products) counts as behind.
+        if z.is_nan() || z >= 0.0 {
+            skipped.push((o.point, o.camera, line));
+        } else {
+            seen[o.point as usize] = true;
+            kept.push(*o);
+        }
+    }
+    if !skipped.is_empty() {
+        let list: Vec<String> = skipped
+            .iter()
+            .take(MAX_EXAMPLES)
+            .map(|(p, c, l)| format!("point {p} camera {c} (line {l})"))
+            .collect();
+        warnings.push(format!(
+            "skipped {} of the {no} observations: the point is behind the camera \
+             (P = R X + t has P.z >= 0; a BAL camera looks down -z): {}{}",
+            skipped.len(),
+            list.join(", "),
+            if skipped.len() > MAX_EXAMPLES {
+                ", …"
+            } else {
+                ""
+            }
+        ));
+    }
+    let behind_only = (0..np).filter(|&p| seen_any[p] && !seen[p]).count();
+    let never = (0..np).filter(|&p| !seen_any[p]).count();
+    if kept.is_empty() {
+        return Err(Error::parse(
+            path,
+            Location::File,
+            "every observation has its point behind the camera: nothing to adjust",
+        ));
+    }
+    let (points, kept) = if behind_only + never > 0 {
+        let mut new_index = vec![u32::MAX; np];
+        let mut remaining = Vec::with_capacity(np - behind_only - never);
+        for (p, x) in points.iter().enumerate() {
+            if seen[p] {
+                new_index[p] = remaining.len() as u32;
+                remaining.push(*x);
+            }
+        }
+        let mut parts = Vec::new();
+        if behind_only > 0 {
+            parts.push(format!("{behind_only} seen only from behind their cameras"));
+        }
+        if never > 0 {
+            parts.push(format!("{never} that no observation line mentions"));
+        }
+        warnings.push(format!(
+            "dropped {} of the {np} points ({}); the remaining {} keep their file order, \
+             renumbered from 0",
+            behind_only + never,
+            parts.join(", "),
+            remaining.len()
+        ));
+        let kept = kept
+            .into_iter()
+            .map(|o| Observation {
+                point: new_index[o.point as usize],
+                ..o
+            })
+            .collect();
+        (remaining, kept)
+    } else {
+        (points, kept)
+    };
+    let mut observed = vec![false; nc];
+    for o in &kept {
+        observed[o.camera as usize] = true;
+    }
+    let unobserved: Vec<usize> = (0..nc).filter(|&c| !observed[c]).collect();
+    if !unobserved.is_empty() {
+        warnings.push(format!(
+            "{} of the {nc} cameras observe no point: {:?}{}",
+            unobserved.len(),
+            &unobserved[..unobserved.len().min(MAX_EXAMPLES)],
+            if unobserved.len() > MAX_EXAMPLES {
+                " …"
+            } else {
+                ""
+            }
+        ));
+    }
+    let problem = Problem::new(cameras, points, kept)?;
+    Ok((problem, warnings))
+}
+
+/// The header: exactly 3 non-negative integers, none zero, cameras and
+/// points few enough for 32-bit indices.
+fn parse_header(path: &Path, line_no: usize, line: &str) -> Result<[u64; 3]> {
+    let at = |message: String| Error::parse(path, Location::Line(line_no), message);
+    const NAMES: [&str; 3] = ["num_cameras", "num_points", "num_observations"];
+    let fields: Vec<&str> = line.split_whitespace().take(4).collect();
+    if fields.len() != 3 {
+        return Err(at(format!(
+            "{} fields in the header: expected 3, 'num_cameras num_points num_observations'",
+            if fields.len() > 3 {
+                "more than 3".to_string()
+            } else {
+                fields.len().to_string()
+            }
+        )));
+    }
+    let mut counts = [0u64; 3];
+    for (k, field) in fields.iter().enumerate() {
+        counts[k] = field.parse().map_err(|_| {
+            at(format!(
+                "header field {} ({}) '{}' is not a non-negative integer",
+                k + 1,
+                NAMES[k],
+                truncate(field)
+            ))
+        })?;
+        if counts[k] == 0 {
+            return Err(at(format!(
+                "the header declares 0 {}: a BAL problem needs at least one camera, point and \
+                 observation",
+                &NAMES[k][4..]
+            )));
+        }
+    }
+    Ok(counts)
+}
+
+/// Checks the counts against the file's length before anything is
+/// allocated for them; returns the number of parameters, 9·nc + 3·np.
+fn check_size(path: &Path, line_no: usize, [nc, np, no]: [u64; 3], len: usize) -> Result<usize> {
+    let at = |message: String| Error::parse(path, Location::Line(line_no), message);
+    let overflow = || {
+        at(format!(
+            "header counts {nc} {np} {no} are too large to describe a file"
+        ))
+    };
+    let num_params = nc
+        .checked_mul(9)
+        .and_then(|a| np.checked_mul(3).and_then(|b| a.checked_add(b)))
+        .ok_or_else(overflow)?;
+    // The last parameter needs no separator after it.
+    let need = no
+        .checked_mul(MIN_OBSERVATION_BYTES)
+        .and_then(|a| {
+            num_params
+                .checked_mul(MIN_PARAMETER_BYTES)
+                .and_then(|b| a.checked_add(b - 1))
+        })
+        .ok_or_else(overflow)?;
+    if need > len as u64 {
+        return Err(at(format!(
+            "header claims {no} observations but the file has only {len} bytes \
+             (with {nc} cameras and {np} points it needs at least {need})"
+        )));
+    }
+    for (count, what) in [(nc, "cameras"), (np, "points")] {
+        if count > u32::MAX as u64 {
+            return Err(at(format!(
+                "{count} {what}: at most {} are supported",
+                u32::MAX
+            )));
+        }
+    }
+    // need ≤ len, so num_params < len fits in usize.
+    Ok(num_params as usize)
+}
+
+/// One observation line, `cam_idx point_idx x y`.
+fn parse_observation(
+    path: &Path,
+    line_no: usize,
+    line: &str,
+    k: usize,
+    no: usize,
+    nc: usize,
+    np: usize,
+) -> Result<Observation> {
+    let at = |message: String| Error::parse(path, Location::Line(line_no), message);
+    let mut fields = [""; 4];
+    let mut n = 0;
+    for field in line.split_whitespace() {
+        if n < 4 {
+            fields[n] = field;
+        }
+        n += 1;
+    }
+    if n != 4 {
+        return Err(at(format!(
+            "{n} field{} where observation {} of the {no} the header declares should be \
+             'cam_idx point_idx x y'",
+            if n == 1 { "" } else { "s" },
+            k + 1
+        )));
+    }
+    let camera = parse_index(fields[0], "camera", nc).map_err(&at)?;
+    let point = parse_index(fields[1], "point", np).map_err(&at)?;
+    let mut xy = [0.0f64; 2];
+    for (i, name) in ["x", "y"].iter().enumerate() {
+        let field = fields[2 + i];
+        xy[i] = field
+            .parse()
+            .map_err(|_| at(format!("{name} '{}' is not a number", truncate(field))))?;
+        if !xy[i].is_finite() {
+            return Err(at(format!(
+                "{name} is {}, not a finite number",
+                truncate(field)
+            )));
+        }
+    }
+    Ok(Observation { camera, point, xy })
+}
+
+/// An index below `count` (≤ 2³² − 1, checked with the header).
+fn parse_index(field: &str, what: &str, count: usize) -> std::result::Result<u32, String> {
+    match field.parse::<u64>() {
+        Ok(i) if i < count as u64 => Ok(i as u32),
+        Ok(i) => Err(format!(
+            "{what} index {i} out of range: the header declares {count} {what}s (0 to {})",
+            count - 1
+        )),
+        Err(_) if field.parse::<i64>().is_ok() => Err(format!("{what} index {field} is negative")),
+        Err(_) => Err(format!(
+            "{what} index '{}' is not a non-negative integer",
+            truncate(field)
+        )),
+    }
+}
+
+/// "camera 2 f" or "point 5 Y" for the parameter at `index`.
+fn describe_param(index: usize, nc: usize) -> String {
+    if index < 9 * nc {
+        format!("camera {} {}", index / 9, CAMERA_PARAM_NAMES[index % 9])
+    } else {
+        let i = index - 9 * nc;
+        format!("point {} {}", i / 3, ["X", "Y", "Z"][i % 3])
+    }
+}
+
+fn truncate(s: &str) -> String {
+    if s.chars().count() > 24 {
+        format!("{}…", s.chars().take(24).collect::<String>())
+    } else {
+        s.to_string()
+    }
+}
+
+/// Writes a problem in BAL format, atomically (a temporary name, then a
+/// rename), one parameter per line as the official files. Numbers are
+/// written in Rust's shortest round-trip form (`{:e}`), so reading the file
+/// back gives the same f64s; the rotation goes through its angle-axis
+/// vector and back, which may move the matrix by an ulp or so. Observations
+/// are in the problem's order (by point, then camera).
+pub fn write_bal(path: &Path, problem: &Problem<BalCamera>) -> Result<()> {
+    if problem.num_cameras() == 0 || problem.num_points() == 0 || problem.num_observations() == 0 {
+        return Err(Error::InvalidProblem(format!(
+            "cannot write {} as BAL: the problem has {} cameras, {} points and {} observations, \
+             and a BAL file needs at least one of each",
+            path.display(),
+            problem.num_cameras(),
+            problem.num_points(),
+            problem.num_observations()
+        )));
+    }
+    atomic::write(path, format_bal(problem).as_bytes())
+}
+
+fn format_bal(problem: &Problem<BalCamera>) -> String {
+    let mut out = String::with_capacity(
+        48 * problem.num_observations()
+            + 24 * (9 * problem.num_cameras() + 3 * problem.num_points()),
+    );
+    let _ = writeln!(
+        out,
+        "{} {} {}",
+        problem.num_cameras(),
+        problem.num_points(),
+        problem.num_observations()
+    );
+    for o in problem.observations() {
+        let _ = writeln!(out, "{} {} {:e} {:e}", o.camera, o.point, o.xy[0], o.xy[1]);
+    }
+    for c in &problem.cameras {
+        for v in c.to_params() {
+            let _ = writeln!(out, "{v:e}");
+        }
+    }
+    for x in &problem.points {
+        for v in x {
+            let _ = writeln!(out, "{v:e}");
+        }
+    }
+    out
+}
+
+/// True when the text looks like BAL: the first data line is exactly 3
+/// non-negative integers and the second is 2 non-negative integers and 2
+/// numbers. Reads only those two lines.
+pub fn looks_like_bal(content: &str) -> bool {
+    let mut lines = text::data_lines(content).map(|(_, l)| l);
+    let (Some(first), Some(second)) = (lines.next(), lines.next()) else {
+        return false;
+    };
+    let mut first_fields = first.split_whitespace();
+    let header = (0..3).all(|_| {
+        first_fields
+            .next()
+            .is_some_and(|f| f.parse::<u64>().is_ok())
+    }) && first_fields.next().is_none();
+    let mut second_fields = second.split_whitespace();
+    let obs = (0..2).all(|_| {
+        second_fields
+            .next()
+            .is_some_and(|f| f.parse::<u64>().is_ok())
+    }) && (0..2).all(|_| {
+        second_fields
+            .next()
+            .is_some_and(|f| f.parse::<f64>().is_ok())
+    }) && second_fields.next().is_none();
+    header && obs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+    use std::time::{Duration, Instant};
+
+    const TINY: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/bal/dubrovnik-3-7-pre.txt"
+    );
+    const LADYBUG: &str = "/work/shared/data/bal/ladybug/problem-49-7776-pre.txt";
+    const DUBROVNIK: &str = "/work/shared/data/bal/dubrovnik/problem-16-22106-pre.txt";
+
+    fn tiny() -> String {
+        std::fs::read_to_string(TINY).expect("the tiny BAL file is in data/bal")
+    }
+
+    fn parse(content: &str) -> Result<(Problem<BalCamera>, Vec<String>)> {
+        parse_bal(Path::new("test.txt"), content)
+    }
+
+    /// The location and message of a parse error.
+    fn parse_err(content: &str) -> (Location, String) {
+        match parse(content) {
+            Err(Error::Parse { at, message, .. }) => (at, message),
+            Err(e) => panic!("expected a parse error, got {e}"),
+            Ok(_) => panic!("expected a parse error, got a problem"),
+        }
+    }
+
+    fn assert_err(content: &str, line: usize, fragment: &str) {
+        let (at, message) = parse_err(content);
+        assert_eq!(at, Location::Line(line), "{message}");
+        assert!(
+            message.contains(fragment),
+            "'{message}' does not contain '{fragment}'"
+        );
+    }
+
+    /// `content` with 1-based line `n` replaced.
+    fn with_line(content: &str, n: usize, new: &str) -> String {
+        content
+            .lines()
+            .enumerate()
+            .map(|(i, l)| if i + 1 == n { new } else { l })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// 0.5 Σ squared pixel residuals with the BAL model, from the pub
+    /// fields, over observations in front of their camera.
+    fn cost(problem: &Problem<BalCamera>) -> f64 {
+        let mut sum = 0.0;
+        for o in problem.observations() {
+            let c = &problem.cameras[o.camera as usize];
+            let x = &problem.points[o.point as usize];
+            let p: Vec<f64> = (0..3)
+                .map(|i| c.r[i][0] * x[0] + c.r[i][1] * x[1] + c.r[i][2] * x[2] + c.t[i])
+                .collect();
+            assert!(p[2] < 0.0);
+            let (u, v) = (-p[0] / p[2], -p[1] / p[2]);
+            let n2 = u * u + v * v;
+            let s = c.f * (1.0 + c.k1 * n2 + c.k2 * n2 * n2);
+            sum += (s * u - o.xy[0]).powi(2) + (s * v - o.xy[1]).powi(2);
+        }
+        0.5 * sum
+    }
+
+    fn temp_path(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("lieba-bal-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    #[test]
+    fn reads_the_tiny_file() {
+        let (p, warnings) = read_bal(Path::new(TINY)).unwrap();
+        assert_eq!(
+            (p.num_cameras(), p.num_points(), p.num_observations()),
+            (3, 7, 19)
+        );
+        assert!(warnings.is_empty(), "{warnings:?}");
+        // First observation line, first camera's f, last point coordinate.
+        assert!(p.observations().contains(&Observation {
+            camera: 0,
+            point: 0,
+            xy: [-3.859900e+02, 3.871200e+02]
+        }));
+        assert_eq!(p.points[6][2], -5.207_029_956_884_606e1);
+        let rel = (cost(&p) - 2.7642199844e+03).abs() / 2.7642199844e+03;
+        assert!(rel < 1e-9, "cost {}", cost(&p));
+        let one = TINY.replace("3-7", "1-1");
+        if Path::new(&one).exists() {
+            let (p, warnings) = read_bal(Path::new(&one)).unwrap();
+            assert_eq!(
+                (p.num_cameras(), p.num_points(), p.num_observations()),
+                (1, 1, 1)
+            );
+            assert!(warnings.is_empty());
+            assert!(
+                (cost(&p) - 6.3316421156e+01).abs() < 1e-8,
+                "cost {}",
+                cost(&p)
+            );
+        }
+    }
+
+    #[test]
+    fn reads_the_real_files_if_present() {
+        for (file, counts, file_counts, reference) in [
+            (
+                LADYBUG,
+                (49, 7766, 31812),
+                (49, 7776, 31843),
+                8.5080209034e+05,
+            ),
+            (
+                DUBROVNIK,
+                (16, 22106, 83718),
+                (16, 22106, 83718),
+                4.1856595182e+06,
+            ),
+        ] {
+            let path = Path::new(file);
+            if !path.exists() {
+                eprintln!("skipping {file}: not present");
+                continue;
+            }
+            let content = std::fs::read_to_string(path).unwrap();
+            let header: Vec<usize> = content
+                .lines()
+                .next()
+                .unwrap()
+                .split_whitespace()
+                .map(|f| f.parse().unwrap())
+                .collect();
+            assert_eq!((header[0], header[1], header[2]), file_counts);
+            assert!(looks_like_bal(&content));
+            let (p, warnings) = read_bal(path).unwrap();
+            assert_eq!(
+                (p.num_cameras(), p.num_points(), p.num_observations()),
+                counts,
+                "{file}"
+            );
+            let c = cost(&p);
+            assert!(
+                (c - reference).abs() / reference < 1e-9,
+                "{file}: cost {c:e}"
+            );
+            if counts == file_counts {
+                assert!(warnings.is_empty(), "{warnings:?}");
+            } else {
+                // Ladybug: 31 observations of 10 points that are behind
+                // every camera observing them.
+                assert_eq!(warnings.len(), 2, "{warnings:?}");
+                assert!(
+                    warnings[0].starts_with("skipped 31 of the 31843 observations"),
+                    "{}",
+                    warnings[0]
+                );
+                assert!(
+                    warnings[0].contains("point 47 camera 0 (line 513)"),
+                    "{}",
+                    warnings[0]
+                );
+                assert!(
+                    warnings[1]
+                        .starts_with("dropped 10 of the 7776 points (10 seen only from behind"),
+                    "{}",
+                    warnings[1]
+                );
+            }
+            eprintln!("{file}: {counts:?}, cost {c:.10e}, warnings {warnings:?}");
+        }
+    }
+
+    #[test]
+    fn write_then_read_round_trips() {
+        let (p, _) = parse(&tiny()).unwrap();
+        let out = temp_path("round-trip.txt");
+        write_bal(&out, &p).unwrap();
+        let written = std::fs::read_to_string(&out).unwrap();
+        assert!(looks_like_bal(&written));
+        let (q, warnings) = read_bal(&out).unwrap();
+        assert!(warnings.is_empty());
+        assert_eq!(q.observations(), p.observations());
+        for (a, b) in p.points.iter().zip(&q.points) {
+            for i in 0..3 {
+                assert_eq!(a[i].to_bits(), b[i].to_bits());
+            }
+        }
+        assert_eq!(p.cameras.len(), q.cameras.len());
+        for (a, b) in p.cameras.iter().zip(&q.cameras) {
+            for (x, y) in
+                a.t.iter()
+                    .chain([a.f, a.k1, a.k2].iter())
+                    .zip(b.t.iter().chain([b.f, b.k1, b.k2].iter()))
+            {
+                assert_eq!(x.to_bits(), y.to_bits());
+            }
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!(
+                        (a.r[i][j] - b.r[i][j]).abs() <= 1e-15,
+                        "{:?} {:?}",
+                        a.r,
+                        b.r
+                    );
+                }
+            }
+        }
+        // The angle-axis numbers of the file survive write(read(file)).
+        let original: Vec<f64> = tiny()
+            .split_whitespace()
+            .skip(3 + 4 * 19)
+            .map(|t| t.parse().unwrap())
+            .collect();
+        let again: Vec<f64> = written
+            .split_whitespace()
+            .skip(3 + 4 * 19)
+            .map(|t| t.parse().unwrap())
+            .collect();
+        assert_eq!(original.len(), again.len());
+        for (k, (a, b)) in original.iter().zip(&again).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-15 * a.abs().max(1.0),
+                "parameter {k}: {a} {b}"
+            );
+        }
+        // No temporary file left beside the output.
+        let dir = out.parent().unwrap();
+        let leftovers: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+            .collect();
+        assert!(leftovers.is_empty());
+        let _ = std::fs::remove_file(&out);
+    }
+
+    #[test]
+    fn any_layout_of_the_parameter_block() {
+        // 1 camera at the origin looking down -z, 2 points in front.
+        let one_line = "1 2 2\n0 0 1.5 -2\n0 1 3 4\n0 0 0 0 0 0 500 0 0 0.1 0.2 -3 1e0 2 -4\n";
+        let (p, w) = parse(one_line).unwrap();
+        assert!(w.is_empty());
+        assert_eq!(p.points, vec![[0.1, 0.2, -3.0], [1.0, 2.0, -4.0]]);
+        assert_eq!(p.cameras[0].f, 500.0);
+        let tabs = "# comment\n1 2 2\r\n\r\n0 0 1.5 -2\r\n0 1 3 4\r\n0 0 0\t0 0 0\n500\n0 0\n\n0.1 0.2\n-3 1e0 2 -4";
+        let (q, _) = parse(tabs).unwrap();
+        assert_eq!(q.points, p.points);
+        assert_eq!(q.observations(), p.observations());
+    }
+
+    #[test]
+    fn observations_behind_the_camera_are_skipped_and_reported() {
+        // Point 1 is behind (z = +3); point 0 in front. Two cameras, the
+        // second turned by π about y so that it sees point 1 in front and
+        // point 0 behind.
+        let pi = std::f64::consts::PI;
+        let content = format!(
+            "2 3 5\n0 0 1 2\n1 0 1 2\n0 1 3 4\n1 1 3 4\n1 2 5 6\n\
+             0 0 0 0 0 0 500 0 0\n0 {pi:e} 0 0 0 0 500 0 0\n\
+             0.1 0.2 -3\n0.1 0.2 3\n0.5 0.5 7\n"
+        );
+        let (p, warnings) = parse(&content).unwrap();
+        assert_eq!(p.num_points(), 3);
+        assert_eq!(p.num_observations(), 3);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].starts_with("skipped 2 of the 5 observations"));
+        assert!(
+            warnings[0].contains("point 0 camera 1 (line 3)"),
+            "{}",
+            warnings[0]
+        );
+        assert!(
+            warnings[0].contains("point 1 camera 0 (line 4)"),
+            "{}",
+            warnings[0]
+        );
+        // All of point 1's observations behind: dropped, point 2 becomes 1.
+        let content = "2 3 4\n0 0 1 2\n1 2 5 6\n0 1 3 4\n1 0 3 4\n\
+             0 0 0 0 0 0 500 0 0\n0 0 0 0 0 10 500 0 0\n\
+             0.1 0.2 -30\n0.1 0.2 3\n0.5 0.5 -70\n";
+        let (p, warnings) = parse(content).unwrap();
+        assert_eq!(p.num_points(), 2);
+        assert_eq!(p.points, vec![[0.1, 0.2, -30.0], [0.5, 0.5, -70.0]]);
+        assert_eq!(
+            p.observations()
+                .iter()
+                .map(|o| (o.camera, o.point))
+                .collect::<Vec<_>>(),
+            vec![(0, 0), (1, 0), (1, 1)]
+        );
+        assert!(
+            warnings[0].starts_with("skipped 1 of the 4 observations"),
+            "{warnings:?}"
+        );
+        assert!(warnings[1].starts_with("dropped 1 of the 3 points (1 seen only from behind"));
+        // A point never observed is dropped too; a camera left without
+        // observations is reported.
+        let content = "2 2 1\n0 1 1 2\n0 0 0 0 0 0 1 0 0 0 0 0 0 0 0 1 0 0 0 0 -1 0 0 -1\n";
+        let (p, warnings) = parse(content).unwrap();
+        assert_eq!(p.points, vec![[0.0, 0.0, -1.0]]);
+        assert_eq!(p.observations()[0].point, 0);
+        assert!(
+            warnings[0].contains("1 that no observation line mentions"),
+            "{warnings:?}"
+        );
+        assert!(
+            warnings[1].contains("cameras observe no point: [1]"),
+            "{warnings:?}"
+        );
+        // Everything behind: an error.
+        let content = "1 1 1\n0 0 1 2\n0 0 0 0 0 0 1 0 0 0 0 5\n";
+        let (at, message) = parse_err(content);
+        assert_eq!(at, Location::File);
+        assert!(message.contains("every observation"));
+    }
+
+    #[test]
+    fn bad_headers() {
+        let t = tiny();
+        assert_err(&with_line(&t, 1, "3 7"), 1, "2 fields in the header");
+        assert_err(&with_line(&t, 1, "3 7 19 4"), 1, "more than 3 fields");
+        assert_err(
+            &with_line(&t, 1, "3 -7 19"),
+            1,
+            "num_points) '-7' is not a non-negative integer",
+        );
+        assert_err(
+            &with_line(&t, 1, "3 7.0 19"),
+            1,
+            "not a non-negative integer",
+        );
+        assert_err(&with_line(&t, 1, "0 7 19"), 1, "declares 0 cameras");
+        assert_err(&with_line(&t, 1, "3 0 19"), 1, "declares 0 points");
+        assert_err(&with_line(&t, 1, "3 7 0"), 1, "declares 0 observations");
+        assert_err(
+            &with_line(&t, 1, "18446744073709551615 7 19"),
+            1,
+            "too large",
+        );
+        assert_err(
+            &with_line(&t, 1, "3 7 18446744073709551615"),
+            1,
+            "too large",
+        );
+        assert_err(
+            &with_line(&t, 1, "3 7 10000"),
+            1,
+            "header claims 10000 observations but the file has only",
+        );
+        for empty in ["", "\n\n  \n", "# only a comment\n"] {
+            let (at, message) = parse_err(empty);
+            assert_eq!(at, Location::File);
+            assert!(message.contains("empty file"), "{message}");
+        }
+    }
+
+    #[test]
+    fn a_hostile_header_fails_fast() {
+        let mut content = String::from("3 7 4000000000\n0 0 1 2\n");
+        while content.len() < 100 {
+            content.push_str("1\n");
+        }
+        content.truncate(100);
+        let start = Instant::now();
+        let (at, message) = parse_err(&content);
+        assert!(start.elapsed() < Duration::from_millis(100));
+        assert_eq!(at, Location::Line(1));
+        assert!(
+            message
+                .contains("header claims 4000000000 observations but the file has only 100 bytes"),
+            "{message}"
+        );
+        // Billions of cameras or points, likewise.
+        let (_, message) = parse_err("4000000000 1 1\n0 0 1 2\n");
+        assert!(message.contains("but the file has only"), "{message}");
+        let (_, message) = parse_err("1 4000000000 1\n0 0 1 2\n");
+        assert!(message.contains("but the file has only"), "{message}");
+    }
+
+    #[test]
+    fn bad_observation_lines() {
+        let t = tiny();
+        // The header claims one more observation than there are lines: the
+        // first parameter line is read as an observation.
+        assert_err(
+            &with_line(&t, 1, "3 7 20"),
+            23,
+            "1 field where observation 20 of the 20",
+        );
+        // The file ends inside the observations.
+        let short = "1 1 3\n0 0 1 2\n0 0 1 2\n";
+        let short = format!("{short}{}", " ".repeat(40));
+        assert_err(
+            &short,
+            3,
+            "the file ends after 2 of the 3 observation lines",
+        );
+        assert_err(
+            &with_line(&t, 3, "5 0 -3.859900e+02 3.871200e+02"),
+            3,
+            "camera index 5 out of range: the header declares 3 cameras",
+        );
+        assert_err(
+            &with_line(&t, 4, "1 7 -3.859900e+02 3.871200e+02"),
+            4,
+            "point index 7 out of range: the header declares 7 points",
+        );
+        assert_err(
+            &with_line(&t, 5, "-1 0 -3.859900e+02 3.871200e+02"),
+            5,
+            "camera index -1 is negative",
+        );
+        assert_err(
+            &with_line(&t, 5, "1 -2 -3.859900e+02 3.871200e+02"),
+            5,
+            "point index -2 is negative",
+        );
+        assert_err(
+            &with_line(&t, 5, "1.0 0 -3.859900e+02 3.871200e+02"),
+            5,
+            "camera index '1.0' is not a non-negative integer",
+        );
+        assert_err(
+            &with_line(&t, 6, "0 1 inf 3.871200e+02"),
+            6,
+            "x is inf, not a finite number",
+        );
+        assert_err(
+            &with_line(&t, 6, "0 1 1 NaN"),
+            6,
+            "y is NaN, not a finite number",
+        );
+        assert_err(&with_line(&t, 6, "0 1 1 abc"), 6, "y 'abc' is not a number");
+        assert_err(
+            &with_line(&t, 7, "0 1 1 2 3"),
+            7,
+            "5 fields where observation 5",
+        );
+        assert_err(&with_line(&t, 7, "0 1 1"), 7, "3 fields");
+        // A camera seeing a point twice: Problem::new's error, as it is.
+        let dup = with_line(&t, 4, "0 0 -3.844000e+01 4.921200e+02");
+        match parse(&dup) {
+            Err(Error::InvalidProblem(m)) => {
+                assert!(m.contains("camera 0 observes point 0 twice"), "{m}")
+            }
+            other => panic!("{:?}", other.map(|_| ())),
+        }
+    }
+
+    #[test]
+    fn bad_parameter_blocks() {
+        let t = tiny();
+        // The line of each parameter (the file has blank lines between
+        // cameras and points).
+        let param_lines: Vec<usize> = t
+            .lines()
+            .enumerate()
+            .skip(21)
+            .flat_map(|(i, l)| l.split_whitespace().map(move |_| i + 1))
+            .collect();
+        assert_eq!(param_lines.len(), 48);
+        let (r1, f, z0) = (param_lines[0], param_lines[6], param_lines[27 + 2]);
+        assert_err(
+            &with_line(&t, r1, "abc"),
+            r1,
+            "camera 0 r1 'abc' is not a number",
+        );
+        assert_err(
+            &with_line(&t, f, "nan"),
+            f,
+            "camera 0 f is nan, not a finite number",
+        );
+        assert_err(
+            &with_line(&t, z0, "-inf"),
+            z0,
+            "point 0 Z is -inf, not a finite number",
+        );
+        // One number too many on point 0's Z line: the extra is the last
+        // number of the file.
+        assert_err(&with_line(&t, z0, "1 2"), param_lines[47], "extra token");
+        let n = t.lines().count();
+        assert_err(
+            &format!("{t}0.5\n"),
+            n + 1,
+            "extra token '0.5' after the 48 camera and point parameters",
+        );
+        assert_err(&format!("{t}\n\n1 2 3\n"), n + 3, "extra token '1'");
+        // Two parameters missing: the error names the last line read.
+        let lines: Vec<&str> = t.lines().collect();
+        let cut = lines[..param_lines[45]].join("\n");
+        assert_err(
+            &cut,
+            param_lines[45],
+            "the file ends after 46 of the 48 camera and point parameters",
+        );
+    }
+
+    #[test]
+    fn truncation_never_panics() {
+        let t = tiny();
+        // Where the last token begins: cutting before it loses a whole
+        // number, which must be an error. Cutting inside it may leave a
+        // shorter number that parses ("-5.20702" of "-5.2070299…e+01"): no
+        // text format without a terminator can tell, so those must only
+        // not panic, and parse to the same counts if they parse.
+        let last_start = t.trim_end().rfind(char::is_whitespace).unwrap() + 1;
+        let full = parse(&t).unwrap().0;
+        for len in 0..=t.len() {
+            let r = parse(&t[..len]);
+            if len < last_start {
+                assert!(r.is_err(), "length {len} parsed");
+            } else if let Ok((p, _)) = r {
+                assert_eq!(p.observations(), full.observations());
+                assert_eq!(p.points[..6], full.points[..6]);
+            }
+            if len >= t.trim_end().len() {
+                assert!(parse(&t[..len]).is_ok());
+            }
+        }
+    }
+
+    #[test]
+    fn guesses_the_format() {
+        assert!(looks_like_bal(&tiny()));
+        assert!(looks_like_bal("1 1 1\n0 0 -3.8e2 4\n"));
+        assert!(!looks_like_bal(""));
+        assert!(!looks_like_bal("1 1 1\n"));
+        assert!(!looks_like_bal("1 1\n0 0 1 2\n"));
+        assert!(!looks_like_bal("1 1 1 1\n0 0 1 2\n"));
+        assert!(!looks_like_bal("1 1 -1\n0 0 1 2\n"));
+        assert!(!looks_like_bal("1 1 1.5\n0 0 1 2\n"));
+        assert!(!looks_like_bal("1 1 1\n0 0 1 2 3\n"));
+        assert!(!looks_like_bal("1 1 1\n0 0.5 1 2\n"));
+        assert!(!looks_like_bal("1 1 1\n0 0 1 x\n"));
+        // A matches file and a tracks file.
+        assert!(!looks_like_bal("1 2 3 4\n5 6 7 8\n"));
+        assert!(!looks_like_bal("1 2 -1 -1 3 4\n"));
+    }
+
+    #[test]
+    fn writing_an_empty_problem_is_an_error() {
+        let p: Problem<BalCamera> = Problem::new(vec![], vec![], vec![]).unwrap();
+        assert!(write_bal(&temp_path("empty.txt"), &p).is_err());
+    }
+}
