@@ -174,10 +174,16 @@ def test_callback_exception_propagates(dino):
 
 
 def test_ctrl_c_returns_the_best_state_marked_interrupted(dino):
-    timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    r = lieba.solve(dino, strategy="paper", gauge_axis="y", epsilon=0.0, max_iterations=100000, threads=1)
-    timer.join()
+    # A process started in the background inherits SIGINT ignored, and then
+    # Python installs no KeyboardInterrupt handler: install it here.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
+        timer.start()
+        r = lieba.solve(dino, strategy="paper", gauge_axis="y", epsilon=0.0, max_iterations=100000, threads=1)
+        timer.join()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert r.interrupted and r.stopped_by == "keyboard_interrupt"
     assert 0 < r.summary.iterations < 100000
     assert r.summary.final_cost < r.summary.initial_cost
