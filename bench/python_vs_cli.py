@@ -64,8 +64,12 @@ def main():
     print(f"threads {a.threads}, {a.repeat} runs each, median seconds")
     print(f"{'problem':<26} {'CLI':>8} {'Python':>8} {'Python/CLI':>11}")
     for name, cli_args, problem, kwargs in cases:
-        c = statistics.median(cli_seconds(cli_args, a.threads, a.repeat))
-        p = statistics.median(py_seconds(problem, kwargs, a.threads, a.repeat))
+        # Interleaved, so that drifts of the machine's speed hit both alike.
+        cs, ps = [], []
+        for _ in range(a.repeat):
+            cs += cli_seconds(cli_args, a.threads, 1)
+            ps += py_seconds(problem, kwargs, a.threads, 1)
+        c, p = statistics.median(cs), statistics.median(ps)
         print(f"{name:<26} {c:>8.4f} {p:>8.4f} {p / c:>11.3f}")
 
 

@@ -298,3 +298,5 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
         max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), callback)
     summary = Summary(json.loads(summary_json))
     return Result(Problem._wrap(inner), summary, summary.termination["reason"] == "interrupted", stopped_by)
+
+from . import colmap  # noqa: E402,F401  (needs pycolmap only when called)

@@ -83,3 +83,5 @@ def solve(
     geodesic_acceleration: bool = ...,
     callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = ...,
 ) -> Result: ...
+
+from . import colmap as colmap
