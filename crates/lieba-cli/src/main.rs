@@ -77,6 +77,9 @@ struct SolveArgs {
     /// Add the residual curvature to the Gauss–Newton Hessian (exact Hessian).
     #[arg(long)]
     exact_hessian: bool,
+    /// Robust loss with Ceres' definitions: none, huber:A, cauchy:A, soft_l1:A (A in pixels).
+    #[arg(long, default_value = "none")]
+    loss: lieba::Loss,
     /// Default strategy without geodesic acceleration (for comparison).
     #[arg(long)]
     no_acceleration: bool,
@@ -209,6 +212,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         threads: args.threads,
         exact_hessian: args.exact_hessian,
         geodesic_acceleration: !args.no_acceleration,
+        loss: args.loss,
         ..Options::default()
     };
     options.validate()?;

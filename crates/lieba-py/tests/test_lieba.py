@@ -124,6 +124,10 @@ def test_index_and_value_errors():
         lieba.Problem(cams, pts, o)
     with pytest.raises(ValueError, match="only 'auto' and 'dense'"):
         lieba.solve(lieba.Problem(cams, pts, obs), linear_solver="pcg")
+    with pytest.raises(ValueError, match="unknown loss 'tukey'"):
+        lieba.solve(lieba.Problem(cams, pts, obs), loss="tukey:1")
+    r = lieba.solve(lieba.Problem(cams, pts, obs), loss="huber:1.0", threads=1)
+    assert r.summary.loss == "huber:1" and r.summary.final_cost < r.summary.initial_cost
     with pytest.raises(ValueError, match="epsilon"):
         lieba.solve(lieba.Problem(cams, pts, obs), strategy="paper", epsilon=-1.0)
 

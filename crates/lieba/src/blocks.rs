@@ -82,6 +82,7 @@ pub(crate) struct Chunk {
     pub jc: Vec<f64>,       // 2×D
     pub jp: Vec<f64>,       // 6
     pub w: Vec<f64>,        // 3×D
+    pub weight: Vec<f64>,   // 1: the robust loss's residual scaling
     // Per point (indexed from points.start).
     pub e: Vec<f64>,            // 3×3
     pub e_diag_gn: Vec<f64>,    // 3: diag of J_pᵀJ_p, the damping scale
@@ -142,6 +143,7 @@ impl Chunk {
             jc: vec![0.0; 2 * dim * no],
             jp: vec![0.0; 6 * no],
             w: vec![0.0; 3 * dim * no],
+            weight: vec![1.0; no],
             e: vec![0.0; 9 * np],
             e_diag_gn: vec![0.0; 3 * np],
             gp: vec![0.0; 3 * np],

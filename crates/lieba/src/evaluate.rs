@@ -11,9 +11,14 @@
 //! exact Hessian of ½Σρ², with the same sparsity (each residual involves
 //! one camera and one point). The diagonals of the Gauss–Newton part are
 //! kept apart as the damping scale.
+//!
+//! With a robust loss, each observation's residual and Jacobians are
+//! replaced by their Triggs-corrected versions ([`crate::loss`]) before the
+//! blocks are formed, and the cost is ½Σρ(‖ρ‖²).
 
 use crate::blocks::Chunk;
 use crate::camera::CameraModel;
+use crate::loss::Loss;
 use crate::problem::Problem;
 
 /// A point went behind a camera that observes it (depth ≤ 0).
@@ -30,6 +35,7 @@ impl Chunk {
         &mut self,
         problem: &Problem<C>,
         fixed: &[u32],
+        loss: &Loss,
         second_order: bool,
     ) -> Result<(), BehindCamera> {
         let dim = C::DIM;
@@ -73,10 +79,31 @@ impl Chunk {
                         }
                     }
                 }
-                let rho = [pred[0] - o.xy[0], pred[1] - o.xy[1]];
+                let mut rho = [pred[0] - o.xy[0], pred[1] - o.xy[1]];
+                let sq = rho[0] * rho[0] + rho[1] * rho[1];
+                if loss.is_trivial() {
+                    self.cost += 0.5 * sq;
+                    self.weight[lo] = 1.0;
+                } else {
+                    // The Triggs correction (crate::loss): ρ̃ = scale·ρ,
+                    // J̃ = √ρ′ (J − (α/s) ρ ρᵀJ).
+                    self.cost += 0.5 * loss.evaluate(sq)[0];
+                    let (scale, sqrt_rho1, alpha_s) = loss.corrector(sq);
+                    for k in 0..dim {
+                        let t = alpha_s * (rho[0] * jc[k] + rho[1] * jc[dim + k]);
+                        jc[k] = sqrt_rho1 * (jc[k] - t * rho[0]);
+                        jc[dim + k] = sqrt_rho1 * (jc[dim + k] - t * rho[1]);
+                    }
+                    for i in 0..3 {
+                        let t = alpha_s * (rho[0] * jp[i] + rho[1] * jp[3 + i]);
+                        jp[i] = sqrt_rho1 * (jp[i] - t * rho[0]);
+                        jp[3 + i] = sqrt_rho1 * (jp[3 + i] - t * rho[1]);
+                    }
+                    rho = [scale * rho[0], scale * rho[1]];
+                    self.weight[lo] = scale;
+                }
                 self.residual[lo * 2] = rho[0];
                 self.residual[lo * 2 + 1] = rho[1];
-                self.cost += 0.5 * (rho[0] * rho[0] + rho[1] * rho[1]);
                 // E_α += J_pᵀJ_p, g_α += J_pᵀρ
                 for i in 0..3 {
                     gp[i] += jp[i] * rho[0] + jp[3 + i] * rho[1];
@@ -153,7 +180,12 @@ impl Chunk {
     /// ½ Σ ρ² of this chunk's observations with the candidate cameras and
     /// this chunk's candidate points (`x_new`); +∞ when a point is behind a
     /// camera that sees it.
-    pub fn candidate_cost<C: CameraModel>(&self, problem: &Problem<C>, cameras: &[C]) -> f64 {
+    pub fn candidate_cost<C: CameraModel>(
+        &self,
+        problem: &Problem<C>,
+        cameras: &[C],
+        loss: &Loss,
+    ) -> f64 {
         let mut cost = 0.0;
         for oi in self.obs.clone() {
             let o = &problem.observations[oi];
@@ -161,7 +193,13 @@ impl Chunk {
             match cameras[o.camera as usize].project(x) {
                 Some(p) => {
                     let (dx, dy) = (p[0] - o.xy[0], p[1] - o.xy[1]);
-                    cost += 0.5 * (dx * dx + dy * dy);
+                    let sq = dx * dx + dy * dy;
+                    cost += 0.5
+                        * if loss.is_trivial() {
+                            sq
+                        } else {
+                            loss.evaluate(sq)[0]
+                        };
                 }
                 None => return f64::INFINITY,
             }

@@ -50,6 +50,7 @@ use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeAxis};
 use crate::linear::dense::DenseSystem;
+use crate::loss::Loss;
 use crate::problem::Problem;
 use crate::summary::{IterationRecord, Seconds, Summary, Termination};
 use rayon::prelude::*;
@@ -112,6 +113,8 @@ pub struct Options {
     /// Geodesic acceleration in the default strategy (on by default; off
     /// leaves Gauss–Newton with gain-ratio damping).
     pub geodesic_acceleration: bool,
+    /// Robust loss (Ceres' definitions), applied with the Triggs correction.
+    pub loss: Loss,
 }
 
 impl Default for Options {
@@ -127,6 +130,7 @@ impl Default for Options {
             initial_damping: 1e-4,
             exact_hessian: false,
             geodesic_acceleration: true,
+            loss: Loss::Trivial,
         }
     }
 }
@@ -154,6 +158,12 @@ impl Options {
             return bad(format!(
                 "initial damping {}: must be finite and > 0",
                 self.initial_damping
+            ));
+        }
+        if self.exact_hessian && !self.loss.is_trivial() {
+            return bad(format!(
+                "the exact Hessian is not available with the robust loss {}",
+                self.loss
             ));
         }
         if self.threads > 1024 {
@@ -231,6 +241,7 @@ struct Solver<'a, C: CameraModel> {
     dc2: Vec<f64>,
     /// Scratch: one camera's scaled step.
     scaled: Vec<f64>,
+    loss: Loss,
     /// Points whose damped block is indefinite get their own damping.
     adaptive_point_damping: bool,
     problem: &'a mut Problem<C>,
@@ -247,9 +258,9 @@ enum Trial {
 impl<'a, C: CameraModel> Solver<'a, C> {
     fn evaluate(&mut self, second_order: bool) -> Result<f64> {
         let problem = &*self.problem;
-        let fixed = &self.fixed;
+        let (fixed, loss) = (&self.fixed, &self.loss);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.behind = c.evaluate(problem, fixed, second_order).err()
+            c.behind = c.evaluate(problem, fixed, loss, second_order).err()
         });
         if let Some(b) = self.chunks.iter().find_map(|c| c.behind) {
             return Err(Error::InvalidProblem(format!(
@@ -397,10 +408,10 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             }
             self.cameras_new[k] = cam.retract(&self.scaled);
         }
-        let cameras_new = &self.cameras_new;
+        let (cameras_new, loss) = (&self.cameras_new, &self.loss);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.move_points(problem, alpha);
-            c.candidate_cost = c.candidate_cost(problem, cameras_new);
+            c.candidate_cost = c.candidate_cost(problem, cameras_new, loss);
         });
         self.chunks.iter().map(|c| c.candidate_cost).sum()
     }
@@ -460,6 +471,7 @@ fn run<C: CameraModel>(
         scaled: vec![0.0; dim],
         dc2: vec![0.0; dim * nc],
         adaptive_point_damping: options.exact_hessian,
+        loss: options.loss,
         pattern,
         problem,
     };
@@ -603,6 +615,7 @@ fn run<C: CameraModel>(
     seconds.total = start.elapsed().as_secs_f64();
     Ok(Summary {
         strategy: options.strategy.to_string(),
+        loss: options.loss.to_string(),
         threads,
         num_cameras: problem.num_cameras(),
         num_points: problem.num_points(),

@@ -287,7 +287,8 @@ impl Chunk {
                     for k in 0..dim {
                         jd += jc[r * dim + k] * d[k];
                     }
-                    let rh = pred[r] - o.xy[r];
+                    // With a robust loss the residual's weight is frozen at x.
+                    let rh = self.weight[lo] * (pred[r] - o.xy[r]);
                     rvv[r] = (2.0 / h) * ((rh - self.residual[lo * 2 + r]) / h - jd);
                 }
                 for k in 0..dim {
@@ -435,7 +436,8 @@ mod schur_equals_dense {
         let mut chunks = Chunk::split(&problem, &pattern, 3);
         let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
         for ch in &mut chunks {
-            ch.evaluate(&problem, &fixed, false).unwrap();
+            ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, false)
+                .unwrap();
         }
         for ch in &chunks {
             for i in 0..g.len() {

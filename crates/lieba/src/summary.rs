@@ -71,6 +71,8 @@ pub struct InitReport {
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Summary {
     pub strategy: String,
+    /// The robust loss (`none`, `huber:A`, …); costs are ½Σρ(‖ρ‖²) with it.
+    pub loss: String,
     pub threads: usize,
     pub num_cameras: usize,
     pub num_points: usize,
@@ -170,10 +172,21 @@ impl Summary {
             "  E (Eq. 4)    {:.10e} -> {:.10e}",
             self.initial_cost, self.final_cost
         );
+        let label = if self.loss == "none" {
+            "½Σρ² (px²)  "
+        } else {
+            "½Σloss (px²)"
+        };
         let _ = writeln!(
             out,
-            "  ½Σρ² (px²)   {:.10e} -> {:.10e}",
-            self.initial_cost_px2, self.final_cost_px2
+            "  {label} {:.10e} -> {:.10e}{}",
+            self.initial_cost_px2,
+            self.final_cost_px2,
+            if self.loss == "none" {
+                String::new()
+            } else {
+                format!("  (loss {})", self.loss)
+            }
         );
         let _ = writeln!(
             out,

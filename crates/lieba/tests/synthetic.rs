@@ -223,3 +223,64 @@ fn fixed_parameters_stay_fixed() {
     assert_ne!(problem.points[4], p0[4]);
     assert!(s.final_e_px < s.initial_e_px);
 }
+
+#[test]
+fn a_robust_loss_resists_gross_outliers() {
+    let (cams, pts) = scene(6, 80, 31);
+    let mut obs = observe(&cams, &pts, 0.5, 9);
+    // 5 % of the observations moved by 40 px.
+    for (i, o) in obs.iter_mut().enumerate() {
+        if i % 20 == 7 {
+            o.xy[0] += 40.0;
+            o.xy[1] -= 25.0;
+        }
+    }
+    let (c0, p0) = perturbed(&cams, &pts, 10);
+    let focal_error = |loss: lieba::Loss| {
+        let mut problem = Problem::new(c0.clone(), p0.clone(), obs.clone()).unwrap();
+        let options = Options {
+            threads: 2,
+            gauge_axis: GaugeAxis::X,
+            loss,
+            ..Options::default()
+        };
+        let s = lieba::solve(&mut problem, &options).unwrap();
+        assert_eq!(s.loss, loss.to_string());
+        // The reported cost is ½Σρ(s) at the result.
+        let recomputed: f64 = problem
+            .observations()
+            .iter()
+            .map(|o| {
+                let p = problem.cameras[o.camera as usize]
+                    .project(&problem.points[o.point as usize])
+                    .unwrap();
+                let sq = (p[0] - o.xy[0]).powi(2) + (p[1] - o.xy[1]).powi(2);
+                0.5 * loss.evaluate(sq)[0]
+            })
+            .sum();
+        assert!((recomputed - s.final_cost_px2).abs() < 1e-9 * recomputed);
+        let mut last = f64::INFINITY;
+        for r in s.history.iter().filter(|r| r.accepted) {
+            assert!(r.cost_px2.unwrap() <= last);
+            last = r.cost_px2.unwrap();
+        }
+        problem
+            .cameras
+            .iter()
+            .zip(&cams)
+            .map(|(a, b)| (a.f - b.f).abs())
+            .fold(0.0, f64::max)
+    };
+    let plain = focal_error(lieba::Loss::Trivial);
+    for loss in [
+        lieba::Loss::Huber(2.0),
+        lieba::Loss::Cauchy(2.0),
+        lieba::Loss::SoftL1(2.0),
+    ] {
+        let robust = focal_error(loss);
+        assert!(
+            robust < 0.5 * plain,
+            "{loss}: focal error {robust} vs least squares {plain}"
+        );
+    }
+}

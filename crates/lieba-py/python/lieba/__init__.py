@@ -272,7 +272,8 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
         |ΔE| ≤ n ε²/f0²).
     linear_solver : "auto" or "dense" (the reduced camera system by dense
         Cholesky; sparse and iterative solvers are not available yet).
-    loss : None (least squares; robust losses are not available yet).
+    loss : None (least squares) or "huber:A", "cauchy:A", "soft_l1:A" with
+        Ceres' definitions and scale A in pixels (Triggs correction).
     threads : worker threads, 0 = one per core. Results are bit-for-bit
         repeatable for a given count.
     callback : called after every LM trial with a dict (iteration, e_px,
@@ -284,8 +285,10 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
     """
     if linear_solver not in ("auto", "dense"):
         raise ValueError(f"linear_solver {linear_solver!r}: only 'auto' and 'dense' are available")
-    if loss is not None:
-        raise ValueError(f"loss {loss!r}: robust losses are not available yet; pass None")
+    if loss is None:
+        loss = "none"
+    if not isinstance(loss, str):
+        raise ValueError(f"loss {loss!r}: expected None or a string like 'huber:1.0'")
     if not isinstance(threads, int) or threads < 0:
         raise ValueError(f"threads {threads!r}: expected an integer >= 0")
     if not isinstance(max_iterations, int) or max_iterations < 0:
@@ -295,7 +298,7 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
             raise ValueError(f"{name} {v!r}: expected a finite number")
     inner, summary_json, stopped_by = _lieba.solve(
         problem._p, strategy, gauge_axis, float(epsilon), float(function_tolerance), float(f0),
-        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), callback)
+        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), loss, callback)
     summary = Summary(json.loads(summary_json))
     return Result(Problem._wrap(inner), summary, summary.termination["reason"] == "interrupted", stopped_by)
 
