@@ -152,7 +152,8 @@ def test_fixed_masks():
     r = lieba.solve(lieba.Problem(cams, pts, obs, fixed_cameras=fixed_c, fixed_points=fixed_p), threads=1)
     np.testing.assert_array_equal(r.cameras[:, 1:3], cams[:, 1:3])
     np.testing.assert_array_equal(r.points[[2, 11]], pts[[2, 11]])
-    assert r.summary.num_unknowns == 3 * 28 + 4 * 7 - 7
+    assert r.summary.num_unknowns == 3 * 28 + 4 * 7  # constant points fix the frame: no gauge
+    assert r.summary.gauge_axis == "none"
 
 
 def test_callback_sees_every_trial_and_can_stop(dino):

@@ -17,6 +17,18 @@
 //! far from 0 as it can be), unless the caller names it. After solving, the
 //! inverse map X = s R₁ X′ + t₁ (and likewise for the cameras) returns the
 //! result to the caller's frame.
+//!
+//! The component held is one of the camera's `CENTRE` parameters: the
+//! optical centre for the paper's camera (then it is ±1 along j), the
+//! translation of P = RX + t for BAL cameras (then the largest component of
+//! camera 2's normalised translation, held at its value, since a component
+//! near 0 would not fix the scale).
+//!
+//! `GaugeAxis::None` applies no gauge: nothing is normalised or held, and
+//! the damping keeps the steps finite (as Ceres does). `Auto` becomes
+//! `None` when the caller holds points or pose parameters constant: those
+//! already fix the frame, and the gauge's constants would over-constrain
+//! it.
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -33,6 +45,8 @@ pub enum GaugeAxis {
     X,
     Y,
     Z,
+    /// No gauge fixing: nothing normalised, nothing held.
+    None,
 }
 
 impl std::str::FromStr for GaugeAxis {
@@ -43,8 +57,9 @@ impl std::str::FromStr for GaugeAxis {
             "x" => Ok(GaugeAxis::X),
             "y" => Ok(GaugeAxis::Y),
             "z" => Ok(GaugeAxis::Z),
+            "none" => Ok(GaugeAxis::None),
             _ => Err(Error::InvalidOption(format!(
-                "gauge axis '{s}': expected auto, x, y or z"
+                "gauge axis '{s}': expected auto, x, y, z or none"
             ))),
         }
     }
@@ -57,6 +72,7 @@ impl std::fmt::Display for GaugeAxis {
             GaugeAxis::X => "x",
             GaugeAxis::Y => "y",
             GaugeAxis::Z => "z",
+            GaugeAxis::None => "none",
         })
     }
 }
@@ -68,10 +84,12 @@ pub(crate) struct Gauge {
     t1: [f64; 3],
     /// |s| of Eq. 27.
     pub scale: f64,
-    /// The value camera 2's component is fixed to, sign(s).
+    /// The value camera 2's component is held at (±1 for the paper's camera).
     pub fixed_value: f64,
-    /// The chosen axis j (0, 1, 2).
-    pub axis: usize,
+    /// The camera-2 component held (0, 1, 2 of the `CENTRE` parameters).
+    pub component: usize,
+    /// False for `GaugeAxis::None`: the identity, nothing held.
+    pub active: bool,
     /// Per camera, the bits of the tangent parameters the gauge holds.
     pub fixed: Vec<u32>,
 }
@@ -80,50 +98,101 @@ impl Gauge {
     /// Chooses the gauge for `problem` (needs at least 2 cameras whose
     /// centres differ).
     pub fn choose<C: CameraModel>(problem: &Problem<C>, axis: GaugeAxis) -> Result<Self> {
+        let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
+        // Cameras no observation sees take no part (they are held whole).
+        let mut seen = vec![false; problem.num_cameras()];
+        for o in &problem.observations {
+            seen[o.camera as usize] = true;
+        }
+        let user_fixes_frame = problem.fixed_points.iter().any(|&f| f)
+            || (0..problem.num_cameras()).any(|k| seen[k] && problem.fixed[k] & pose_bits != 0);
+        if axis == GaugeAxis::None || (axis == GaugeAxis::Auto && user_fixes_frame) {
+            return Ok(Gauge {
+                r1: so3::IDENTITY,
+                t1: [0.0; 3],
+                scale: 1.0,
+                fixed_value: 0.0,
+                component: 0,
+                active: false,
+                fixed: vec![0; problem.num_cameras()],
+            });
+        }
+        if user_fixes_frame {
+            return Err(Error::InvalidOption(format!(
+                "--gauge-axis {axis} with constant points or pose parameters: they already fix \
+                 the frame; use --gauge-axis auto or none"
+            )));
+        }
         if problem.num_cameras() < 2 {
             return Err(Error::InvalidProblem(
-                "the gauge needs at least two cameras".into(),
+                "the gauge needs at least two cameras (or --gauge-axis none)".into(),
             ));
         }
         let (c1, c2) = (&problem.cameras[0], &problem.cameras[1]);
         let (r1, t1) = (c1.rotation(), c1.centre());
         let t2 = c2.centre();
         let d = so3::mul_t_vec(&r1, &[t2[0] - t1[0], t2[1] - t1[1], t2[2] - t1[2]]);
+        let largest = |v: &[f64; 3]| {
+            (0..3)
+                .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()))
+                .unwrap_or(0)
+        };
         let axis = match axis {
             GaugeAxis::X => 0,
             GaugeAxis::Y => 1,
             GaugeAxis::Z => 2,
-            GaugeAxis::Auto => (0..3)
-                .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
-                .unwrap_or(0),
+            _ => largest(&d),
         };
-        let signed = d[axis];
-        let scale = signed.abs();
         let baseline = so3::dot(&d, &d).sqrt();
+        if !(baseline > 0.0) || !baseline.is_finite() {
+            return Err(Error::InvalidProblem(format!(
+                "gauge: cameras 1 and 2 have the same optical centre, so the scale is not \
+                 observable from them; reorder the cameras or use --gauge-axis none"
+            )));
+        }
+        let scale = d[axis].abs();
         // |s| must be a usable fraction of the baseline, or the normalised
         // problem is scaled by a near-zero number.
-        if !(scale > 1e-6 * baseline) || !(baseline > 0.0) || !scale.is_finite() {
+        if !(scale > 1e-6 * baseline) {
             return Err(Error::InvalidProblem(format!(
                 "gauge: camera 2 is not displaced from camera 1 along axis {} \
                  (displacement in camera 1's frame {d:?}); choose another --gauge-axis",
                 ["x", "y", "z"][axis]
             )));
         }
+        // The component of camera 2 to hold, in the normalised frame.
+        let v = c2.in_frame(&r1, &t1, scale).gauge_translation();
+        let component = if C::CENTRE_IS_OPTICAL_CENTRE {
+            axis // the centre itself: ±1 along j
+        } else {
+            largest(&v)
+        };
+        let norm = so3::dot(&v, &v).sqrt();
+        if !(v[component].abs() > 1e-6 * norm) {
+            return Err(Error::InvalidProblem(format!(
+                "gauge: camera 2's parameters {v:?} have no usable component to hold; \
+                 use --gauge-axis none"
+            )));
+        }
         let mut fixed = vec![0u32; problem.num_cameras()];
-        fixed[0] = (0b111 << C::CENTRE) | (0b111 << C::ROTATION);
-        fixed[1] = 1 << (C::CENTRE + axis);
+        fixed[0] = pose_bits;
+        fixed[1] = 1 << (C::CENTRE + component);
         Ok(Gauge {
             r1,
             t1,
             scale,
-            fixed_value: signed.signum(),
-            axis,
+            fixed_value: v[component],
+            component,
+            active: true,
             fixed,
         })
     }
 
     /// Moves the problem into the normalised frame.
     pub fn normalise<C: CameraModel>(&self, problem: &mut Problem<C>) {
+        if !self.active {
+            return;
+        }
         for c in &mut problem.cameras {
             *c = c.in_frame(&self.r1, &self.t1, self.scale);
         }
@@ -136,6 +205,9 @@ impl Gauge {
 
     /// Moves the problem back to the frame it was given in.
     pub fn restore<C: CameraModel>(&self, problem: &mut Problem<C>) {
+        if !self.active {
+            return;
+        }
         // The inverse of X′ = R₁ᵀ(X − t₁)/s is the same kind of map with
         // R = R₁ᵀ, t = −R₁ᵀ t₁ / s, scale 1/s.
         let rinv = so3::transpose(&self.r1);

@@ -183,6 +183,10 @@ impl Options {
     }
 }
 
+/// The largest dense reduced camera system lieba allocates (8 GiB: 11 585
+/// cameras of 9 parameters).
+const MAX_DENSE_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+
 /// Above this damping no step will be found: the problem is stuck.
 const MAX_DAMPING: f64 = 1e32;
 
@@ -292,7 +296,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
 
     /// Solves the damped system for the step (cameras in `dc`, points in
     /// the chunks' `dp`), forms the candidate and returns its cost.
-    fn trial(&mut self, lambda: f64, seconds: &mut Seconds) -> Trial {
+    fn trial(&mut self, lambda: f64, with_candidate: bool, seconds: &mut Seconds) -> Trial {
         let t0 = Instant::now();
         let adaptive = self.adaptive_point_damping;
         let problem = &*self.problem;
@@ -342,7 +346,13 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             gd += c.step_dot.0;
             dd += c.step_dot.1;
         }
-        let cost = self.candidate(1.0);
+        // With geodesic acceleration the candidate is formed after the
+        // correction, not here.
+        let cost = if with_candidate {
+            self.candidate(1.0)
+        } else {
+            f64::NAN
+        };
         seconds.update += t2.elapsed().as_secs_f64();
         Trial::Step {
             cost,
@@ -432,16 +442,8 @@ fn run<C: CameraModel>(
     mut callback: impl FnMut(&IterationRecord) -> bool,
 ) -> Result<Summary> {
     let start = Instant::now();
-    let mut seconds = Seconds::default();
     let f0 = options.f0;
     let gauge = Gauge::choose(problem, options.gauge_axis)?;
-    // Constant points come back exactly as given, not through the rounding
-    // of the gauge's map and its inverse.
-    let constant_points: Vec<(usize, [f64; 3])> = (0..problem.num_points())
-        .filter(|&a| problem.fixed_points[a])
-        .map(|a| (a, problem.points[a]))
-        .collect();
-    gauge.normalise(problem);
     let fixed: Vec<u32> = problem
         .fixed
         .iter()
@@ -451,9 +453,139 @@ fn run<C: CameraModel>(
     let n = problem.num_observations();
     let num_unknowns = 3 * problem.num_free_points() + problem.num_free_camera_params(&gauge.fixed);
     let dof = 2 * n as i64 - num_unknowns as i64;
-    // e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33); cost is ½Σρ² in px².
-    let e_px = |cost: f64| (2.0 * cost / dof.max(1) as f64).sqrt();
+    check_observability(problem, &fixed)?;
+    // Constant points come back exactly as given, not through the rounding
+    // of the gauge's map and its inverse.
+    let constant_points: Vec<(usize, [f64; 3])> = (0..problem.num_points())
+        .filter(|&a| problem.fixed_points[a])
+        .map(|a| (a, problem.points[a]))
+        .collect();
+    gauge.normalise(problem);
+    // From here on the problem is in the normalised frame: whatever happens,
+    // it goes back to the caller's frame.
+    let outcome = iterate(
+        problem,
+        options,
+        threads,
+        pool,
+        &fixed,
+        dof,
+        &mut callback,
+        start,
+    );
+    gauge.restore(problem);
+    for (a, x) in constant_points {
+        problem.points[a] = x;
+    }
+    let (termination, history, iterations, linear_solves, initial_cost, cost, mut seconds) =
+        outcome?;
+    seconds.total = start.elapsed().as_secs_f64();
+    let e_px = |cost: f64| e_of(cost, dof);
     let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
+    Ok(Summary {
+        strategy: options.strategy.to_string(),
+        loss: options.loss.to_string(),
+        threads,
+        num_cameras: problem.num_cameras(),
+        num_points: problem.num_points(),
+        num_observations: n,
+        num_unknowns,
+        dof,
+        f0,
+        gauge_axis: if gauge.active {
+            ["x", "y", "z"][gauge.component].to_string()
+        } else {
+            "none".to_string()
+        },
+        gauge_scale: gauge.scale,
+        gauge_fixed_value: gauge.fixed_value,
+        initial_cost: big_e(initial_cost),
+        final_cost: big_e(cost),
+        initial_cost_px2: initial_cost,
+        final_cost_px2: cost,
+        initial_e_px: e_px(initial_cost),
+        final_e_px: e_px(cost),
+        iterations,
+        linear_solves,
+        termination,
+        seconds,
+        history,
+        initialisation: None,
+    })
+}
+
+/// Refuses problems that cannot be solved: a camera with free parameters
+/// and no observation, a free point seen fewer than twice (its depth is
+/// undetermined). Without redundancy (dof ≤ 0) the damped steps still
+/// lower the cost, but e of Eq. 33 is undefined and reported as NaN (null
+/// in JSON).
+fn check_observability<C: CameraModel>(problem: &Problem<C>, fixed: &[u32]) -> Result<()> {
+    let all = (1u32 << C::DIM) - 1;
+    let mut seen = vec![0usize; problem.num_cameras()];
+    for o in &problem.observations {
+        seen[o.camera as usize] += 1;
+    }
+    if let Some(k) = (0..seen.len()).find(|&k| seen[k] == 0 && fixed[k] & all != all) {
+        return Err(Error::InvalidProblem(format!(
+            "camera {k} has no observations, so its parameters are undetermined \
+             (hold them constant or remove the camera)"
+        )));
+    }
+    let ranges = problem.point_ranges();
+    if let Some(a) = (0..problem.num_points())
+        .find(|&a| !problem.fixed_points[a] && ranges[a + 1] - ranges[a] < 2)
+    {
+        return Err(Error::InvalidProblem(format!(
+            "point {a} is observed {} time(s): its depth is undetermined (hold it constant or remove it)",
+            ranges[a + 1] - ranges[a]
+        )));
+    }
+    Ok(())
+}
+
+type Outcome = (
+    Termination,
+    Vec<IterationRecord>,
+    usize,
+    usize,
+    f64,
+    f64,
+    Seconds,
+);
+
+/// The LM iterations in the normalised frame.
+#[allow(clippy::too_many_arguments)]
+fn iterate<C: CameraModel>(
+    problem: &mut Problem<C>,
+    options: &Options,
+    threads: usize,
+    pool: rayon::ThreadPool,
+    fixed: &[u32],
+    dof: i64,
+    callback: &mut impl FnMut(&IterationRecord) -> bool,
+    start: Instant,
+) -> Result<Outcome> {
+    let mut seconds = Seconds::default();
+    let f0 = options.f0;
+    let n = problem.num_observations();
+    let fixed = fixed.to_vec();
+    let e_px = |cost: f64| e_of(cost, dof);
+    let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
+    // The reduced camera system is solved dense: refuse sizes this machine
+    // class cannot hold rather than fail inside the allocator.
+    let n_rcs = C::DIM * problem.num_cameras();
+    let bytes = (n_rcs as f64).powi(2) * 8.0;
+    if bytes > MAX_DENSE_BYTES {
+        return Err(Error::InvalidProblem(format!(
+            "{} cameras: the dense reduced camera system would need {:.1} GiB \
+             (at most {:.0} GiB); sparse and iterative solvers are not available yet",
+            problem.num_cameras(),
+            bytes / (1u64 << 30) as f64,
+            MAX_DENSE_BYTES / (1u64 << 30) as f64
+        )));
+    }
+    // More chunks than points would only add empty partial sums.
+    let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(problem);
     let chunks = Chunk::split(problem, &pattern, threads);
     let nc = problem.num_cameras();
@@ -517,8 +649,9 @@ fn run<C: CameraModel>(
                 };
             }
             linear_solves += 1;
-            let (cand, predicted) = match solver.trial(lambda, &mut seconds) {
-                Trial::Step { predicted, .. } if !paper && options.geodesic_acceleration => {
+            let accelerate = !paper && options.geodesic_acceleration;
+            let (cand, predicted) = match solver.trial(lambda, !accelerate, &mut seconds) {
+                Trial::Step { predicted, .. } if accelerate => {
                     // Geodesic acceleration: keep Δ + ½Δ₂ only while the
                     // correction is small against the step, 2‖Δ₂‖/‖Δ‖ ≤ α.
                     let t = Instant::now();
@@ -607,38 +740,25 @@ fn run<C: CameraModel>(
         cost = solver.evaluate(second_order)?;
         seconds.evaluate += t.elapsed().as_secs_f64();
     };
-    let problem = solver.problem;
-    gauge.restore(problem);
-    for (a, x) in constant_points {
-        problem.points[a] = x;
-    }
-    seconds.total = start.elapsed().as_secs_f64();
-    Ok(Summary {
-        strategy: options.strategy.to_string(),
-        loss: options.loss.to_string(),
-        threads,
-        num_cameras: problem.num_cameras(),
-        num_points: problem.num_points(),
-        num_observations: n,
-        num_unknowns,
-        dof,
-        f0,
-        gauge_axis: ["x", "y", "z"][gauge.axis].to_string(),
-        gauge_scale: gauge.scale,
-        gauge_fixed_value: gauge.fixed_value,
-        initial_cost: big_e(initial_cost),
-        final_cost: big_e(cost),
-        initial_cost_px2: initial_cost,
-        final_cost_px2: cost,
-        initial_e_px: e_px(initial_cost),
-        final_e_px: e_px(cost),
+    Ok((
+        termination,
+        history,
         iterations,
         linear_solves,
-        termination,
+        initial_cost,
+        cost,
         seconds,
-        history,
-        initialisation: None,
-    })
+    ))
+}
+
+/// e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33), from the cost ½Σρ²
+/// in px²; NaN without redundancy.
+fn e_of(cost: f64, dof: i64) -> f64 {
+    if dof > 0 {
+        (2.0 * cost / dof as f64).sqrt()
+    } else {
+        f64::NAN
+    }
 }
 
 fn interrupted(iterations: usize) -> Termination {

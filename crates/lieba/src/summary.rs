@@ -92,6 +92,7 @@ pub struct Summary {
     pub final_cost: f64,
     pub initial_cost_px2: f64,
     pub final_cost_px2: f64,
+    /// e of Eq. 33; NaN (null in JSON) when dof ≤ 0.
     pub initial_e_px: f64,
     pub final_e_px: f64,
     /// Accepted steps.
@@ -152,11 +153,19 @@ impl Summary {
                 }
             );
         }
-        let _ = writeln!(
-            out,
-            "  gauge        R1 = I, t1 = 0, t2.{} = {} (|s| = {:.6e}), f0 = {}",
-            self.gauge_axis, self.gauge_fixed_value, self.gauge_scale, self.f0
-        );
+        if self.gauge_axis == "none" {
+            let _ = writeln!(
+                out,
+                "  gauge        none (the frame is free or fixed by constants), f0 = {}",
+                self.f0
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "  gauge        camera 1 held, camera 2's {} = {} (|s| = {:.6e}), f0 = {}",
+                self.gauge_axis, self.gauge_fixed_value, self.gauge_scale, self.f0
+            );
+        }
         let _ = writeln!(
             out,
             "  strategy     {}, {} threads",

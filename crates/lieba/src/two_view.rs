@@ -23,7 +23,7 @@
 //! lengths and a relative pose, so the optimal F and bundle adjustment
 //! minimise the same function: they must agree.
 
-use crate::camera::KanataniCamera;
+use crate::camera::{CameraModel, KanataniCamera};
 use crate::error::{Error, Result};
 use crate::init::two_view::{self as tv, Correspondence};
 use crate::lm::{solve, Options};
@@ -143,30 +143,55 @@ pub fn two_view(matches: &[[f64; 4]], options: &TwoViewOptions) -> Result<TwoVie
         f0,
     )
     .map_err(two_view_error)?;
-    if rec.in_front < c.len() {
+    // Correspondences whose rays do not meet in front of both cameras are
+    // left out of the bundle adjustment (they would have no valid
+    // projection); the optimal F below still uses all of them.
+    let keep: Vec<usize> = (0..c.len())
+        .filter(|&a| {
+            let x = &rec.points[a];
+            x.iter().all(|v| v.is_finite())
+                && rec.cameras.iter().all(|cam| cam.project(x).is_some())
+        })
+        .collect();
+    if keep.len() < c.len() {
+        let dropped: Vec<usize> = (0..c.len())
+            .filter(|a| !keep.contains(a))
+            .map(|a| a + 1)
+            .take(5)
+            .collect();
         warnings.push(format!(
-            "{} of {} points triangulate behind a camera with the initial pose",
-            c.len() - rec.in_front,
-            c.len()
+            "{} of {} correspondences triangulate behind a camera or not at all and are left out \
+             of bundle adjustment (correspondences {:?}{})",
+            c.len() - keep.len(),
+            c.len(),
+            dropped,
+            if c.len() - keep.len() > dropped.len() {
+                ", …"
+            } else {
+                ""
+            }
         ));
     }
-    let observations = (0..c.len())
-        .flat_map(|a| {
+    let observations = keep
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &a)| {
             [
                 Observation {
                     camera: 0,
-                    point: a as u32,
+                    point: i as u32,
                     xy: c[a].x,
                 },
                 Observation {
                     camera: 1,
-                    point: a as u32,
+                    point: i as u32,
                     xy: c[a].x2,
                 },
             ]
         })
         .collect();
-    let mut problem = Problem::new(rec.cameras.to_vec(), rec.points, observations)?;
+    let points: Vec<[f64; 3]> = keep.iter().map(|&a| rec.points[a]).collect();
+    let mut problem = Problem::new(rec.cameras.to_vec(), points, observations)?;
     for cam in 0..2 {
         problem.fix(cam, crate::camera::kanatani::U0)?;
         problem.fix(cam, crate::camera::kanatani::V0)?;

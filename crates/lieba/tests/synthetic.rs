@@ -212,7 +212,9 @@ fn fixed_parameters_stay_fixed() {
         ..Options::default()
     };
     let s = lieba::solve(&mut problem, &options).unwrap();
-    assert_eq!(s.num_unknowns, 3 * 37 + 5 * 7 - 7);
+    // Three constant points fix the frame: no gauge constants on top.
+    assert_eq!(s.num_unknowns, 3 * 37 + 5 * 7);
+    assert_eq!(s.gauge_axis, "none");
     for (got, start) in problem.cameras.iter().zip(&c0) {
         assert_eq!(got.u0, start.u0);
         assert_eq!(got.v0, start.v0);
@@ -283,4 +285,51 @@ fn a_robust_loss_resists_gross_outliers() {
             "{loss}: focal error {robust} vs least squares {plain}"
         );
     }
+}
+
+#[test]
+fn gauge_choices_and_unsolvable_problems() {
+    let (cams, pts) = scene(4, 30, 41);
+    let obs = observe(&cams, &pts, 0.3, 2);
+    let (c0, p0) = perturbed(&cams, &pts, 3);
+    // No gauge: all 9M + 3N unknowns, and the same minimum.
+    let solve = |axis: GaugeAxis| {
+        let mut p = Problem::new(c0.clone(), p0.clone(), obs.clone()).unwrap();
+        let options = Options {
+            threads: 1,
+            gauge_axis: axis,
+            ..Options::default()
+        };
+        lieba::solve(&mut p, &options).unwrap()
+    };
+    let (free, fixed) = (solve(GaugeAxis::None), solve(GaugeAxis::Auto));
+    assert_eq!(free.num_unknowns, 3 * 30 + 4 * 9);
+    assert_eq!(fixed.num_unknowns, 3 * 30 + 4 * 9 - 7);
+    assert!((free.final_cost_px2 - fixed.final_cost_px2).abs() < 1e-6 * fixed.final_cost_px2);
+    // Constant pose parameters with an explicit axis are ambiguous.
+    let mut p = Problem::new(c0.clone(), p0.clone(), obs.clone()).unwrap();
+    p.fix(2, 3).unwrap();
+    let options = Options {
+        gauge_axis: GaugeAxis::X,
+        ..Options::default()
+    };
+    let e = lieba::solve(&mut p, &options).unwrap_err().to_string();
+    assert!(e.contains("already fix"), "{e}");
+    // A point seen once, a camera seen by nobody: refused, and the problem
+    // is left in its own frame.
+    let mut once = obs.clone();
+    once.retain(|o| !(o.point == 5 && o.camera != 0));
+    let mut p = Problem::new(c0.clone(), p0.clone(), once).unwrap();
+    let e = lieba::solve(&mut p, &Options::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("point 5 is observed 1 time"), "{e}");
+    assert_eq!(p.points, p0);
+    let mut none = obs.clone();
+    none.retain(|o| o.camera != 3);
+    let mut p = Problem::new(c0.clone(), p0.clone(), none).unwrap();
+    let e = lieba::solve(&mut p, &Options::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("camera 3 has no observations"), "{e}");
 }

@@ -154,8 +154,13 @@ impl CameraModel for BalCamera {
 
     const CENTRE: usize = T;
     const ROTATION: usize = OMEGA;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
 
     /// The optical centre c = −Rᵀ t.
+    fn gauge_translation(&self) -> [f64; 3] {
+        self.t
+    }
+
     fn centre(&self) -> [f64; 3] {
         let c = so3::mul_t_vec(&self.r, &self.t);
         [-c[0], -c[1], -c[2]]

@@ -211,8 +211,13 @@ impl CameraModel for KanataniCamera {
 
     const CENTRE: usize = T;
     const ROTATION: usize = OMEGA;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = true;
 
     fn centre(&self) -> [f64; 3] {
+        self.t
+    }
+
+    fn gauge_translation(&self) -> [f64; 3] {
         self.t
     }
 

@@ -54,9 +54,14 @@ pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
     /// some of them constant).
     const CENTRE: usize;
     const ROTATION: usize;
+    /// Whether the `CENTRE` parameters are the optical centre itself.
+    const CENTRE_IS_OPTICAL_CENTRE: bool;
 
     /// Optical centre in the world frame.
     fn centre(&self) -> [f64; 3];
+    /// The current values of the three parameters at `CENTRE` (the optical
+    /// centre for the paper's camera, the translation of P = RX + t for BAL).
+    fn gauge_translation(&self) -> [f64; 3];
     /// Orientation: columns are the camera axes in the world frame.
     fn rotation(&self) -> crate::so3::Mat3;
     /// The same camera in the world frame X′ = Rᵀ(X − t)/s (Eq. 27).

@@ -54,12 +54,14 @@ pub fn decompose(p: &[[f64; 4]; 3]) -> Result<Decomposition, String> {
     if !p.iter().flatten().all(|v| v.is_finite()) {
         return Err("projection matrix has a non-finite entry".into());
     }
-    let mut q: Mat3 = [
-        [p[0][0], p[0][1], p[0][2]],
-        [p[1][0], p[1][1], p[1][2]],
-        [p[2][0], p[2][1], p[2][2]],
-    ];
-    let mut qv = [p[0][3], p[1][3], p[2][3]];
+    // P is defined up to scale: work with P / max|P_ij| so that the
+    // singularity test does not depend on it (nor overflow).
+    let m = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(m > 0.0) {
+        return Err("the projection matrix is zero".into());
+    }
+    let mut q: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| p[i][j] / m));
+    let mut qv = [p[0][3] / m, p[1][3] / m, p[2][3] / m];
     let scale = q.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let det = so3::det(&q);
     if !(det.abs() > 1e-12 * scale.powi(3)) {
@@ -147,6 +149,27 @@ mod tests {
                 }
             }
             assert!((so3::det(&d.r) - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_scale_of_p_does_not_matter() {
+        let r = so3::exp(&[0.1, 0.2, -0.3]);
+        let k = [[500.0, 0.0, 320.0], [0.0, 510.0, 240.0], [0.0, 0.0, 1.0]];
+        let krt = so3::mul(&k, &so3::transpose(&r));
+        let kt = so3::mul_vec(&krt, &[1.0, 2.0, 3.0]);
+        let base = decompose(&std::array::from_fn(|i| {
+            std::array::from_fn(|j| if j < 3 { krt[i][j] } else { -kt[i] })
+        }))
+        .unwrap();
+        for s in [1e-300, 1e300, -1e-200] {
+            let p: [[f64; 4]; 3] = std::array::from_fn(|i| {
+                std::array::from_fn(|j| s * if j < 3 { krt[i][j] } else { -kt[i] })
+            });
+            let d = decompose(&p).unwrap();
+            for i in 0..3 {
+                assert!((d.t[i] - base.t[i]).abs() < 1e-9);
+            }
         }
     }
 

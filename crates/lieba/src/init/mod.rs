@@ -85,8 +85,10 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
     // reconstruction may come out mirrored: det Q > 0 and every point at
     // negative depth (the Oxford dinosaur is such a case). Its mirror image
     // X ↦ −X, t ↦ −t (R unchanged) projects identically and has the points
-    // in front; after the gauge normalisation of Eq. 27 the two problems are
-    // the same, so the solve does not depend on this choice.
+    // in front, so lieba reconstructs that one. The cost is the same
+    // function of the parameters up to the reflection, so the LM iterates
+    // are the paper's (its normalised problem is this one reflected through
+    // the origin).
     let (mut front, mut back) = (0usize, 0usize);
     for &(row, x) in &candidates {
         for (k, xy) in tracks.rows[row].iter().enumerate() {
@@ -177,7 +179,24 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
             "no track is seen in two frames: nothing to reconstruct".into(),
         ));
     }
-    let problem = Problem::new(cameras, points, observations)?;
+    let mut problem = Problem::new(cameras, points, observations)?;
+    // Frames that no kept track sees have nothing to adjust: held constant.
+    let mut seen = vec![false; problem.num_cameras()];
+    for o in problem.observations() {
+        seen[o.camera as usize] = true;
+    }
+    let unseen: Vec<usize> = (0..seen.len()).filter(|&k| !seen[k]).collect();
+    if !unseen.is_empty() {
+        for &k in &unseen {
+            for param in 0..KanataniCamera::DIM {
+                problem.fix(k, param)?;
+            }
+        }
+        warnings.push(format!(
+            "frames {:?} are seen by no track: their cameras are held constant",
+            unseen.iter().map(|k| k + 1).collect::<Vec<_>>()
+        ));
+    }
     Ok(Sequence {
         problem,
         report,
