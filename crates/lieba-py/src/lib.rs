@@ -11,6 +11,9 @@ use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Mutex};
+use std::time::Duration;
 
 /// lieba's errors as Python exceptions: file errors are OSError, the rest
 /// ValueError, each with lieba's message (file, line, what is wrong).
@@ -344,44 +347,75 @@ fn solve(
     };
     options.validate().map_err(to_py)?;
     let mut out = problem.clone();
-    let mut stop: Option<&'static str> = None;
-    let mut failure: Option<PyErr> = None;
-    let result = {
-        let (stop, failure) = (&mut stop, &mut failure);
-        let mut on_trial = |r: &IterationRecord| -> bool {
-            Python::attach(|py| {
-                if let Err(e) = py.check_signals() {
-                    if e.is_instance_of::<PyKeyboardInterrupt>(py) {
-                        *stop = Some("keyboard_interrupt");
-                    } else {
-                        *failure = Some(e);
+    // The solver runs on its own thread (its LM loop lives in its thread
+    // pool); this thread, the caller's, waits with the GIL released and
+    // looks for Ctrl-C every 20 ms — only the main thread can see signals.
+    // A KeyboardInterrupt sets `interrupt`, which the per-trial callback
+    // reads, and the solve returns the best state reached.
+    let interrupt = AtomicBool::new(false);
+    let stop: Mutex<Option<&'static str>> = Mutex::new(None);
+    let failure: Mutex<Option<PyErr>> = Mutex::new(None);
+    let on_trial = |r: &IterationRecord| -> bool {
+        if interrupt.load(Ordering::Relaxed) {
+            return false;
+        }
+        let Some(cb) = &callback else { return true };
+        Python::attach(
+            |py| match record_dict(py, r).and_then(|d| cb.call1(py, (d,))) {
+                Ok(v) => {
+                    // Only an explicit False stops; None and True go on.
+                    let v = v.bind(py);
+                    let stop_now =
+                        v.is_instance_of::<pyo3::types::PyBool>() && !v.is_truthy().unwrap_or(true);
+                    if stop_now {
+                        *stop.lock().unwrap_or_else(|e| e.into_inner()) = Some("callback");
                     }
-                    return false;
+                    !stop_now
                 }
-                let Some(cb) = &callback else { return true };
-                let go_on = record_dict(py, r).and_then(|d| cb.call1(py, (d,)));
-                match go_on {
-                    Ok(v) => {
-                        // Only an explicit False stops; None and True go on.
-                        let stop_now = v.bind(py).is_instance_of::<pyo3::types::PyBool>()
-                            && !v.bind(py).is_truthy().unwrap_or(true);
-                        if stop_now {
-                            *stop = Some("callback");
-                        }
-                        !stop_now
-                    }
-                    Err(e) => {
-                        *failure = Some(e);
-                        false
-                    }
+                Err(e) => {
+                    *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                    false
                 }
-            })
-        };
-        py.detach(|| match &mut out.inner {
-            Inner::Kanatani(p) => lieba::solve_with_callback(p, &options, &mut on_trial),
-            Inner::Bal(p) => lieba::solve_with_callback(p, &options, &mut on_trial),
-        })
+            },
+        )
     };
+    let result = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done_tx, done_rx) = mpsc::channel::<()>();
+            let inner = &mut out.inner;
+            let worker = scope.spawn(move || {
+                let r = match inner {
+                    Inner::Kanatani(p) => lieba::solve_with_callback(p, &options, on_trial),
+                    Inner::Bal(p) => lieba::solve_with_callback(p, &options, on_trial),
+                };
+                let _ = done_tx.send(());
+                r
+            });
+            while let Err(mpsc::RecvTimeoutError::Timeout) =
+                done_rx.recv_timeout(Duration::from_millis(20))
+            {
+                let signalled = Python::attach(|py| match py.check_signals() {
+                    Ok(()) => false,
+                    Err(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => true,
+                    Err(e) => {
+                        *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                        true
+                    }
+                });
+                if signalled {
+                    let mut s = stop.lock().unwrap_or_else(|e| e.into_inner());
+                    if s.is_none() {
+                        *s = Some("keyboard_interrupt");
+                    }
+                    interrupt.store(true, Ordering::Relaxed);
+                }
+            }
+            worker.join()
+        })
+    });
+    let result = result.map_err(|_| PyValueError::new_err("the solver thread panicked"))?;
+    let stop = stop.into_inner().unwrap_or_else(|e| e.into_inner());
+    let failure = failure.into_inner().unwrap_or_else(|e| e.into_inner());
     if let Some(e) = failure {
         return Err(e);
     }

@@ -214,10 +214,12 @@ pub fn solve_with_callback<C: CameraModel>(
         .num_threads(threads)
         .build()
         .map_err(|e| Error::InvalidOption(format!("cannot start {threads} threads: {e}")))?;
-    // The LM loop, and so the callback, runs on the caller's thread (a
-    // Python caller can then see its signals); only the parallel stages run
-    // in the pool.
-    run(problem, options, threads, pool, callback)
+    // The whole LM loop runs inside the pool, so that its parallel stages
+    // start without waking threads from outside (the callback therefore
+    // runs on a pool thread; it must be Send).
+    let pool = std::sync::Arc::new(pool);
+    let inner = pool.clone();
+    pool.install(move || run(problem, options, threads, inner, callback))
 }
 
 /// Runs `f` on every chunk in parallel in `pool`.
@@ -230,7 +232,7 @@ fn for_each_chunk(
 }
 
 struct Solver<'a, C: CameraModel> {
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     pattern: Pattern,
     chunks: Vec<Chunk>,
     fixed: Vec<u32>,
@@ -438,7 +440,7 @@ fn run<C: CameraModel>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     mut callback: impl FnMut(&IterationRecord) -> bool,
 ) -> Result<Summary> {
     let start = Instant::now();
@@ -559,7 +561,7 @@ fn iterate<C: CameraModel>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     fixed: &[u32],
     dof: i64,
     callback: &mut impl FnMut(&IterationRecord) -> bool,
