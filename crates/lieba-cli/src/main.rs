@@ -80,6 +80,9 @@ struct SolveArgs {
     /// Robust loss with Ceres' definitions: none, huber:A, cauchy:A, soft_l1:A (A in pixels).
     #[arg(long, default_value = "none")]
     loss: lieba::Loss,
+    /// Solver of the reduced camera system: auto (by size), dense or sparse.
+    #[arg(long, default_value = "auto")]
+    linear_solver: lieba::LinearSolver,
     /// Default strategy without geodesic acceleration (for comparison).
     #[arg(long)]
     no_acceleration: bool,
@@ -213,6 +216,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         exact_hessian: args.exact_hessian,
         geodesic_acceleration: !args.no_acceleration,
         loss: args.loss,
+        linear_solver: args.linear_solver,
         ..Options::default()
     };
     options.validate()?;

@@ -315,7 +315,7 @@ fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py,
 /// for a moment after every LM trial to look for Ctrl-C and to call
 /// `callback(record: dict)`; a callback returning False stops the solve.
 #[pyfunction]
-#[pyo3(signature = (problem, strategy, gauge_axis, epsilon, function_tolerance, f0, max_iterations, threads, exact_hessian, geodesic_acceleration, loss, callback=None))]
+#[pyo3(signature = (problem, strategy, gauge_axis, epsilon, function_tolerance, f0, max_iterations, threads, exact_hessian, geodesic_acceleration, loss, linear_solver, callback=None))]
 #[allow(clippy::too_many_arguments)]
 fn solve(
     py: Python<'_>,
@@ -330,6 +330,7 @@ fn solve(
     exact_hessian: bool,
     geodesic_acceleration: bool,
     loss: &str,
+    linear_solver: &str,
     callback: Option<Py<PyAny>>,
 ) -> PyResult<(PyProblem, String, Option<&'static str>)> {
     let options = Options {
@@ -343,6 +344,7 @@ fn solve(
         exact_hessian,
         geodesic_acceleration,
         loss: loss.parse().map_err(to_py)?,
+        linear_solver: linear_solver.parse().map_err(to_py)?,
         ..Options::default()
     };
     options.validate().map_err(to_py)?;

@@ -27,6 +27,7 @@ pub mod two_view;
 pub use camera::{BalCamera, CameraModel, KanataniCamera};
 pub use error::{Error, Location, Result};
 pub use gauge::GaugeAxis;
+pub use linear::LinearSolver;
 pub use lm::{solve, solve_with_callback, Options, Strategy};
 pub use loss::Loss;
 pub use problem::{Observation, Problem};

@@ -49,7 +49,7 @@ use crate::blocks::{Chunk, Pattern};
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeAxis};
-use crate::linear::dense::DenseSystem;
+use crate::linear::{LinearSolver, ReducedSystem};
 use crate::loss::Loss;
 use crate::problem::Problem;
 use crate::summary::{IterationRecord, Seconds, Summary, Termination};
@@ -115,6 +115,8 @@ pub struct Options {
     pub geodesic_acceleration: bool,
     /// Robust loss (Ceres' definitions), applied with the Triggs correction.
     pub loss: Loss,
+    /// Solver of the reduced camera system.
+    pub linear_solver: LinearSolver,
 }
 
 impl Default for Options {
@@ -131,6 +133,7 @@ impl Default for Options {
             exact_hessian: false,
             geodesic_acceleration: true,
             loss: Loss::Trivial,
+            linear_solver: LinearSolver::Auto,
         }
     }
 }
@@ -239,7 +242,8 @@ struct Solver<'a, C: CameraModel> {
     g: Vec<f64>,
     g_diag_gn: Vec<f64>,
     gc: Vec<f64>,
-    dense: DenseSystem,
+    /// The reduced camera system and its solver.
+    dense: ReducedSystem,
     cameras_new: Vec<C>,
     /// The camera step of the last trial (DIM per camera).
     dc: Vec<f64>,
@@ -479,14 +483,23 @@ fn run<C: CameraModel>(
     for (a, x) in constant_points {
         problem.points[a] = x;
     }
-    let (termination, history, iterations, linear_solves, initial_cost, cost, mut seconds) =
-        outcome?;
+    let (
+        termination,
+        history,
+        iterations,
+        linear_solves,
+        initial_cost,
+        cost,
+        mut seconds,
+        solver_name,
+    ) = outcome?;
     seconds.total = start.elapsed().as_secs_f64();
     let e_px = |cost: f64| e_of(cost, dof);
     let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
     Ok(Summary {
         strategy: options.strategy.to_string(),
         loss: options.loss.to_string(),
+        linear_solver: solver_name.to_string(),
         threads,
         num_cameras: problem.num_cameras(),
         num_points: problem.num_points(),
@@ -553,6 +566,7 @@ type Outcome = (
     f64,
     f64,
     Seconds,
+    &'static str,
 );
 
 /// The LM iterations in the normalised frame.
@@ -599,7 +613,7 @@ fn iterate<C: CameraModel>(
         g: vec![0.0; dim * dim * nc],
         g_diag_gn: vec![0.0; dim * nc],
         gc: vec![0.0; dim * nc],
-        dense: DenseSystem::new(nc, dim, threads),
+        dense: ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
         cameras_new: problem.cameras.clone(),
         dc: vec![0.0; dim * nc],
         scaled: vec![0.0; dim],
@@ -742,6 +756,7 @@ fn iterate<C: CameraModel>(
         cost = solver.evaluate(second_order)?;
         seconds.evaluate += t.elapsed().as_secs_f64();
     };
+    let solver_name = solver.dense.name();
     Ok((
         termination,
         history,
@@ -750,6 +765,7 @@ fn iterate<C: CameraModel>(
         initial_cost,
         cost,
         seconds,
+        solver_name,
     ))
 }
 

@@ -73,6 +73,8 @@ pub struct Summary {
     pub strategy: String,
     /// The robust loss (`none`, `huber:A`, …); costs are ½Σρ(‖ρ‖²) with it.
     pub loss: String,
+    /// The solver of the reduced camera system: `dense` or `sparse`.
+    pub linear_solver: String,
     pub threads: usize,
     pub num_cameras: usize,
     pub num_points: usize,
@@ -168,8 +170,8 @@ impl Summary {
         }
         let _ = writeln!(
             out,
-            "  strategy     {}, {} threads",
-            self.strategy, self.threads
+            "  strategy     {}, loss {}, {} reduced camera system, {} threads",
+            self.strategy, self.loss, self.linear_solver, self.threads
         );
         let _ = writeln!(
             out,

@@ -150,3 +150,26 @@ fn default_strategy_reaches_the_minimum_in_fewer_iterations_than_the_paper() {
         last = r.cost_px2.unwrap();
     }
 }
+
+#[test]
+fn sparse_and_dense_reduced_systems_give_the_same_run() {
+    let mut a = dinosaur("dino_Ps.mat");
+    let mut b = a.clone();
+    let mut options = paper_options(2);
+    options.linear_solver = lieba::LinearSolver::Dense;
+    let sa = lieba::solve(&mut a.problem, &options).unwrap();
+    options.linear_solver = lieba::LinearSolver::Sparse;
+    let sb = lieba::solve(&mut b.problem, &options).unwrap();
+    assert_eq!(
+        (sa.linear_solver.as_str(), sb.linear_solver.as_str()),
+        ("dense", "sparse")
+    );
+    assert_eq!(sa.iterations, sb.iterations);
+    assert_eq!(sa.linear_solves, sb.linear_solves);
+    assert!((sa.final_cost - sb.final_cost).abs() < 1e-10 * sa.final_cost);
+    for (x, y) in a.problem.points.iter().zip(&b.problem.points) {
+        for i in 0..3 {
+            assert!((x[i] - y[i]).abs() < 1e-7 * (1.0 + x[i].abs()));
+        }
+    }
+}

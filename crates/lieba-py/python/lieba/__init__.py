@@ -270,8 +270,8 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
     strategy : "default" (geodesic acceleration, gain-ratio damping, stops at
         |ΔE|/E < function_tolerance) or "paper" (method.md §4, stops at
         |ΔE| ≤ n ε²/f0²).
-    linear_solver : "auto" or "dense" (the reduced camera system by dense
-        Cholesky; sparse and iterative solvers are not available yet).
+    linear_solver : "auto" (by size), "dense" or "sparse" (faer's Cholesky of
+        the reduced camera system; symbolic analysis once per problem).
     loss : None (least squares) or "huber:A", "cauchy:A", "soft_l1:A" with
         Ceres' definitions and scale A in pixels (Triggs correction).
     threads : worker threads, 0 = one per core. Results are bit-for-bit
@@ -283,8 +283,9 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
     The GIL is released while solving. Ctrl-C stops the solve cleanly and
     returns the best state reached, marked interrupted.
     """
-    if linear_solver not in ("auto", "dense"):
-        raise ValueError(f"linear_solver {linear_solver!r}: only 'auto' and 'dense' are available")
+    if linear_solver not in ("auto", "dense", "sparse"):
+        raise ValueError(f"linear_solver {linear_solver!r}: expected 'auto', 'dense' or 'sparse' "
+                         "(the iterative solver is not available yet)")
     if loss is None:
         loss = "none"
     if not isinstance(loss, str):
@@ -298,7 +299,7 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
             raise ValueError(f"{name} {v!r}: expected a finite number")
     inner, summary_json, stopped_by = _lieba.solve(
         problem._p, strategy, gauge_axis, float(epsilon), float(function_tolerance), float(f0),
-        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), loss, callback)
+        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), loss, linear_solver, callback)
     summary = Summary(json.loads(summary_json))
     return Result(Problem._wrap(inner), summary, summary.termination["reason"] == "interrupted", stopped_by)
 

@@ -1,0 +1,206 @@
+//! The reduced camera system as a sparse matrix, solved by faer's sparse
+//! Cholesky factorisation. The pattern of S is that of the co-visibility
+//! graph (one D×D block per camera and per pair of cameras that see a
+//! common point) and does not change between LM iterations, so the
+//! symbolic analysis (AMD ordering, elimination tree, supernodes) is done
+//! once per problem; each trial refills the values in place and factorises
+//! numerically into preallocated storage.
+//!
+//! Storage is the lower triangle in compressed columns: column (a, k) holds
+//! rows (a, l ≥ k) of camera a's diagonal block, then rows (b, 0..D) of every
+//! camera b > a that shares a point with a. Parameters held constant have
+//! zero rows and columns and a unit diagonal, as in [`super::dense`].
+
+use super::dense::NotPositiveDefinite;
+use crate::blocks::{Chunk, Pattern};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, Mat, Par, Side};
+
+pub(crate) struct SparseSystem {
+    dim: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    values: Vec<f64>,
+    /// Start of column (a, k) in `values` (its diagonal entry).
+    col_start: Vec<usize>,
+    /// For pair p = (a, b) and k: where rows (b, 0..D) of column (a, k) start.
+    pair_start: Vec<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    rhs: Mat<f64>,
+    buffer: MemBuffer,
+    par: Par,
+}
+
+impl SparseSystem {
+    pub fn new(
+        num_cameras: usize,
+        dim: usize,
+        pattern: &Pattern,
+        threads: usize,
+    ) -> crate::Result<Self> {
+        let n = num_cameras * dim;
+        // Partners of each camera, in increasing order, with their pair index.
+        let mut partners: Vec<Vec<(usize, usize)>> = vec![Vec::new(); num_cameras];
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            partners[a as usize].push((b as usize, p));
+        }
+        for list in &mut partners {
+            list.sort_unstable();
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        let mut col_start = vec![0; n];
+        let mut pair_start = vec![0; pattern.pairs.len() * dim];
+        col_ptr.push(0);
+        for a in 0..num_cameras {
+            for k in 0..dim {
+                col_start[a * dim + k] = row_idx.len();
+                row_idx.extend((k..dim).map(|l| a * dim + l));
+                for &(b, p) in &partners[a] {
+                    pair_start[p * dim + k] = row_idx.len();
+                    row_idx.extend((0..dim).map(|l| b * dim + l));
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let symbolic_ref = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            symbolic_ref,
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| crate::Error::InvalidProblem(format!("sparse symbolic Cholesky: {e:?}")))?;
+        let par = if threads > 1 {
+            Par::rayon(threads)
+        } else {
+            Par::Seq
+        };
+        let req = symbolic
+            .factorize_numeric_llt_scratch::<f64>(par, Default::default())
+            .or(symbolic.solve_in_place_scratch::<f64>(1, par));
+        let l_values = vec![0.0; symbolic.len_val()];
+        let nnz = row_idx.len();
+        Ok(SparseSystem {
+            dim,
+            values: vec![0.0; nnz],
+            col_ptr,
+            row_idx,
+            col_start,
+            pair_start,
+            symbolic,
+            l_values,
+            rhs: Mat::zeros(n, 1),
+            buffer: MemBuffer::new(req),
+            par,
+        })
+    }
+
+    /// Fills S and b = −g_c + Σ Wᵀ E⁻¹ g_α (as [`super::dense::DenseSystem::assemble`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        &mut self,
+        g: &[f64],
+        g_diag_gn: &[f64],
+        gc: &[f64],
+        lambda: f64,
+        fixed: &[u32],
+        chunks: &[Chunk],
+        pattern: &Pattern,
+    ) {
+        let dim = self.dim;
+        let dd = dim * dim;
+        for (c, &mask) in fixed.iter().enumerate() {
+            for l in 0..dim {
+                let start = self.col_start[c * dim + l];
+                // Column (c, l), rows (c, k ≥ l): element (k, l) of the block.
+                for k in l..dim {
+                    let mut v = g[c * dd + k * dim + l];
+                    if k == l {
+                        v += lambda * g_diag_gn[c * dim + k];
+                    }
+                    for ch in chunks {
+                        v += ch.s_diag[c * dd + k * dim + l];
+                    }
+                    if mask & (1 << k) != 0 || mask & (1 << l) != 0 {
+                        v = if k == l { 1.0 } else { 0.0 };
+                    }
+                    self.values[start + (k - l)] = v;
+                }
+                let mut b = -gc[c * dim + l];
+                for ch in chunks {
+                    b += ch.rhs[c * dim + l];
+                }
+                self.rhs[(c * dim + l, 0)] = if mask & (1 << l) != 0 { 0.0 } else { b };
+            }
+        }
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            for k in 0..dim {
+                let start = self.pair_start[p * dim + k];
+                for l in 0..dim {
+                    let mut v = 0.0;
+                    for ch in chunks {
+                        v += ch.s_pairs[p * dd + k * dim + l];
+                    }
+                    if fixed[a] & (1 << k) != 0 || fixed[b] & (1 << l) != 0 {
+                        v = 0.0;
+                    }
+                    self.values[start + l] = v;
+                }
+            }
+        }
+    }
+
+    /// Factorises S numerically and overwrites b with the solution.
+    pub fn solve(&mut self) -> Result<(), NotPositiveDefinite> {
+        let n = self.rhs.nrows();
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
+            &self.values,
+        );
+        let stack = MemStack::new(&mut self.buffer);
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut self.l_values,
+                a,
+                Side::Lower,
+                LltRegularization::default(),
+                self.par,
+                stack,
+                Default::default(),
+            )
+            .map_err(|_| NotPositiveDefinite)?;
+        self.substitute();
+        if self.solution().iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(NotPositiveDefinite)
+        }
+    }
+
+    fn substitute(&mut self) {
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        let stack = MemStack::new(&mut self.buffer);
+        llt.solve_in_place_with_conj(Conj::No, self.rhs.as_mut(), self.par, stack);
+    }
+
+    /// Solves S x = b again with the last factor, overwriting `b`.
+    pub fn solve_again(&mut self, b: &mut [f64]) {
+        for (i, v) in b.iter().enumerate() {
+            self.rhs[(i, 0)] = *v;
+        }
+        self.substitute();
+        b.copy_from_slice(self.rhs.col_as_slice(0));
+    }
+
+    pub fn solution(&self) -> &[f64] {
+        self.rhs.col_as_slice(0)
+    }
+}
