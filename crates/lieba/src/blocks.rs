@@ -96,6 +96,7 @@ pub(crate) struct Chunk {
     pub s_diag: Vec<f64>,    // D×D per camera: −Σ Wᵀ E⁻¹ W
     pub s_pairs: Vec<f64>,   // D×D per pair
     pub rhs: Vec<f64>,       // D per camera: Σ Wᵀ E⁻¹ g_α
+    pub prod: Vec<f64>,      // D per camera: Σ Wᵀ E⁻¹ W v of the last product
     pub y: Vec<f64>,         // scratch: E⁻¹ W of one point's observations
     pub h_local: Vec<f64>,   // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
@@ -155,6 +156,7 @@ impl Chunk {
             s_diag: vec![0.0; dim * dim * problem_cameras],
             s_pairs: vec![0.0; dim * dim * pattern.pairs.len()],
             rhs: vec![0.0; dim * problem_cameras],
+            prod: vec![0.0; dim * problem_cameras],
             y: vec![0.0; 3 * dim * pattern.max_track],
             h_local: vec![0.0; (dim + 3) * (dim + 3)],
             dp: vec![0.0; 3 * np],

@@ -225,6 +225,49 @@ pub fn solve_with_callback<C: CameraModel>(
     pool.install(move || run(problem, options, threads, inner, callback))
 }
 
+/// The matrix-free product v ↦ S v = (G + λD) v − Σ_α Wᵀ E⁻¹ W v for the
+/// iterative solver (the direct ones never call it).
+fn schur_operator<'a, C: CameraModel>(
+    pool: &'a rayon::ThreadPool,
+    chunks: &'a mut [Chunk],
+    problem: &'a Problem<C>,
+    g: &'a [f64],
+    gd: &'a [f64],
+    fixed: &'a [u32],
+    lambda: f64,
+) -> impl FnMut(&[f64], &mut [f64]) + 'a {
+    let dim = C::DIM;
+    move |v: &[f64], out: &mut [f64]| {
+        for_each_chunk(pool, chunks, |c| c.schur_product(problem, v));
+        let dd = dim * dim;
+        for (c, &mask) in fixed.iter().enumerate() {
+            for k in 0..dim {
+                let i = c * dim + k;
+                if mask & (1 << k) != 0 {
+                    out[i] = v[i];
+                    continue;
+                }
+                // G is stored as its lower triangle.
+                let mut s = lambda * gd[i] * v[i];
+                for l in 0..dim {
+                    let gkl = if l <= k {
+                        g[c * dd + k * dim + l]
+                    } else {
+                        g[c * dd + l * dim + k]
+                    };
+                    if mask & (1 << l) == 0 {
+                        s += gkl * v[c * dim + l];
+                    }
+                }
+                for ch in chunks.iter() {
+                    s -= ch.prod[i];
+                }
+                out[i] = s;
+            }
+        }
+    }
+}
+
 /// Runs `f` on every chunk in parallel in `pool`.
 fn for_each_chunk(
     pool: &rayon::ThreadPool,
@@ -244,6 +287,8 @@ struct Solver<'a, C: CameraModel> {
     gc: Vec<f64>,
     /// The reduced camera system and its solver.
     dense: ReducedSystem,
+    /// The damping of the last trial (for the matrix-free product).
+    lambda: f64,
     cameras_new: Vec<C>,
     /// The camera step of the last trial (DIM per camera).
     dc: Vec<f64>,
@@ -305,16 +350,19 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     fn trial(&mut self, lambda: f64, with_candidate: bool, seconds: &mut Seconds) -> Trial {
         let t0 = Instant::now();
         let adaptive = self.adaptive_point_damping;
+        let with_pairs = self.dense.needs_pairs();
         let problem = &*self.problem;
         let pattern = &self.pattern;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.indefinite = c.eliminate(problem, pattern, lambda, adaptive).is_err()
+            c.indefinite = c
+                .eliminate(problem, pattern, lambda, adaptive, with_pairs)
+                .is_err()
         });
         if self.chunks.iter().any(|c| c.indefinite) {
             seconds.schur += t0.elapsed().as_secs_f64();
             return Trial::Indefinite;
         }
-        self.dense.assemble(
+        let assembled = self.dense.assemble(
             &self.g,
             &self.g_diag_gn,
             &self.gc,
@@ -325,8 +373,23 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         );
         let t1 = Instant::now();
         seconds.schur += (t1 - t0).as_secs_f64();
-        let (pool, dense) = (&self.pool, &mut self.dense);
-        match pool.install(|| dense.solve()) {
+        if assembled.is_err() {
+            return Trial::Indefinite;
+        }
+        self.lambda = lambda;
+        let solved = {
+            let mut op = schur_operator(
+                &self.pool,
+                &mut self.chunks,
+                &*self.problem,
+                &self.g,
+                &self.g_diag_gn,
+                &self.fixed,
+                lambda,
+            );
+            self.dense.solve(&mut op)
+        };
+        match solved {
             Ok(()) => self.dc.copy_from_slice(self.dense.solution()),
             Err(_) => {
                 seconds.solve += t1.elapsed().as_secs_f64();
@@ -389,7 +452,18 @@ impl<'a, C: CameraModel> Solver<'a, C> {
                 b
             };
         }
-        self.dense.solve_again(&mut self.dc2);
+        {
+            let mut op = schur_operator(
+                &self.pool,
+                &mut self.chunks,
+                &*self.problem,
+                &self.g,
+                &self.g_diag_gn,
+                &self.fixed,
+                self.lambda,
+            );
+            self.dense.solve_again(&mut self.dc2, &mut op);
+        }
         let dc2 = &self.dc2;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.acceleration_back_substitute(problem, dc2)
@@ -614,6 +688,7 @@ fn iterate<C: CameraModel>(
         g_diag_gn: vec![0.0; dim * nc],
         gc: vec![0.0; dim * nc],
         dense: ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+        lambda: options.initial_damping,
         cameras_new: problem.cameras.clone(),
         dc: vec![0.0; dim * nc],
         scaled: vec![0.0; dim],

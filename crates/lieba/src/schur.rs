@@ -88,6 +88,7 @@ impl Chunk {
         pattern: &Pattern,
         lambda: f64,
         adaptive: bool,
+        with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
         let dim = C::DIM;
         let dd = dim * dim;
@@ -160,7 +161,11 @@ impl Chunk {
                 let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
                 sub_wt_y_lower::<C>(s, w, y);
             }
-            // Off-diagonal blocks for every pair i < j of this point's views.
+            // Off-diagonal blocks for every pair i < j of this point's views
+            // (not needed when S is applied matrix-free).
+            if !with_pairs {
+                continue;
+            }
             let mut pid = pattern.pair_start[a];
             for i in 0..count {
                 let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
@@ -227,6 +232,47 @@ impl Chunk {
         std::array::from_fn(|r| {
             -(inv[r * 3] * b[0] + inv[r * 3 + 1] * b[1] + inv[r * 3 + 2] * b[2])
         })
+    }
+
+    /// This chunk's part of the matrix-free product: prod_κ = Σ_α W_ακᵀ
+    /// E_α⁻¹ (Σ_λ W_αλ v_λ), with the E_α⁻¹ of the last elimination.
+    pub fn schur_product<C: CameraModel>(&mut self, problem: &Problem<C>, v: &[f64]) {
+        let dim = C::DIM;
+        for &k in &self.touched_cameras {
+            let k = k as usize;
+            self.prod[k * dim..(k + 1) * dim].fill(0.0);
+        }
+        let ranges = problem.point_ranges();
+        for a in self.points.clone() {
+            let la = a - self.points.start;
+            let mut y = [0.0; 3];
+            for oi in ranges[a]..ranges[a + 1] {
+                let cam = problem.observations[oi].camera as usize;
+                let lo = oi - self.obs.start;
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let x = &v[cam * dim..(cam + 1) * dim];
+                for r in 0..3 {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s += w[r * dim + k] * x[k];
+                    }
+                    y[r] += s;
+                }
+            }
+            let inv = &self.e_inv[la * 9..la * 9 + 9];
+            let z: [f64; 3] = std::array::from_fn(|r| {
+                inv[r * 3] * y[0] + inv[r * 3 + 1] * y[1] + inv[r * 3 + 2] * y[2]
+            });
+            for oi in ranges[a]..ranges[a + 1] {
+                let cam = problem.observations[oi].camera as usize;
+                let lo = oi - self.obs.start;
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let out = &mut self.prod[cam * dim..(cam + 1) * dim];
+                for k in 0..dim {
+                    out[k] += w[k] * z[0] + w[dim + k] * z[1] + w[2 * dim + k] * z[2];
+                }
+            }
+        }
     }
 
     /// The candidate points X + α·ΔX.
@@ -449,7 +495,8 @@ mod schur_equals_dense {
             }
         }
         for ch in &mut chunks {
-            ch.eliminate(&problem, &pattern, lambda, false).unwrap();
+            ch.eliminate(&problem, &pattern, lambda, false, true)
+                .unwrap();
         }
         let mut dense = DenseSystem::new(nc, d, 1);
         dense.assemble(&g, &gd, &gc, lambda, &fixed, &chunks, &pattern);

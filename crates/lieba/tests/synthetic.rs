@@ -333,3 +333,37 @@ fn gauge_choices_and_unsolvable_problems() {
         .to_string();
     assert!(e.contains("camera 3 has no observations"), "{e}");
 }
+
+#[test]
+fn every_linear_solver_reaches_the_same_minimum() {
+    let (cams, pts) = scene(7, 120, 51);
+    let obs = observe(&cams, &pts, 0.5, 52);
+    let (c0, p0) = perturbed(&cams, &pts, 53);
+    let mut costs = Vec::new();
+    for solver in [
+        lieba::LinearSolver::Dense,
+        lieba::LinearSolver::Sparse,
+        lieba::LinearSolver::Iterative,
+    ] {
+        for strategy in [Strategy::Default, Strategy::Paper] {
+            let mut p = Problem::new(c0.clone(), p0.clone(), obs.clone()).unwrap();
+            let options = Options {
+                threads: 2,
+                linear_solver: solver,
+                strategy,
+                epsilon_px: 1e-4,
+                ..Options::default()
+            };
+            let s = lieba::solve(&mut p, &options).unwrap();
+            assert_eq!(s.linear_solver, solver.to_string());
+            costs.push((solver, strategy, s.final_cost_px2));
+        }
+    }
+    let best = costs.iter().map(|c| c.2).fold(f64::INFINITY, f64::min);
+    for (solver, strategy, c) in costs {
+        assert!(
+            (c - best) / best < 1e-6,
+            "{solver} {strategy}: {c} vs {best}"
+        );
+    }
+}

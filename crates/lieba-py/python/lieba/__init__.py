@@ -270,8 +270,9 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
     strategy : "default" (geodesic acceleration, gain-ratio damping, stops at
         |ΔE|/E < function_tolerance) or "paper" (method.md §4, stops at
         |ΔE| ≤ n ε²/f0²).
-    linear_solver : "auto" (by size), "dense" or "sparse" (faer's Cholesky of
-        the reduced camera system; symbolic analysis once per problem).
+    linear_solver : "auto" (by size), "dense", "sparse" (faer's Cholesky of
+        the reduced camera system; symbolic analysis once per problem) or
+        "iterative" (Schur-Jacobi preconditioned CG, S applied matrix-free).
     loss : None (least squares) or "huber:A", "cauchy:A", "soft_l1:A" with
         Ceres' definitions and scale A in pixels (Triggs correction).
     threads : worker threads, 0 = one per core. Results are bit-for-bit
@@ -283,9 +284,8 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
     The GIL is released while solving. Ctrl-C stops the solve cleanly and
     returns the best state reached, marked interrupted.
     """
-    if linear_solver not in ("auto", "dense", "sparse"):
-        raise ValueError(f"linear_solver {linear_solver!r}: expected 'auto', 'dense' or 'sparse' "
-                         "(the iterative solver is not available yet)")
+    if linear_solver not in ("auto", "dense", "sparse", "iterative"):
+        raise ValueError(f"linear_solver {linear_solver!r}: expected 'auto', 'dense', 'sparse' or 'iterative'")
     if loss is None:
         loss = "none"
     if not isinstance(loss, str):

@@ -3,11 +3,13 @@
 //! per problem) for many, chosen by size unless the caller says.
 
 pub(crate) mod dense;
+pub(crate) mod iterative;
 pub(crate) mod sparse;
 
 use crate::blocks::{Chunk, Pattern};
 use crate::error::{Error, Result};
 use dense::{DenseSystem, NotPositiveDefinite};
+use iterative::IterativeSystem;
 use sparse::SparseSystem;
 
 /// Which solver of the reduced camera system.
@@ -19,6 +21,8 @@ pub enum LinearSolver {
     Auto,
     Dense,
     Sparse,
+    /// Preconditioned conjugate gradients, S applied matrix-free.
+    Iterative,
 }
 
 impl std::str::FromStr for LinearSolver {
@@ -28,8 +32,9 @@ impl std::str::FromStr for LinearSolver {
             "auto" => Ok(LinearSolver::Auto),
             "dense" => Ok(LinearSolver::Dense),
             "sparse" => Ok(LinearSolver::Sparse),
+            "iterative" => Ok(LinearSolver::Iterative),
             _ => Err(Error::InvalidOption(format!(
-                "linear solver '{s}': expected auto, dense or sparse"
+                "linear solver '{s}': expected auto, dense, sparse or iterative"
             ))),
         }
     }
@@ -41,6 +46,7 @@ impl std::fmt::Display for LinearSolver {
             LinearSolver::Auto => "auto",
             LinearSolver::Dense => "dense",
             LinearSolver::Sparse => "sparse",
+            LinearSolver::Iterative => "iterative",
         })
     }
 }
@@ -49,6 +55,7 @@ impl std::fmt::Display for LinearSolver {
 pub(crate) enum ReducedSystem {
     Dense(DenseSystem),
     Sparse(SparseSystem),
+    Iterative(IterativeSystem),
 }
 
 impl ReducedSystem {
@@ -61,15 +68,21 @@ impl ReducedSystem {
     ) -> Result<Self> {
         let n = num_cameras * dim;
         let pairs = num_cameras * num_cameras.saturating_sub(1) / 2;
-        let dense = match choice {
-            LinearSolver::Dense => true,
-            LinearSolver::Sparse => false,
-            LinearSolver::Auto => n <= 1500 || (2 * pattern.pairs.len() > pairs && n <= 6000),
+        let choice = match choice {
+            LinearSolver::Auto if n <= 1500 || (2 * pattern.pairs.len() > pairs && n <= 6000) => {
+                LinearSolver::Dense
+            }
+            LinearSolver::Auto => LinearSolver::Sparse,
+            other => other,
         };
-        Ok(if dense {
-            ReducedSystem::Dense(DenseSystem::new(num_cameras, dim, threads))
-        } else {
-            ReducedSystem::Sparse(SparseSystem::new(num_cameras, dim, pattern, threads)?)
+        Ok(match choice {
+            LinearSolver::Dense => {
+                ReducedSystem::Dense(DenseSystem::new(num_cameras, dim, threads))
+            }
+            LinearSolver::Iterative => {
+                ReducedSystem::Iterative(IterativeSystem::new(num_cameras, dim))
+            }
+            _ => ReducedSystem::Sparse(SparseSystem::new(num_cameras, dim, pattern, threads)?),
         })
     }
 
@@ -77,6 +90,7 @@ impl ReducedSystem {
         match self {
             ReducedSystem::Dense(_) => "dense",
             ReducedSystem::Sparse(_) => "sparse",
+            ReducedSystem::Iterative(_) => "iterative",
         }
     }
 
@@ -90,26 +104,41 @@ impl ReducedSystem {
         fixed: &[u32],
         chunks: &[Chunk],
         pattern: &Pattern,
-    ) {
+    ) -> std::result::Result<(), NotPositiveDefinite> {
         match self {
             ReducedSystem::Dense(s) => s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks, pattern),
             ReducedSystem::Sparse(s) => {
                 s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks, pattern)
             }
+            ReducedSystem::Iterative(s) => {
+                return s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks)
+            }
         }
+        Ok(())
     }
 
-    pub fn solve(&mut self) -> std::result::Result<(), NotPositiveDefinite> {
+    /// Whether point elimination must form the camera-pair blocks.
+    pub fn needs_pairs(&self) -> bool {
+        !matches!(self, ReducedSystem::Iterative(_))
+    }
+
+    /// Solves S x = b; `apply(v, out)` computes S v for the iterative solver.
+    pub fn solve(
+        &mut self,
+        apply: &mut dyn FnMut(&[f64], &mut [f64]),
+    ) -> std::result::Result<(), NotPositiveDefinite> {
         match self {
             ReducedSystem::Dense(s) => s.solve(),
             ReducedSystem::Sparse(s) => s.solve(),
+            ReducedSystem::Iterative(s) => s.solve(apply),
         }
     }
 
-    pub fn solve_again(&mut self, b: &mut [f64]) {
+    pub fn solve_again(&mut self, b: &mut [f64], apply: &mut dyn FnMut(&[f64], &mut [f64])) {
         match self {
             ReducedSystem::Dense(s) => s.solve_again(b),
             ReducedSystem::Sparse(s) => s.solve_again(b),
+            ReducedSystem::Iterative(s) => s.solve_again(b, apply),
         }
     }
 
@@ -117,6 +146,7 @@ impl ReducedSystem {
         match self {
             ReducedSystem::Dense(s) => s.solution(),
             ReducedSystem::Sparse(s) => s.solution(),
+            ReducedSystem::Iterative(s) => s.solution(),
         }
     }
 }

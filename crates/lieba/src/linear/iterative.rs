@@ -1,0 +1,214 @@
+//! The reduced camera system solved iteratively: conjugate gradients on
+//! S Δc = b, preconditioned by the inverse of S's diagonal blocks (the
+//! Schur–Jacobi preconditioner), with S never formed: each product
+//!
+//! ```text
+//!     S v = (G + λD) v − Σ_α W_αᵀ E_α⁻¹ (W_α v)
+//! ```
+//!
+//! is one pass over the observations (the caller supplies it). The
+//! iteration stops when ‖r‖ ≤ η‖b‖ (an inexact Newton step; η = 0.1, the
+//! forcing term Ceres uses) or after `MAX_ITERATIONS`.
+
+use super::dense::NotPositiveDefinite;
+use crate::blocks::Chunk;
+
+/// Relative residual at which CG stops.
+const FORCING: f64 = 0.1;
+/// Upper bound on CG iterations per solve.
+const MAX_ITERATIONS: usize = 500;
+
+pub(crate) struct IterativeSystem {
+    dim: usize,
+    /// Per camera, the inverse of its diagonal block of S (D×D).
+    precond: Vec<f64>,
+    b: Vec<f64>,
+    x: Vec<f64>,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl IterativeSystem {
+    pub fn new(num_cameras: usize, dim: usize) -> Self {
+        let n = num_cameras * dim;
+        IterativeSystem {
+            dim,
+            precond: vec![0.0; n * dim],
+            b: vec![0.0; n],
+            x: vec![0.0; n],
+            r: vec![0.0; n],
+            z: vec![0.0; n],
+            p: vec![0.0; n],
+            q: vec![0.0; n],
+            scratch: vec![0.0; dim * dim],
+        }
+    }
+
+    /// The preconditioner from the diagonal blocks G_κ + λD_κ − Σ Wᵀ E⁻¹ W
+    /// (lower triangles), and b = −g_c + Σ Wᵀ E⁻¹ g_α.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        &mut self,
+        g: &[f64],
+        g_diag_gn: &[f64],
+        gc: &[f64],
+        lambda: f64,
+        fixed: &[u32],
+        chunks: &[Chunk],
+    ) -> Result<(), NotPositiveDefinite> {
+        let dim = self.dim;
+        let dd = dim * dim;
+        for (c, &mask) in fixed.iter().enumerate() {
+            let m = &mut self.scratch;
+            for k in 0..dim {
+                for l in 0..=k {
+                    let mut v = g[c * dd + k * dim + l];
+                    if k == l {
+                        v += lambda * g_diag_gn[c * dim + k];
+                    }
+                    for ch in chunks {
+                        v += ch.s_diag[c * dd + k * dim + l];
+                    }
+                    if mask & (1 << k) != 0 || mask & (1 << l) != 0 {
+                        v = if k == l { 1.0 } else { 0.0 };
+                    }
+                    m[k * dim + l] = v;
+                    m[l * dim + k] = v;
+                }
+                let mut b = -gc[c * dim + k];
+                for ch in chunks {
+                    b += ch.rhs[c * dim + k];
+                }
+                self.b[c * dim + k] = if mask & (1 << k) != 0 { 0.0 } else { b };
+            }
+            spd_inverse(m, &mut self.precond[c * dd..(c + 1) * dd], dim)?;
+        }
+        Ok(())
+    }
+
+    /// Solves S x = b by preconditioned CG; `apply(v, out)` computes S v.
+    pub fn solve(
+        &mut self,
+        apply: &mut dyn FnMut(&[f64], &mut [f64]),
+    ) -> Result<(), NotPositiveDefinite> {
+        let n = self.b.len();
+        let b_norm = dot(&self.b, &self.b).sqrt();
+        self.x.fill(0.0);
+        if b_norm == 0.0 {
+            return Ok(());
+        }
+        self.r.copy_from_slice(&self.b);
+        self.precondition();
+        self.p.copy_from_slice(&self.z);
+        let mut rz = dot(&self.r, &self.z);
+        for _ in 0..MAX_ITERATIONS {
+            apply(&self.p, &mut self.q);
+            let pq = dot(&self.p, &self.q);
+            if !(pq > 0.0) {
+                return Err(NotPositiveDefinite);
+            }
+            let alpha = rz / pq;
+            for i in 0..n {
+                self.x[i] += alpha * self.p[i];
+                self.r[i] -= alpha * self.q[i];
+            }
+            if dot(&self.r, &self.r).sqrt() <= FORCING * b_norm {
+                break;
+            }
+            self.precondition();
+            let rz_new = dot(&self.r, &self.z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for i in 0..n {
+                self.p[i] = self.z[i] + beta * self.p[i];
+            }
+        }
+        if self.x.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(NotPositiveDefinite)
+        }
+    }
+
+    /// Solves again for another right-hand side (overwritten with x).
+    pub fn solve_again(&mut self, b: &mut [f64], apply: &mut dyn FnMut(&[f64], &mut [f64])) {
+        self.b.copy_from_slice(b);
+        if self.solve(apply).is_err() {
+            self.x.fill(0.0);
+        }
+        b.copy_from_slice(&self.x);
+    }
+
+    pub fn solution(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// z = M⁻¹ r, block by block.
+    fn precondition(&mut self) {
+        let dim = self.dim;
+        for c in 0..self.r.len() / dim {
+            let m = &self.precond[c * dim * dim..(c + 1) * dim * dim];
+            for k in 0..dim {
+                let mut s = 0.0;
+                for l in 0..dim {
+                    s += m[k * dim + l] * self.r[c * dim + l];
+                }
+                self.z[c * dim + k] = s;
+            }
+        }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The inverse of a symmetric positive definite D×D matrix `m` (full
+/// storage), by Cholesky, into `out`.
+fn spd_inverse(m: &mut [f64], out: &mut [f64], dim: usize) -> Result<(), NotPositiveDefinite> {
+    // In-place Cholesky: lower triangle of m becomes L.
+    for j in 0..dim {
+        let mut d = m[j * dim + j];
+        for k in 0..j {
+            d -= m[j * dim + k] * m[j * dim + k];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return Err(NotPositiveDefinite);
+        }
+        let d = d.sqrt();
+        m[j * dim + j] = d;
+        for i in j + 1..dim {
+            let mut s = m[i * dim + j];
+            for k in 0..j {
+                s -= m[i * dim + k] * m[j * dim + k];
+            }
+            m[i * dim + j] = s / d;
+        }
+    }
+    // Columns of the inverse: solve L Lᵀ x = e_c.
+    for c in 0..dim {
+        let mut y = [0.0f64; 32];
+        let y = &mut y[..dim];
+        for i in 0..dim {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= m[i * dim + k] * y[k];
+            }
+            y[i] = s / m[i * dim + i];
+        }
+        for i in (0..dim).rev() {
+            let mut s = y[i];
+            for k in i + 1..dim {
+                s -= m[k * dim + i] * y[k];
+            }
+            y[i] = s / m[i * dim + i];
+        }
+        for i in 0..dim {
+            out[i * dim + c] = y[i];
+        }
+    }
+    Ok(())
+}
