@@ -34,6 +34,8 @@ enum Command {
     /// Simulations of the paper's experiments.
     #[command(subcommand)]
     Experiment(ExperimentCommand),
+    /// Write a seeded synthetic BAL problem (cameras on a ring, noisy views).
+    Synthetic(SyntheticArgs),
     /// Time the paper's and the default strategy on the bundled dinosaur
     /// (reading and initial values excluded) and print the per-phase split.
     Bench(BenchArgs),
@@ -164,6 +166,24 @@ struct ExperimentArgs {
 }
 
 #[derive(Args)]
+struct SyntheticArgs {
+    #[arg(long, default_value_t = 1000)]
+    cameras: usize,
+    #[arg(long, default_value_t = 200_000)]
+    points: usize,
+    /// Observations per point.
+    #[arg(long, default_value_t = 6)]
+    views: usize,
+    /// Pixel noise σ.
+    #[arg(long, default_value_t = 1.0)]
+    noise: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The BAL file to write.
+    output: PathBuf,
+}
+
+#[derive(Args)]
 struct BenchArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
@@ -182,6 +202,7 @@ fn main() -> ExitCode {
         Command::Solve(args) => solve(args),
         Command::Bench(args) => bench(args),
         Command::TwoView(args) => two_view(args),
+        Command::Synthetic(args) => synthetic(args),
         Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
     };
     match result {
@@ -468,6 +489,25 @@ fn experiment_two_view(args: ExperimentArgs) -> lieba::Result<()> {
     if let Some(path) = &args.json {
         write_json(path, &rep)?;
     }
+    Ok(())
+}
+
+fn synthetic(args: SyntheticArgs) -> lieba::Result<()> {
+    let (problem, _, _) = lieba::synthetic::synthetic_bal(&lieba::synthetic::SyntheticOptions {
+        cameras: args.cameras,
+        points: args.points,
+        views: args.views,
+        noise_px: args.noise,
+        seed: args.seed,
+    })?;
+    lieba::io::write_bal(&args.output, &problem)?;
+    println!(
+        "wrote {}: {} cameras, {} points, {} observations",
+        args.output.display(),
+        problem.num_cameras(),
+        problem.num_points(),
+        problem.num_observations()
+    );
     Ok(())
 }
 

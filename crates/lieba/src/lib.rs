@@ -22,6 +22,7 @@ mod problem;
 mod schur;
 pub mod so3;
 mod summary;
+pub mod synthetic;
 pub mod two_view;
 
 pub use camera::{BalCamera, CameraModel, KanataniCamera};
