@@ -721,7 +721,10 @@ fn iterate<C: CameraModel>(
             accepted,
             seconds: start.elapsed().as_secs_f64(),
         };
-    let mut history = vec![record(0, Some(cost), lambda, true, &start)];
+    // Reserved up front so that recording trials does not allocate in the
+    // loop (two trials per iteration is the paper's rule's typical rate).
+    let mut history = Vec::with_capacity(2 * options.max_iterations.min(50_000) + 16);
+    history.push(record(0, Some(cost), lambda, true, &start));
     let termination = 'outer: loop {
         if iterations >= options.max_iterations {
             break Termination {
