@@ -49,7 +49,7 @@ use crate::blocks::{Chunk, Pattern};
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeAxis};
-use crate::linear::{LinearSolver, ReducedSystem};
+use crate::linear::{CameraBlocks, LinearSolver, ReducedSystem};
 use crate::loss::Loss;
 use crate::problem::Problem;
 use crate::summary::{IterationRecord, Seconds, Summary, Termination};
@@ -362,15 +362,16 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             seconds.schur += t0.elapsed().as_secs_f64();
             return Trial::Indefinite;
         }
-        let assembled = self.dense.assemble(
-            &self.g,
-            &self.g_diag_gn,
-            &self.gc,
+        let blocks = CameraBlocks {
+            dim: C::DIM,
+            g: &self.g,
+            g_diag_gn: &self.g_diag_gn,
+            gc: &self.gc,
             lambda,
-            &self.fixed,
-            &self.chunks,
-            &self.pattern,
-        );
+            fixed: &self.fixed,
+            chunks: &self.chunks,
+        };
+        let assembled = self.dense.assemble(&blocks, &self.pattern);
         let t1 = Instant::now();
         seconds.schur += (t1 - t0).as_secs_f64();
         if assembled.is_err() {

@@ -499,7 +499,16 @@ mod schur_equals_dense {
                 .unwrap();
         }
         let mut dense = DenseSystem::new(nc, d, 1);
-        dense.assemble(&g, &gd, &gc, lambda, &fixed, &chunks, &pattern);
+        let blocks = crate::linear::CameraBlocks {
+            dim: d,
+            g: &g,
+            g_diag_gn: &gd,
+            gc: &gc,
+            lambda,
+            fixed: &fixed,
+            chunks: &chunks,
+        };
+        dense.assemble(&blocks, &pattern);
         dense.solve().unwrap();
         let dc = dense.solution().to_vec();
         let mut dp = vec![0.0; 3 * np];

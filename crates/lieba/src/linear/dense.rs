@@ -9,7 +9,8 @@
 //! zero rows and columns; their diagonal is set to 1 so the system stays
 //! definite and their step is exactly 0.
 
-use crate::blocks::{Chunk, Pattern};
+use super::CameraBlocks;
+use crate::blocks::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Conj, Mat, Par};
@@ -48,51 +49,20 @@ impl DenseSystem {
     }
 
     /// Fills S (lower triangle) and b = −g_c + Σ Wᵀ E⁻¹ g_α.
-    #[allow(clippy::too_many_arguments)]
-    pub fn assemble(
-        &mut self,
-        g: &[f64],
-        g_diag_gn: &[f64],
-        gc: &[f64],
-        lambda: f64,
-        fixed: &[u32],
-        chunks: &[Chunk],
-        pattern: &Pattern,
-    ) {
+    pub fn assemble(&mut self, blocks: &CameraBlocks, pattern: &Pattern) {
         let dim = self.dim;
-        let dd = dim * dim;
-        let nc = fixed.len();
+        let nc = blocks.fixed.len();
         for c in 0..nc {
             for k in 0..dim {
                 for l in 0..=k {
-                    let mut v = g[c * dd + k * dim + l];
-                    if k == l {
-                        v += lambda * g_diag_gn[c * dim + k];
-                    }
-                    for ch in chunks {
-                        v += ch.s_diag[c * dd + k * dim + l];
-                    }
-                    self.mat[(c * dim + k, c * dim + l)] = v;
+                    self.mat[(c * dim + k, c * dim + l)] = blocks.diagonal(c, k, l);
                 }
-                let mut b = -gc[c * dim + k];
-                for ch in chunks {
-                    b += ch.rhs[c * dim + k];
-                }
-                self.rhs[(c * dim + k, 0)] = b;
-                if fixed[c] & (1 << k) != 0 {
-                    for l in 0..=k {
-                        self.mat[(c * dim + k, c * dim + l)] = 0.0;
-                    }
-                    for l in k..dim {
-                        self.mat[(c * dim + l, c * dim + k)] = 0.0;
-                    }
-                    self.mat[(c * dim + k, c * dim + k)] = 1.0;
-                    self.rhs[(c * dim + k, 0)] = 0.0;
-                }
+                self.rhs[(c * dim + k, 0)] = blocks.rhs(c, k);
             }
         }
         // Blocks of camera pairs nobody sees together stay zero: clear every
-        // off-diagonal block first, then add the pairs.
+        // off-diagonal block first (the factorisation overwrote them), then
+        // add the pairs.
         for c in 0..nc {
             for r in (c + 1) * dim..nc * dim {
                 for k in 0..dim {
@@ -104,15 +74,8 @@ impl DenseSystem {
             let (a, b) = (a as usize, b as usize);
             for k in 0..dim {
                 for l in 0..dim {
-                    let mut v = 0.0;
-                    for ch in chunks {
-                        v += ch.s_pairs[p * dd + k * dim + l];
-                    }
                     // Block (a, b) holds S_ab[k][l]; the lower triangle is (b, a).
-                    if fixed[a] & (1 << k) != 0 || fixed[b] & (1 << l) != 0 {
-                        v = 0.0;
-                    }
-                    self.mat[(b * dim + l, a * dim + k)] = v;
+                    self.mat[(b * dim + l, a * dim + k)] = blocks.pair(p, a, b, k, l);
                 }
             }
         }

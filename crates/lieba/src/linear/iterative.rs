@@ -11,7 +11,7 @@
 //! forcing term Ceres uses) or after `MAX_ITERATIONS`.
 
 use super::dense::NotPositiveDefinite;
-use crate::blocks::Chunk;
+use super::CameraBlocks;
 
 /// Relative residual at which CG stops.
 const FORCING: f64 = 0.1;
@@ -47,42 +47,20 @@ impl IterativeSystem {
         }
     }
 
-    /// The preconditioner from the diagonal blocks G_κ + λD_κ − Σ Wᵀ E⁻¹ W
-    /// (lower triangles), and b = −g_c + Σ Wᵀ E⁻¹ g_α.
-    #[allow(clippy::too_many_arguments)]
-    pub fn assemble(
-        &mut self,
-        g: &[f64],
-        g_diag_gn: &[f64],
-        gc: &[f64],
-        lambda: f64,
-        fixed: &[u32],
-        chunks: &[Chunk],
-    ) -> Result<(), NotPositiveDefinite> {
+    /// The preconditioner from the diagonal blocks G_κ + λD_κ − Σ Wᵀ E⁻¹ W,
+    /// and b = −g_c + Σ Wᵀ E⁻¹ g_α.
+    pub fn assemble(&mut self, blocks: &CameraBlocks) -> Result<(), NotPositiveDefinite> {
         let dim = self.dim;
         let dd = dim * dim;
-        for (c, &mask) in fixed.iter().enumerate() {
+        for c in 0..blocks.fixed.len() {
             let m = &mut self.scratch;
             for k in 0..dim {
                 for l in 0..=k {
-                    let mut v = g[c * dd + k * dim + l];
-                    if k == l {
-                        v += lambda * g_diag_gn[c * dim + k];
-                    }
-                    for ch in chunks {
-                        v += ch.s_diag[c * dd + k * dim + l];
-                    }
-                    if mask & (1 << k) != 0 || mask & (1 << l) != 0 {
-                        v = if k == l { 1.0 } else { 0.0 };
-                    }
+                    let v = blocks.diagonal(c, k, l);
                     m[k * dim + l] = v;
                     m[l * dim + k] = v;
                 }
-                let mut b = -gc[c * dim + k];
-                for ch in chunks {
-                    b += ch.rhs[c * dim + k];
-                }
-                self.b[c * dim + k] = if mask & (1 << k) != 0 { 0.0 } else { b };
+                self.b[c * dim + k] = blocks.rhs(c, k);
             }
             spd_inverse(m, &mut self.precond[c * dd..(c + 1) * dd], dim)?;
         }

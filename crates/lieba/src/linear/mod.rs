@@ -51,6 +51,69 @@ impl std::fmt::Display for LinearSolver {
     }
 }
 
+/// The pieces the reduced camera system is assembled from, shared by the
+/// three solvers: the camera blocks G_κ (lower triangles), the damping, the
+/// camera gradient, the constant parameters and the chunks' partial sums.
+/// Entries of a constant parameter are those of the identity (its step is
+/// exactly 0).
+pub(crate) struct CameraBlocks<'a> {
+    pub dim: usize,
+    pub g: &'a [f64],
+    pub g_diag_gn: &'a [f64],
+    pub gc: &'a [f64],
+    pub lambda: f64,
+    pub fixed: &'a [u32],
+    pub chunks: &'a [Chunk],
+}
+
+impl CameraBlocks<'_> {
+    fn is_fixed(&self, camera: usize, k: usize) -> bool {
+        self.fixed[camera] & (1 << k) != 0
+    }
+
+    /// Element (k, l), k ≥ l, of camera c's diagonal block of S:
+    /// G + λ·diag − Σ Wᵀ E⁻¹ W.
+    #[inline]
+    pub fn diagonal(&self, c: usize, k: usize, l: usize) -> f64 {
+        if self.is_fixed(c, k) || self.is_fixed(c, l) {
+            return if k == l { 1.0 } else { 0.0 };
+        }
+        let (dim, dd) = (self.dim, self.dim * self.dim);
+        let mut v = self.g[c * dd + k * dim + l];
+        if k == l {
+            v += self.lambda * self.g_diag_gn[c * dim + k];
+        }
+        for ch in self.chunks {
+            v += ch.s_diag[c * dd + k * dim + l];
+        }
+        v
+    }
+
+    /// Element (k, l) of the block of pair p = (a, b): rows of camera a's
+    /// parameter k, columns of camera b's parameter l.
+    #[inline]
+    pub fn pair(&self, p: usize, a: usize, b: usize, k: usize, l: usize) -> f64 {
+        if self.is_fixed(a, k) || self.is_fixed(b, l) {
+            return 0.0;
+        }
+        let (dim, dd) = (self.dim, self.dim * self.dim);
+        self.chunks
+            .iter()
+            .map(|ch| ch.s_pairs[p * dd + k * dim + l])
+            .sum()
+    }
+
+    /// Entry k of camera c's right-hand side −g_c + Σ Wᵀ E⁻¹ g_α.
+    #[inline]
+    pub fn rhs(&self, c: usize, k: usize) -> f64 {
+        if self.is_fixed(c, k) {
+            return 0.0;
+        }
+        let i = c * self.dim + k;
+        -self.gc[i] + self.chunks.iter().map(|ch| ch.rhs[i]).sum::<f64>()
+    }
+}
+
 /// The reduced camera system with the solver chosen for it.
 pub(crate) enum ReducedSystem {
     Dense(DenseSystem),
@@ -94,25 +157,17 @@ impl ReducedSystem {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Fills the system (or, for the iterative solver, its preconditioner)
+    /// and the right-hand side.
     pub fn assemble(
         &mut self,
-        g: &[f64],
-        g_diag_gn: &[f64],
-        gc: &[f64],
-        lambda: f64,
-        fixed: &[u32],
-        chunks: &[Chunk],
+        blocks: &CameraBlocks,
         pattern: &Pattern,
     ) -> std::result::Result<(), NotPositiveDefinite> {
         match self {
-            ReducedSystem::Dense(s) => s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks, pattern),
-            ReducedSystem::Sparse(s) => {
-                s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks, pattern)
-            }
-            ReducedSystem::Iterative(s) => {
-                return s.assemble(g, g_diag_gn, gc, lambda, fixed, chunks)
-            }
+            ReducedSystem::Dense(s) => s.assemble(blocks, pattern),
+            ReducedSystem::Sparse(s) => s.assemble(blocks, pattern),
+            ReducedSystem::Iterative(s) => return s.assemble(blocks),
         }
         Ok(())
     }

@@ -12,7 +12,8 @@
 //! zero rows and columns and a unit diagonal, as in [`super::dense`].
 
 use super::dense::NotPositiveDefinite;
-use crate::blocks::{Chunk, Pattern};
+use super::CameraBlocks;
+use crate::blocks::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
@@ -103,41 +104,16 @@ impl SparseSystem {
     }
 
     /// Fills S and b = −g_c + Σ Wᵀ E⁻¹ g_α (as [`super::dense::DenseSystem::assemble`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn assemble(
-        &mut self,
-        g: &[f64],
-        g_diag_gn: &[f64],
-        gc: &[f64],
-        lambda: f64,
-        fixed: &[u32],
-        chunks: &[Chunk],
-        pattern: &Pattern,
-    ) {
+    pub fn assemble(&mut self, blocks: &CameraBlocks, pattern: &Pattern) {
         let dim = self.dim;
-        let dd = dim * dim;
-        for (c, &mask) in fixed.iter().enumerate() {
+        for c in 0..blocks.fixed.len() {
             for l in 0..dim {
-                let start = self.col_start[c * dim + l];
                 // Column (c, l), rows (c, k ≥ l): element (k, l) of the block.
+                let start = self.col_start[c * dim + l];
                 for k in l..dim {
-                    let mut v = g[c * dd + k * dim + l];
-                    if k == l {
-                        v += lambda * g_diag_gn[c * dim + k];
-                    }
-                    for ch in chunks {
-                        v += ch.s_diag[c * dd + k * dim + l];
-                    }
-                    if mask & (1 << k) != 0 || mask & (1 << l) != 0 {
-                        v = if k == l { 1.0 } else { 0.0 };
-                    }
-                    self.values[start + (k - l)] = v;
+                    self.values[start + (k - l)] = blocks.diagonal(c, k, l);
                 }
-                let mut b = -gc[c * dim + l];
-                for ch in chunks {
-                    b += ch.rhs[c * dim + l];
-                }
-                self.rhs[(c * dim + l, 0)] = if mask & (1 << l) != 0 { 0.0 } else { b };
+                self.rhs[(c * dim + l, 0)] = blocks.rhs(c, l);
             }
         }
         for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
@@ -145,14 +121,7 @@ impl SparseSystem {
             for k in 0..dim {
                 let start = self.pair_start[p * dim + k];
                 for l in 0..dim {
-                    let mut v = 0.0;
-                    for ch in chunks {
-                        v += ch.s_pairs[p * dd + k * dim + l];
-                    }
-                    if fixed[a] & (1 << k) != 0 || fixed[b] & (1 << l) != 0 {
-                        v = 0.0;
-                    }
-                    self.values[start + l] = v;
+                    self.values[start + l] = blocks.pair(p, a, b, k, l);
                 }
             }
         }
