@@ -66,8 +66,12 @@ def main():
     ap.add_argument("files", nargs="+")
     a = ap.parse_args()
     subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "lieba-cli"], cwd=ROOT, check=True)
+    if subprocess.run(["dpkg", "-s", "libceres-dev"], capture_output=True).returncode != 0:
+        sudo = [] if subprocess.run(["id", "-u"], capture_output=True, text=True).stdout.strip() == "0" else ["sudo"]
+        env = {"DEBIAN_FRONTEND": "noninteractive", "PATH": "/usr/sbin:/usr/bin:/sbin:/bin"}
+        subprocess.run(sudo + ["apt-get", "update"], check=True, env=env)
+        subprocess.run(sudo + ["apt-get", "install", "-y", "libceres-dev", "time"], check=True, env=env)
     if not CERES.exists():
-        subprocess.run(["bash", "-c", f"{ROOT}/bench/ceres/run.sh --help >/dev/null 2>&1 || true"])
         subprocess.run(["cmake", "-S", str(CERES.parent.parent), "-B", str(CERES.parent),
                         "-DCMAKE_BUILD_TYPE=Release"], check=True, capture_output=True)
         subprocess.run(["cmake", "--build", str(CERES.parent), "-j"], check=True, capture_output=True)
