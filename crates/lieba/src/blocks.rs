@@ -26,6 +26,11 @@ use crate::problem::Problem;
 use std::collections::HashMap;
 use std::ops::Range;
 
+/// A damped block (a point's E_α or the reduced camera system) was not
+/// positive definite: the trial fails and the damping grows.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NotPositiveDefinite;
+
 /// The co-visibility pattern of the reduced camera system: fixed for a
 /// problem, built once.
 #[derive(Debug)]

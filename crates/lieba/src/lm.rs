@@ -45,7 +45,7 @@
 //!   iterations with acceleration, 5054 without): along the valley it has
 //!   negative curvature, which keeps λ up. BENCHMARKS.md has the commands.
 
-use crate::blocks::{Chunk, Pattern};
+use crate::blocks::{Chunk, NotPositiveDefinite, Pattern};
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeAxis};
@@ -286,7 +286,7 @@ struct Solver<'a, C: CameraModel> {
     g_diag_gn: Vec<f64>,
     gc: Vec<f64>,
     /// The reduced camera system and its solver.
-    dense: ReducedSystem,
+    rcs: ReducedSystem,
     /// The damping of the last trial (for the matrix-free product).
     lambda: f64,
     cameras_new: Vec<C>,
@@ -350,7 +350,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     fn trial(&mut self, lambda: f64, with_candidate: bool, seconds: &mut Seconds) -> Trial {
         let t0 = Instant::now();
         let adaptive = self.adaptive_point_damping;
-        let with_pairs = self.dense.needs_pairs();
+        let with_pairs = self.rcs.needs_pairs();
         let problem = &*self.problem;
         let pattern = &self.pattern;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
@@ -371,27 +371,17 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             fixed: &self.fixed,
             chunks: &self.chunks,
         };
-        let assembled = self.dense.assemble(&blocks, &self.pattern);
+        let assembled = self.rcs.assemble(&blocks, &self.pattern);
         let t1 = Instant::now();
         seconds.schur += (t1 - t0).as_secs_f64();
         if assembled.is_err() {
             return Trial::Indefinite;
         }
         self.lambda = lambda;
-        let solved = {
-            let mut op = schur_operator(
-                &self.pool,
-                &mut self.chunks,
-                &*self.problem,
-                &self.g,
-                &self.g_diag_gn,
-                &self.fixed,
-                lambda,
-            );
-            self.dense.solve(&mut op)
-        };
+        let solved = self.solve_rcs(false);
+        let problem = &*self.problem;
         match solved {
-            Ok(()) => self.dc.copy_from_slice(self.dense.solution()),
+            Ok(()) => self.dc.copy_from_slice(self.rcs.solution()),
             Err(_) => {
                 seconds.solve += t1.elapsed().as_secs_f64();
                 return Trial::Indefinite;
@@ -453,18 +443,8 @@ impl<'a, C: CameraModel> Solver<'a, C> {
                 b
             };
         }
-        {
-            let mut op = schur_operator(
-                &self.pool,
-                &mut self.chunks,
-                &*self.problem,
-                &self.g,
-                &self.g_diag_gn,
-                &self.fixed,
-                self.lambda,
-            );
-            self.dense.solve_again(&mut self.dc2, &mut op);
-        }
+        let _ = self.solve_rcs(true);
+        let problem = &*self.problem;
         let dc2 = &self.dc2;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.acceleration_back_substitute(problem, dc2)
@@ -486,6 +466,27 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             self.dc[i] += 0.5 * self.dc2[i];
         }
         (n2 / n1.max(f64::MIN_POSITIVE)).sqrt()
+    }
+
+    /// Solves the reduced camera system last assembled (its solution is then
+    /// `rcs.solution()`), or with `again` re-solves it for the right-hand
+    /// side in `dc2` (geodesic acceleration), in place.
+    fn solve_rcs(&mut self, again: bool) -> std::result::Result<(), NotPositiveDefinite> {
+        let mut op = schur_operator(
+            &self.pool,
+            &mut self.chunks,
+            &*self.problem,
+            &self.g,
+            &self.g_diag_gn,
+            &self.fixed,
+            self.lambda,
+        );
+        if again {
+            self.rcs.solve_again(&mut self.dc2, &mut op);
+            Ok(())
+        } else {
+            self.pool.install(|| self.rcs.solve(&mut op))
+        }
     }
 
     /// Forms the candidate state + α·Δ (cameras on the manifold) from the
@@ -558,7 +559,7 @@ fn run<C: CameraModel>(
     for (a, x) in constant_points {
         problem.points[a] = x;
     }
-    let (
+    let Outcome {
         termination,
         history,
         iterations,
@@ -566,15 +567,15 @@ fn run<C: CameraModel>(
         initial_cost,
         cost,
         mut seconds,
-        solver_name,
-    ) = outcome?;
+        linear_solver,
+    } = outcome?;
     seconds.total = start.elapsed().as_secs_f64();
     let e_px = |cost: f64| e_of(cost, dof);
     let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
     Ok(Summary {
         strategy: options.strategy.to_string(),
         loss: options.loss.to_string(),
-        linear_solver: solver_name.to_string(),
+        linear_solver: linear_solver.to_string(),
         threads,
         num_cameras: problem.num_cameras(),
         num_points: problem.num_points(),
@@ -633,16 +634,19 @@ fn check_observability<C: CameraModel>(problem: &Problem<C>, fixed: &[u32]) -> R
     Ok(())
 }
 
-type Outcome = (
-    Termination,
-    Vec<IterationRecord>,
-    usize,
-    usize,
-    f64,
-    f64,
-    Seconds,
-    &'static str,
-);
+/// What the LM iterations produced, for the summary.
+struct Outcome {
+    termination: Termination,
+    history: Vec<IterationRecord>,
+    iterations: usize,
+    linear_solves: usize,
+    /// ½Σρ² (px²) before and after.
+    initial_cost: f64,
+    cost: f64,
+    seconds: Seconds,
+    /// The solver the reduced camera system got.
+    linear_solver: &'static str,
+}
 
 /// The LM iterations in the normalised frame.
 #[allow(clippy::too_many_arguments)]
@@ -688,7 +692,7 @@ fn iterate<C: CameraModel>(
         g: vec![0.0; dim * dim * nc],
         g_diag_gn: vec![0.0; dim * nc],
         gc: vec![0.0; dim * nc],
-        dense: ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+        rcs: ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
         lambda: options.initial_damping,
         cameras_new: problem.cameras.clone(),
         dc: vec![0.0; dim * nc],
@@ -835,8 +839,7 @@ fn iterate<C: CameraModel>(
         cost = solver.evaluate(second_order)?;
         seconds.evaluate += t.elapsed().as_secs_f64();
     };
-    let solver_name = solver.dense.name();
-    Ok((
+    Ok(Outcome {
         termination,
         history,
         iterations,
@@ -844,8 +847,8 @@ fn iterate<C: CameraModel>(
         initial_cost,
         cost,
         seconds,
-        solver_name,
-    ))
+        linear_solver: solver.rcs.name(),
+    })
 }
 
 /// e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33), from the cost ½Σρ²

@@ -25,13 +25,9 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{Chunk, Pattern};
+use crate::blocks::{Chunk, NotPositiveDefinite, Pattern};
 use crate::camera::CameraModel;
 use crate::problem::Problem;
-
-/// A damped point block E_α + λ·D_α was not positive definite.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct NotPositiveDefinite;
 
 /// Beyond this a point's own damping gives up: its block is not made
 /// definite by any reasonable damping (not finite, or zero scale).

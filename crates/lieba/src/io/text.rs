@@ -40,6 +40,30 @@ pub fn numbers(path: &Path, line_no: usize, line: &str, out: &mut Vec<f64>) -> R
     Ok(())
 }
 
+/// Every data line as exactly `N` finite numbers, with its line number;
+/// `expected` completes the error "K numbers: …" (e.g. "a correspondence
+/// is x y x' y'").
+pub fn fixed_rows<const N: usize>(
+    path: &Path,
+    content: &str,
+    expected: &str,
+) -> Result<Vec<(usize, [f64; N])>> {
+    let mut out = Vec::new();
+    let mut buf = Vec::with_capacity(N);
+    for (line_no, line) in data_lines(content) {
+        numbers(path, line_no, line, &mut buf)?;
+        let row: [f64; N] = buf.as_slice().try_into().map_err(|_| {
+            Error::parse(
+                path,
+                Location::Line(line_no),
+                format!("{} numbers: {expected}", buf.len()),
+            )
+        })?;
+        out.push((line_no, row));
+    }
+    Ok(out)
+}
+
 /// Lines that carry data: not blank, not a `#` comment. Yields (1-based
 /// line number, text).
 pub fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {

@@ -109,21 +109,13 @@ pub fn parse_projections(path: &Path, bytes: &[u8]) -> Result<Vec<[[f64; 4]; 3]>
 
 /// Stacked 3×4 matrices: 3M data lines of 4 numbers.
 fn read_projection_text(path: &Path, content: &str) -> Result<Vec<[[f64; 4]; 3]>> {
-    let mut out = Vec::new();
+    let rows = text::fixed_rows::<4>(path, content, "a projection-matrix row has 4")?;
+    let mut out = Vec::with_capacity(rows.len() / 3);
     let mut current = [[0.0; 4]; 3];
     let mut row = 0;
-    let mut buf = Vec::new();
     let mut last_line = 0;
-    for (line_no, line) in text::data_lines(content) {
-        text::numbers(path, line_no, line, &mut buf)?;
-        if buf.len() != 4 {
-            return Err(Error::parse(
-                path,
-                Location::Line(line_no),
-                format!("{} numbers: a projection-matrix row has 4", buf.len()),
-            ));
-        }
-        current[row].copy_from_slice(&buf);
+    for (line_no, values) in rows {
+        current[row] = values;
         row += 1;
         if row == 3 {
             out.push(current);

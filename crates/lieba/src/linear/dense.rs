@@ -15,9 +15,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Conj, Mat, Par};
 
-/// The factorisation found a pivot ≤ 0: S is not positive definite.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct NotPositiveDefinite;
+pub(crate) use crate::blocks::NotPositiveDefinite;
 
 pub(crate) struct DenseSystem {
     dim: usize,
@@ -120,10 +118,6 @@ impl DenseSystem {
         )
         .map_err(|_| NotPositiveDefinite)?;
         self.substitute();
-        if self.solution().iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(NotPositiveDefinite)
-        }
+        Ok(())
     }
 }

@@ -10,8 +10,8 @@
 //! iteration stops when ‖r‖ ≤ η‖b‖ (an inexact Newton step; η = 0.1, the
 //! forcing term Ceres uses) or after `MAX_ITERATIONS`.
 
-use super::dense::NotPositiveDefinite;
 use super::CameraBlocks;
+use crate::blocks::NotPositiveDefinite;
 
 /// Relative residual at which CG stops.
 const FORCING: f64 = 0.1;
@@ -104,17 +104,13 @@ impl IterativeSystem {
                 self.p[i] = self.z[i] + beta * self.p[i];
             }
         }
-        if self.x.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(NotPositiveDefinite)
-        }
+        Ok(())
     }
 
     /// Solves again for another right-hand side (overwritten with x).
     pub fn solve_again(&mut self, b: &mut [f64], apply: &mut dyn FnMut(&[f64], &mut [f64])) {
         self.b.copy_from_slice(b);
-        if self.solve(apply).is_err() {
+        if self.solve(apply).is_err() || !self.x.iter().all(|v| v.is_finite()) {
             self.x.fill(0.0);
         }
         b.copy_from_slice(&self.x);

@@ -6,9 +6,10 @@ pub(crate) mod dense;
 pub(crate) mod iterative;
 pub(crate) mod sparse;
 
+use crate::blocks::NotPositiveDefinite;
 use crate::blocks::{Chunk, Pattern};
 use crate::error::{Error, Result};
-use dense::{DenseSystem, NotPositiveDefinite};
+use dense::DenseSystem;
 use iterative::IterativeSystem;
 use sparse::SparseSystem;
 
@@ -186,6 +187,13 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve(),
             ReducedSystem::Sparse(s) => s.solve(),
             ReducedSystem::Iterative(s) => s.solve(apply),
+        }?;
+        // A factor that passed but left the solution non-finite (a pivot at
+        // the edge of rounding) is treated like a failed factorisation.
+        if self.solution().iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(NotPositiveDefinite)
         }
     }
 

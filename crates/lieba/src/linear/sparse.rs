@@ -11,8 +11,8 @@
 //! camera b > a that shares a point with a. Parameters held constant have
 //! zero rows and columns and a unit diagonal, as in [`super::dense`].
 
-use super::dense::NotPositiveDefinite;
 use super::CameraBlocks;
+use crate::blocks::NotPositiveDefinite;
 use crate::blocks::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
@@ -147,11 +147,7 @@ impl SparseSystem {
             )
             .map_err(|_| NotPositiveDefinite)?;
         self.substitute();
-        if self.solution().iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(NotPositiveDefinite)
-        }
+        Ok(())
     }
 
     fn substitute(&mut self) {
