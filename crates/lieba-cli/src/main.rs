@@ -7,6 +7,7 @@ use lieba::{CameraModel, GaugeAxis, IterationRecord, Options, Strategy, Summary}
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The Oxford dinosaur, bundled (Oxford Visual Geometry Group, A. Fitzgibbon
 /// and A. Zisserman; see data/README.md).
@@ -196,6 +197,9 @@ struct BenchArgs {
     json: Option<PathBuf>,
 }
 
+/// Set by the first Ctrl-C of a solve.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -206,6 +210,9 @@ fn main() -> ExitCode {
         Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
     };
     match result {
+        // Interrupted runs wrote their results; the exit code says they
+        // did not finish (128 + SIGINT, as shells do).
+        Ok(()) if INTERRUPTED.load(Ordering::SeqCst) => ExitCode::from(130),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("lieba: error: {e}");
@@ -332,12 +339,21 @@ fn run_solve<C: CameraModel>(
             "iter", "e [px]", "E", "damping", "acc", "time [s]"
         );
     }
+    // Ctrl-C stops the solve after the current trial: the best state
+    // reached is kept, reported as `interrupted`, and written like a
+    // finished run (--json, --output). A second Ctrl-C ends the process.
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("lieba: interrupted: stopping after this step (Ctrl-C again to abort)");
+    });
     let mut out = std::io::stdout();
     lieba::solve_with_callback(problem, options, |r: &IterationRecord| {
         if !quiet {
             let _ = writeln!(out, "{}", row(r));
         }
-        true
+        !INTERRUPTED.load(Ordering::SeqCst)
     })
 }
 

@@ -396,3 +396,46 @@ fn two_view_bad_input_is_refused() {
         &["sigma"],
     );
 }
+
+#[test]
+fn ctrl_c_stops_cleanly_and_writes_the_best_state() {
+    let dir = scratch("ctrlc");
+    let (json, out) = (dir.join("s.json"), dir.join("out"));
+    let child = Command::new(env!("CARGO_BIN_EXE_lieba"))
+        .args([
+            "solve",
+            "--strategy",
+            "paper",
+            "--gauge-axis",
+            "y",
+            "--epsilon",
+            "0",
+            "--threads",
+            "1",
+            "--quiet",
+        ])
+        .args([
+            "--json",
+            json.to_str().unwrap(),
+            "--output",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted"));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["termination"]["reason"], "interrupted");
+    assert!(v["final_cost"].as_f64().unwrap() < v["initial_cost"].as_f64().unwrap());
+    assert!(out.join("points.ply").is_file());
+}
