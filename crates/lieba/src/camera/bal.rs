@@ -93,13 +93,11 @@ impl BalCamera {
     }
 }
 
-impl CameraModel for BalCamera {
-    const DIM: usize = 9;
-    const PARAM_NAMES: &'static [&'static str] =
-        &["wx", "wy", "wz", "tx", "ty", "tz", "f", "k1", "k2"];
-
+impl BalCamera {
+    /// RX, P = RX + t, p = −P.xy/P.z and |p|², or `None` unless the point
+    /// is in front (P.z < 0: BAL cameras look down −z; also rejects NaN).
     #[inline(always)]
-    fn project(&self, x: &[f64; 3]) -> Option<[f64; 2]> {
+    fn normalised(&self, x: &[f64; 3]) -> Option<([f64; 3], [f64; 3], [f64; 2], f64)> {
         let q = so3::mul_vec(&self.r, x);
         let pc = [q[0] + self.t[0], q[1] + self.t[1], q[2] + self.t[2]];
         if !(pc[2] < 0.0) {
@@ -107,7 +105,18 @@ impl CameraModel for BalCamera {
         }
         let inv = 1.0 / pc[2];
         let p = [-pc[0] * inv, -pc[1] * inv];
-        let r2 = p[0] * p[0] + p[1] * p[1];
+        Some((q, pc, p, p[0] * p[0] + p[1] * p[1]))
+    }
+}
+
+impl CameraModel for BalCamera {
+    const DIM: usize = 9;
+    const PARAM_NAMES: &'static [&'static str] =
+        &["wx", "wy", "wz", "tx", "ty", "tz", "f", "k1", "k2"];
+
+    #[inline(always)]
+    fn project(&self, x: &[f64; 3]) -> Option<[f64; 2]> {
+        let (_, _, p, r2) = self.normalised(x)?;
         let fd = self.f * (1.0 + r2 * (self.k1 + self.k2 * r2));
         Some([fd * p[0], fd * p[1]])
     }
@@ -119,14 +128,8 @@ impl CameraModel for BalCamera {
         jc: &mut [f64],
         jp: &mut [f64; 6],
     ) -> Option<[f64; 2]> {
-        let q = so3::mul_vec(&self.r, x);
-        let pc = [q[0] + self.t[0], q[1] + self.t[1], q[2] + self.t[2]];
-        if !(pc[2] < 0.0) {
-            return None;
-        }
+        let (q, pc, p, r2) = self.normalised(x)?;
         let inv = 1.0 / pc[2];
-        let p = [-pc[0] * inv, -pc[1] * inv];
-        let r2 = p[0] * p[0] + p[1] * p[1];
         let d = 1.0 + r2 * (self.k1 + self.k2 * r2);
         // ∂d/∂p = dd · p
         let dd = 2.0 * self.k1 + 4.0 * self.k2 * r2;
