@@ -33,7 +33,7 @@ class Bal:
     def __init__(self, path, keep_behind=False):
         with open(path) as f:
             nc, npt, no = (int(x) for x in f.readline().split())
-            rows = np.loadtxt(f, max_rows=no)
+            rows = np.loadtxt(f, max_rows=no, ndmin=2)
             rest = np.loadtxt(f)
         self.cam_idx = rows[:, 0].astype(np.int64)
         self.pt_idx = rows[:, 1].astype(np.int64)
