@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # The dinosaur benchmark: lieba (paper and default strategies) against SciPy's
 # least_squares on the same problem, in one invocation, same thread count.
-#   bench/dino.sh [THREADS] [REPEAT]
+#   bench/dino.sh [THREADS] [REPEAT] [colmap]
+# With "colmap" it then also runs bench/colmap_dino.py (lieba against
+# COLMAP's bundle adjuster; needs .venv from scripts/test, with pycolmap).
 # Installs the peer's pinned requirements (bench/requirements.txt) into
 # bench/.venv on first use. Reading and initial values are not timed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 threads=${1:-2}
 repeat=${2:-5}
+colmap=${3:-}
 if [ ! -x bench/.venv/bin/python ]; then
   python3 -m venv bench/.venv
   bench/.venv/bin/pip install --quiet -r bench/requirements.txt
@@ -41,3 +44,7 @@ for r in lieba:
               f"{reach / c['seconds']:.5f} of scipy's {c['seconds']:.3f} s ({c['seconds'] / reach:.0f}x faster)")
 PY
 rm -rf "$out"
+if [ "$colmap" = colmap ]; then
+  echo
+  .venv/bin/python bench/colmap_dino.py --threads "$threads" --lieba ./target/release/lieba
+fi
