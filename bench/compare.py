@@ -15,7 +15,9 @@ Peers (--peers, default all):
             SPARSE_SCHUR, ITERATIVE_SCHUR (SCHUR_JACOBI)
   pycolmap  pycolmap's bundle adjuster (COLMAP's C++ cost functions on the
             Ceres pycolmap ships), bench/peers/pycolmap_ba.py
-  gtsam     GTSAM's LM as in gtsam's SFMExample_bal.py, bench/peers/gtsam_ba.py
+  gtsam     GTSAM's LM as in gtsam's SFMExample_bal.py, bench/peers/gtsam_ba.py,
+            twice: with the example's gauge priors (sigma 0.1) and weak ones
+            (sigma 1e3, which leave the minimum as it is)
   scipy     least_squares as in the SciPy cookbook, bench/peers/scipy_ba.py
 The Python peers run in bench/.venv-peers, created here from
 bench/requirements-peers.txt (re-installed when that file changes).
@@ -116,12 +118,13 @@ def run_ceres(path, solver, threads, timeout):
                 seconds=float(f["total_seconds"]), rss=peak_rss_mb(err))
 
 
-def run_python_peer(name, path, threads, timeout):
+def run_python_peer(name, path, threads, timeout, extra=(), label=None):
     script = {"pycolmap": "pycolmap_ba.py", "gtsam": "gtsam_ba.py", "scipy": "scipy_ba.py"}[name]
-    out, err = run_timed([VENV / "bin" / "python", PEERS / script, path, "--threads", threads], threads, timeout)
+    out, err = run_timed([VENV / "bin" / "python", PEERS / script, path, "--threads", threads, *extra],
+                         threads, timeout)
     f = result_fields(out)
-    label = {"pycolmap": "pycolmap " + f.get("linear_solver", ""), "gtsam": "GTSAM LM",
-             "scipy": "SciPy trf cookbook"}[name]
+    label = label or {"pycolmap": "pycolmap " + f.get("linear_solver", ""), "gtsam": "GTSAM LM",
+                      "scipy": "SciPy trf cookbook"}[name]
     return dict(solver=label, threads=int(f.get("threads_used", threads)), initial=float(f["initial_cost"]),
                 final=float(f["final_cost"]), iterations=int(f["iterations"]),
                 seconds=float(f["total_seconds"]), rss=peak_rss_mb(err), fields=f)
@@ -220,6 +223,12 @@ def main():
             if p == "ceres":
                 for s in ("dense_schur", "sparse_schur", "iterative_schur"):
                     attempt(f"Ceres {s.upper()}", run_ceres, f, s, a.threads, a.timeout)
+            elif p == "gtsam":
+                # the example's priors (sigma 0.1 on camera 0's 9 parameters
+                # and on the first point) and weak ones (sigma 1e3)
+                attempt("GTSAM LM", run_python_peer, p, f, a.threads, a.timeout, (), "GTSAM LM example prior")
+                attempt("GTSAM LM weak prior", run_python_peer, p, f, a.threads, a.timeout,
+                        ("--prior-sigma", "1e3"), "GTSAM LM weak prior")
             else:
                 attempt(p, run_python_peer, p, f, a.threads, a.timeout)
         for s in ("auto", "sparse", "iterative"):

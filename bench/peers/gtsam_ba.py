@@ -39,6 +39,7 @@ def main():
     ap.add_argument("file")
     ap.add_argument("--threads", type=int, default=1, help="ignored (wheel without TBB)")
     ap.add_argument("--all-observations", action="store_true")
+    ap.add_argument("--prior-sigma", type=float, default=0.1, help="sigma of the two gauge priors (example: 0.1)")
     a = ap.parse_args()
     t0 = time.perf_counter()
     scene = SfmData.FromBalFile(a.file)
@@ -72,8 +73,8 @@ def main():
             first_point = X
         j += 1
     graph = gtsam.NonlinearFactorGraph(reproj)
-    graph.push_back(PriorFactorPinholeCameraCal3Bundler(0, scene.camera(0), gtsam.noiseModel.Isotropic.Sigma(9, 0.1)))
-    graph.push_back(PriorFactorPoint3(P(0), first_point, gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+    graph.push_back(PriorFactorPinholeCameraCal3Bundler(0, scene.camera(0), gtsam.noiseModel.Isotropic.Sigma(9, a.prior_sigma)))
+    graph.push_back(PriorFactorPoint3(P(0), first_point, gtsam.noiseModel.Isotropic.Sigma(3, a.prior_sigma)))
     print(f"problem {scene.numberCameras()} cameras, {j} points, {n_obs} observations "
           f"(dropped {dropped_obs} behind-camera observations and {dropped_pts} points)")
     params = gtsam.LevenbergMarquardtParams()
