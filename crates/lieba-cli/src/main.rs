@@ -8,6 +8,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use terminal::{Phase, Table, Verbosity};
+
+mod terminal;
 
 /// The Oxford dinosaur, bundled (Oxford Visual Geometry Group, A. Fitzgibbon
 /// and A. Zisserman; see data/README.md).
@@ -105,9 +108,28 @@ struct SolveArgs {
     /// Write refined cameras, projection matrices and points (text + PLY).
     #[arg(long)]
     output: Option<PathBuf>,
-    /// Print only the summary.
+    /// Write a self-contained HTML report (convergence, sparsity, 3-D view,
+    /// residuals, summary) that opens offline.
     #[arg(long)]
+    report: Option<PathBuf>,
+    /// Print only the summary.
+    #[arg(long, conflicts_with = "verbose")]
     quiet: bool,
+    /// Also print the options, every warning and per-trial times.
+    #[arg(long, short)]
+    verbose: bool,
+}
+
+impl SolveArgs {
+    fn verbosity(&self) -> Verbosity {
+        if self.quiet {
+            Verbosity::Quiet
+        } else if self.verbose {
+            Verbosity::Verbose
+        } else {
+            Verbosity::Normal
+        }
+    }
 }
 
 #[derive(Args)]
@@ -201,6 +223,13 @@ struct BenchArgs {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn main() -> ExitCode {
+    // Output piped into `head` and the like: end quietly when the reader
+    // goes away (SIGPIPE's default), instead of failing on every print.
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Solve(args) => solve(args),
@@ -248,11 +277,9 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         ..Options::default()
     };
     options.validate()?;
+    let verbosity = args.verbosity();
     if let Some(path) = &args.input.problem {
-        let text = std::fs::read_to_string(path).map_err(|e| lieba::Error::Io {
-            path: path.clone(),
-            source: e,
-        })?;
+        let text = terminal::read_text(path, verbosity)?;
         let format = match args.input.format.as_deref() {
             Some(f) => f.to_string(),
             None if lieba::io::looks_like_bal(&text) => "bal".to_string(),
@@ -268,13 +295,17 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
                 "--format {format}: expected bal"
             )));
         }
+        let parsing = Phase::start("parsing", verbosity);
         let (mut problem, warnings) = lieba::io::parse_bal(path, &text)?;
-        for w in &warnings {
-            eprintln!("lieba: warning: {w}");
-        }
+        drop((parsing, text));
+        terminal::warnings(&warnings, verbosity);
         fix_all(&mut problem, &args.fix)?;
-        let summary = run_solve(&mut problem, &options, args.quiet)?;
+        let initial = args.report.is_some().then(|| problem.clone());
+        let summary = run_solve(&mut problem, &options, verbosity)?;
         finish(&args, &summary)?;
+        if let (Some(path), Some(initial)) = (&args.report, &initial) {
+            write_report(path, initial, &problem, &summary, verbosity)?;
+        }
         if let Some(dir) = &args.output {
             std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
                 path: dir.clone(),
@@ -286,14 +317,18 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         }
         return Ok(());
     }
+    let loading = Phase::start("reading and computing initial values", verbosity);
     let mut seq = load(&args.input)?;
-    for w in &seq.warnings {
-        eprintln!("lieba: warning: {w}");
-    }
+    drop(loading);
+    terminal::warnings(&seq.warnings, verbosity);
     fix_all(&mut seq.problem, &args.fix)?;
-    let mut summary = run_solve(&mut seq.problem, &options, args.quiet)?;
+    let initial = args.report.is_some().then(|| seq.problem.clone());
+    let mut summary = run_solve(&mut seq.problem, &options, verbosity)?;
     summary.initialisation = Some(seq.report.clone());
     finish(&args, &summary)?;
+    if let (Some(path), Some(initial)) = (&args.report, &initial) {
+        write_report(path, initial, &seq.problem, &summary, verbosity)?;
+    }
     if let Some(dir) = &args.output {
         lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
         println!("wrote {}", dir.display());
@@ -324,8 +359,10 @@ fn fix_all<C: CameraModel>(problem: &mut lieba::Problem<C>, names: &[String]) ->
 fn run_solve<C: CameraModel>(
     problem: &mut lieba::Problem<C>,
     options: &Options,
-    quiet: bool,
+    verbosity: Verbosity,
 ) -> lieba::Result<Summary> {
+    let quiet = verbosity == Verbosity::Quiet;
+    let mut table = Table::new(verbosity);
     if !quiet {
         println!(
             "{} cameras, {} points, {} observations; strategy {}",
@@ -334,10 +371,22 @@ fn run_solve<C: CameraModel>(
             problem.num_observations(),
             options.strategy
         );
-        println!(
-            "{:>5} {:>12} {:>16} {:>10} {:>4} {:>9}",
-            "iter", "e [px]", "E", "damping", "acc", "time [s]"
-        );
+        if verbosity == Verbosity::Verbose {
+            println!(
+                "options: loss {}, linear solver {:?}, gauge axis {}, threads {}, epsilon {} px, function tolerance {:e}, f0 {}, max iterations {}, exact Hessian {}, geodesic acceleration {}",
+                options.loss,
+                options.linear_solver,
+                options.gauge_axis,
+                options.threads,
+                options.epsilon_px,
+                options.function_tolerance,
+                options.f0,
+                options.max_iterations,
+                options.exact_hessian,
+                options.geodesic_acceleration
+            );
+        }
+        println!("{}", table.header());
     }
     // Ctrl-C stops the solve after the current trial: the best state
     // reached is kept, reported as `interrupted`, and written like a
@@ -349,12 +398,35 @@ fn run_solve<C: CameraModel>(
         eprintln!("lieba: interrupted: stopping after this step (Ctrl-C again to abort)");
     });
     let mut out = std::io::stdout();
+    // Ordering, symbolic analysis, the first evaluation and the first trial
+    // come before the first row: a spinner covers them on large problems.
+    let mut first = Some(Phase::start("preparing and evaluating", verbosity));
     lieba::solve_with_callback(problem, options, |r: &IterationRecord| {
+        first.take();
         if !quiet {
-            let _ = writeln!(out, "{}", row(r));
+            let _ = writeln!(out, "{}", table.row(r));
         }
         !INTERRUPTED.load(Ordering::SeqCst)
     })
+}
+
+fn write_report<C: CameraModel>(
+    path: &Path,
+    initial: &lieba::Problem<C>,
+    solved: &lieba::Problem<C>,
+    summary: &Summary,
+    verbosity: Verbosity,
+) -> lieba::Result<()> {
+    let _phase = Phase::start("writing the report", verbosity);
+    let title = format!(
+        "{} cameras, {} points, {} observations",
+        summary.num_cameras, summary.num_points, summary.num_observations
+    );
+    lieba::report::write_report(path, &title, initial, solved, summary)?;
+    if verbosity != Verbosity::Quiet {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 fn finish(args: &SolveArgs, summary: &Summary) -> lieba::Result<()> {
@@ -402,12 +474,10 @@ fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
             r.focal_initial[0],
             r.focal_initial[1]
         );
-        println!(
-            "{:>5} {:>12} {:>16} {:>10} {:>4} {:>9}",
-            "iter", "e [px]", "E", "damping", "acc", "time [s]"
-        );
+        let mut table = Table::new(Verbosity::Normal);
+        println!("{}", table.header());
         for h in &r.summary.history {
-            println!("{}", row(h));
+            println!("{}", table.row(h));
         }
     }
     print!("{}", r.summary.full());
@@ -525,20 +595,6 @@ fn synthetic(args: SyntheticArgs) -> lieba::Result<()> {
         problem.num_observations()
     );
     Ok(())
-}
-
-fn row(r: &IterationRecord) -> String {
-    let e = r.e_px.map_or("-".to_string(), |v| format!("{v:.6}"));
-    let c = r.cost.map_or("-".to_string(), |v| format!("{v:.10e}"));
-    format!(
-        "{:>5} {:>12} {:>16} {:>10.3e} {:>4} {:>9.4}",
-        r.iteration,
-        e,
-        c,
-        r.damping,
-        if r.accepted { "yes" } else { "no" },
-        r.seconds
-    )
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> lieba::Result<()> {

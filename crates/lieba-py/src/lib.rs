@@ -305,6 +305,8 @@ fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py,
     d.set_item("cost", r.cost)?;
     d.set_item("cost_px2", r.cost_px2)?;
     d.set_item("damping", r.damping)?;
+    d.set_item("step_norm", r.step_norm)?;
+    d.set_item("linear_iterations", r.linear_iterations)?;
     d.set_item("accepted", r.accepted)?;
     d.set_item("seconds", r.seconds)?;
     Ok(d)

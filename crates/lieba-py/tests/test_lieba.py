@@ -161,12 +161,16 @@ def test_callback_sees_every_trial_and_can_stop(dino):
 
     def cb(record):
         seen.append(record)
-        return False if sum(r["accepted"] for r in seen) >= 3 else None
+        # The first record is the initial state (iteration 0, accepted).
+        return False if sum(r["accepted"] for r in seen) >= 4 else None
 
     r = lieba.solve(dino, strategy="paper", gauge_axis="y", threads=2, callback=cb)
     assert r.interrupted and r.stopped_by == "callback"
     assert r.summary.iterations == 3
-    assert set(seen[0]) == {"iteration", "e_px", "cost", "cost_px2", "damping", "accepted", "seconds"}
+    assert seen[0]["iteration"] == 0 and seen[0]["step_norm"] is None
+    assert seen[0]["cost_px2"] == pytest.approx(r.summary.initial_cost_px2, rel=1e-15)
+    assert set(seen[0]) == {"iteration", "e_px", "cost", "cost_px2", "damping", "step_norm",
+                            "linear_iterations", "accepted", "seconds"}
     assert r.summary.final_cost_px2 == pytest.approx(r.problem.cost_px2(), rel=1e-12)
 
 

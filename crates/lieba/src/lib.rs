@@ -19,6 +19,7 @@ mod linear;
 mod lm;
 mod loss;
 mod problem;
+pub mod report;
 mod schur;
 pub mod so3;
 mod summary;

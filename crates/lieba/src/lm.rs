@@ -186,10 +186,6 @@ impl Options {
     }
 }
 
-/// The largest dense reduced camera system lieba allocates (8 GiB: 11 585
-/// cameras of 9 parameters).
-const MAX_DENSE_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
-
 /// Above this damping no step will be found: the problem is stuck.
 const MAX_DAMPING: f64 = 1e32;
 
@@ -204,8 +200,9 @@ pub fn solve<C: CameraModel>(problem: &mut Problem<C>, options: &Options) -> Res
     solve_with_callback(problem, options, |_| true)
 }
 
-/// As [`solve`], calling `callback` after every LM trial; returning `false`
-/// stops the solve at the best state reached (termination `interrupted`).
+/// As [`solve`], calling `callback` with the initial state (iteration 0)
+/// and after every LM trial; returning `false` stops the solve at the best
+/// state reached (termination `interrupted`).
 pub fn solve_with_callback<C: CameraModel>(
     problem: &mut Problem<C>,
     options: &Options,
@@ -304,8 +301,12 @@ struct Solver<'a, C: CameraModel> {
 
 /// Outcome of one trial step.
 enum Trial {
-    /// Candidate cost (½Σρ², +∞ if invalid) and predicted decrease.
-    Step { cost: f64, predicted: f64 },
+    /// Candidate cost (½Σρ², +∞ if invalid), predicted decrease and ‖Δ‖.
+    Step {
+        cost: f64,
+        predicted: f64,
+        step_norm: f64,
+    },
     /// The damped system was not positive definite.
     Indefinite,
 }
@@ -402,9 +403,11 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.step_dot = c.back_substitute(problem, dc)
         });
+        let mut step2: f64 = self.dc.iter().map(|v| v * v).sum();
         for c in &self.chunks {
             gd += c.step_dot.0;
             dd += c.step_dot.1;
+            step2 += c.dp.iter().map(|v| v * v).sum::<f64>();
         }
         // With geodesic acceleration the candidate is formed after the
         // correction, not here.
@@ -417,6 +420,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         Trial::Step {
             cost,
             predicted: 0.5 * (-gd + dd),
+            step_norm: step2.sqrt(),
         }
     }
 
@@ -599,6 +603,16 @@ fn run<C: CameraModel>(
         iterations,
         linear_solves,
         termination,
+        stop_measure: if options.strategy == Strategy::Paper {
+            "abs_change_E".into()
+        } else {
+            "relative_change".into()
+        },
+        stop_threshold: if options.strategy == Strategy::Paper {
+            n as f64 * options.epsilon_px.powi(2) / (f0 * f0)
+        } else {
+            options.function_tolerance
+        },
         seconds,
         history,
         initialisation: None,
@@ -666,19 +680,6 @@ fn iterate<C: CameraModel>(
     let fixed = fixed.to_vec();
     let e_px = |cost: f64| e_of(cost, dof);
     let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
-    // The reduced camera system is solved dense: refuse sizes this machine
-    // class cannot hold rather than fail inside the allocator.
-    let n_rcs = C::DIM * problem.num_cameras();
-    let bytes = (n_rcs as f64).powi(2) * 8.0;
-    if bytes > MAX_DENSE_BYTES {
-        return Err(Error::InvalidProblem(format!(
-            "{} cameras: the dense reduced camera system would need {:.1} GiB \
-             (at most {:.0} GiB); sparse and iterative solvers are not available yet",
-            problem.num_cameras(),
-            bytes / (1u64 << 30) as f64,
-            MAX_DENSE_BYTES / (1u64 << 30) as f64
-        )));
-    }
     // More chunks than points would only add empty partial sums.
     let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(problem);
@@ -716,21 +717,32 @@ fn iterate<C: CameraModel>(
     let mut nu = 2.0;
     let mut iterations = 0;
     let mut linear_solves = 0;
-    let record =
-        |iteration, cost: Option<f64>, damping, accepted, start: &Instant| IterationRecord {
-            iteration,
-            e_px: cost.map(e_px),
-            cost: cost.map(big_e),
-            cost_px2: cost,
-            damping,
-            accepted,
-            seconds: start.elapsed().as_secs_f64(),
-        };
+    let record = |iteration,
+                  cost: Option<f64>,
+                  damping,
+                  step: Option<(f64, usize)>,
+                  accepted,
+                  start: &Instant| IterationRecord {
+        iteration,
+        e_px: cost.map(e_px),
+        cost: cost.map(big_e),
+        cost_px2: cost,
+        damping,
+        step_norm: step.map(|s| s.0),
+        linear_iterations: step.map_or(0, |s| s.1),
+        accepted,
+        seconds: start.elapsed().as_secs_f64(),
+    };
     // Reserved up front so that recording trials does not allocate in the
     // loop (two trials per iteration is the paper's rule's typical rate).
     let mut history = Vec::with_capacity(2 * options.max_iterations.min(50_000) + 16);
-    history.push(record(0, Some(cost), lambda, true, &start));
+    history.push(record(0, Some(cost), lambda, None, true, &start));
+    // The callback sees the initial state first (as Ceres' iteration 0).
+    let proceed = callback(&history[0]);
     let termination = 'outer: loop {
+        if !proceed {
+            break interrupted(0);
+        }
         if iterations >= options.max_iterations {
             break Termination {
                 reason: "max_iterations".into(),
@@ -749,7 +761,12 @@ fn iterate<C: CameraModel>(
             }
             linear_solves += 1;
             let accelerate = !paper && options.geodesic_acceleration;
-            let (cand, predicted) = match solver.trial(lambda, !accelerate, &mut seconds) {
+            let trial = solver.trial(lambda, !accelerate, &mut seconds);
+            let step = match trial {
+                Trial::Step { step_norm, .. } => Some((step_norm, solver.rcs.last_iterations())),
+                Trial::Indefinite => None,
+            };
+            let (cand, predicted) = match trial {
                 Trial::Step { predicted, .. } if accelerate => {
                     // Geodesic acceleration: keep Δ + ½Δ₂ only while the
                     // correction is small against the step, 2‖Δ₂‖/‖Δ‖ ≤ α.
@@ -763,7 +780,9 @@ fn iterate<C: CameraModel>(
                     seconds.update += t.elapsed().as_secs_f64();
                     (cand, predicted)
                 }
-                Trial::Step { cost, predicted } => (cost, predicted),
+                Trial::Step {
+                    cost, predicted, ..
+                } => (cost, predicted),
                 Trial::Indefinite => (f64::INFINITY, 0.0),
             };
             let valid = cand.is_finite();
@@ -774,6 +793,7 @@ fn iterate<C: CameraModel>(
                 iterations + usize::from(accepted),
                 valid.then_some(cand),
                 lambda,
+                step,
                 accepted,
                 &start,
             ));

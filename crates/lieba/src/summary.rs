@@ -42,6 +42,12 @@ pub struct IterationRecord {
     pub cost_px2: Option<f64>,
     /// The damping c (λ) this trial was solved with.
     pub damping: f64,
+    /// ‖Δ‖ of the LM step over all unknowns, in the solver's normalised
+    /// units (`None` for the initial state and failed factorisations).
+    pub step_norm: Option<f64>,
+    /// Iterations of the linear solver for this trial: conjugate-gradient
+    /// steps for `iterative`, 1 for a factorisation, 0 when none was made.
+    pub linear_iterations: usize,
     pub accepted: bool,
     /// Seconds since the solve began.
     pub seconds: f64,
@@ -102,6 +108,11 @@ pub struct Summary {
     /// Factorisations of the reduced camera system (accepted and rejected).
     pub linear_solves: usize,
     pub termination: Termination,
+    /// The stopping rule's measure between accepted iterations:
+    /// `abs_change_E` (|ΔE| in units of E, the paper's rule) or
+    /// `relative_change` (|ΔE|/E), and its threshold.
+    pub stop_measure: String,
+    pub stop_threshold: f64,
     pub seconds: Seconds,
     pub history: Vec<IterationRecord>,
     #[serde(skip_serializing_if = "Option::is_none")]

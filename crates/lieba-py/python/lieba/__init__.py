@@ -199,7 +199,8 @@ class Summary:
 
     @property
     def history(self) -> List[Dict[str, Any]]:
-        """Every LM trial: iteration, e_px, cost, cost_px2, damping, accepted, seconds."""
+        """Every LM trial: iteration, e_px, cost, cost_px2, damping, step_norm,
+        linear_iterations, accepted, seconds."""
         return self._data["history"]
 
     def __repr__(self) -> str:
@@ -277,8 +278,10 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
         Ceres' definitions and scale A in pixels (Triggs correction).
     threads : worker threads, 0 = one per core. Results are bit-for-bit
         repeatable for a given count.
-    callback : called after every LM trial with a dict (iteration, e_px,
-        cost, cost_px2, damping, accepted, seconds); returning False stops
+    callback : called with the initial state (iteration 0) and after every
+        LM trial with a dict (iteration, e_px,
+        cost, cost_px2, damping, step_norm, linear_iterations, accepted,
+        seconds); returning False stops
         the solve at the best state reached (``Result.interrupted``).
 
     The GIL is released while solving. Ctrl-C stops the solve cleanly and

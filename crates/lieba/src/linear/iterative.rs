@@ -29,6 +29,9 @@ pub(crate) struct IterativeSystem {
     p: Vec<f64>,
     q: Vec<f64>,
     scratch: Vec<f64>,
+    /// CG steps of the last solve, plus those of its re-solves
+    /// (geodesic acceleration).
+    pub last_iterations: usize,
 }
 
 impl IterativeSystem {
@@ -44,6 +47,7 @@ impl IterativeSystem {
             p: vec![0.0; n],
             q: vec![0.0; n],
             scratch: vec![0.0; dim * dim],
+            last_iterations: 0,
         }
     }
 
@@ -72,6 +76,11 @@ impl IterativeSystem {
         &mut self,
         apply: &mut dyn FnMut(&[f64], &mut [f64]),
     ) -> Result<(), NotPositiveDefinite> {
+        self.last_iterations = 0;
+        self.cg(apply)
+    }
+
+    fn cg(&mut self, apply: &mut dyn FnMut(&[f64], &mut [f64])) -> Result<(), NotPositiveDefinite> {
         let n = self.b.len();
         let b_norm = dot(&self.b, &self.b).sqrt();
         self.x.fill(0.0);
@@ -83,6 +92,7 @@ impl IterativeSystem {
         self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z);
         for _ in 0..MAX_ITERATIONS {
+            self.last_iterations += 1;
             apply(&self.p, &mut self.q);
             let pq = dot(&self.p, &self.q);
             if !(pq > 0.0) {
@@ -110,7 +120,7 @@ impl IterativeSystem {
     /// Solves again for another right-hand side (overwritten with x).
     pub fn solve_again(&mut self, b: &mut [f64], apply: &mut dyn FnMut(&[f64], &mut [f64])) {
         self.b.copy_from_slice(b);
-        if self.solve(apply).is_err() || !self.x.iter().all(|v| v.is_finite()) {
+        if self.cg(apply).is_err() || !self.x.iter().all(|v| v.is_finite()) {
             self.x.fill(0.0);
         }
         b.copy_from_slice(&self.x);

@@ -115,6 +115,10 @@ impl CameraBlocks<'_> {
     }
 }
 
+/// The largest dense reduced camera system lieba allocates (8 GiB: 11 585
+/// cameras of 9 parameters). `auto` never chooses dense beyond 6000 unknowns.
+const MAX_DENSE_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+
 /// The reduced camera system with the solver chosen for it.
 pub(crate) enum ReducedSystem {
     Dense(DenseSystem),
@@ -139,6 +143,15 @@ impl ReducedSystem {
             LinearSolver::Auto => LinearSolver::Sparse,
             other => other,
         };
+        let bytes = (n as f64).powi(2) * 8.0;
+        if choice == LinearSolver::Dense && bytes > MAX_DENSE_BYTES {
+            return Err(Error::InvalidProblem(format!(
+                "{num_cameras} cameras: the dense reduced camera system would need {:.1} GiB \
+                 (at most {:.0} GiB); use --linear-solver sparse or iterative",
+                bytes / (1u64 << 30) as f64,
+                MAX_DENSE_BYTES / (1u64 << 30) as f64
+            )));
+        }
         Ok(match choice {
             LinearSolver::Dense => {
                 ReducedSystem::Dense(DenseSystem::new(num_cameras, dim, threads))
@@ -202,6 +215,15 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve_again(b),
             ReducedSystem::Sparse(s) => s.solve_again(b),
             ReducedSystem::Iterative(s) => s.solve_again(b, apply),
+        }
+    }
+
+    /// Iterations of the last solve: conjugate-gradient steps, or 1 for a
+    /// factorisation.
+    pub fn last_iterations(&self) -> usize {
+        match self {
+            ReducedSystem::Iterative(s) => s.last_iterations,
+            _ => 1,
         }
     }
 
