@@ -133,15 +133,20 @@ impl Chunk {
         obs: Range<usize>,
         problem_cameras: usize,
         pattern: &Pattern,
+        with_pairs: bool,
         cameras_of_obs: impl Iterator<Item = u32>,
     ) -> Self {
         let (np, no) = (points.len(), obs.len());
         let mut touched_cameras: Vec<u32> = cameras_of_obs.collect();
         touched_cameras.sort_unstable();
         touched_cameras.dedup();
-        let mut touched_pairs: Vec<u32> = pattern.point_pairs
-            [pattern.pair_start[points.start]..pattern.pair_start[points.end]]
-            .to_vec();
+        // The iterative solver never forms camera-pair blocks: no storage.
+        let mut touched_pairs: Vec<u32> = if with_pairs {
+            pattern.point_pairs[pattern.pair_start[points.start]..pattern.pair_start[points.end]]
+                .to_vec()
+        } else {
+            Vec::new()
+        };
         touched_pairs.sort_unstable();
         touched_pairs.dedup();
         Chunk {
@@ -159,7 +164,14 @@ impl Chunk {
             g_diag_gn: vec![0.0; dim * problem_cameras],
             gc: vec![0.0; dim * problem_cameras],
             s_diag: vec![0.0; dim * dim * problem_cameras],
-            s_pairs: vec![0.0; dim * dim * pattern.pairs.len()],
+            s_pairs: vec![
+                0.0;
+                if with_pairs {
+                    dim * dim * pattern.pairs.len()
+                } else {
+                    0
+                }
+            ],
             rhs: vec![0.0; dim * problem_cameras],
             prod: vec![0.0; dim * problem_cameras],
             y: vec![0.0; 3 * dim * pattern.max_track],
@@ -185,7 +197,15 @@ impl Chunk {
     /// Splits the problem's points into `n` contiguous chunks of about equal
     /// work: a point costs its observations plus its camera pairs (the
     /// Schur complement's work grows with the square of the track length).
-    pub fn split<C: CameraModel>(problem: &Problem<C>, pattern: &Pattern, n: usize) -> Vec<Chunk> {
+    /// Splits the points into `n` chunks of similar work; `with_pairs`:
+    /// whether elimination will form camera-pair blocks (not for the
+    /// iterative solver).
+    pub fn split<C: CameraModel>(
+        problem: &Problem<C>,
+        pattern: &Pattern,
+        n: usize,
+        with_pairs: bool,
+    ) -> Vec<Chunk> {
         let ranges = problem.point_ranges();
         let np = problem.num_points();
         let work = |a: usize| {
@@ -209,6 +229,7 @@ impl Chunk {
                 obs.clone(),
                 problem.num_cameras(),
                 pattern,
+                with_pairs,
                 cams,
             ));
             start = end;

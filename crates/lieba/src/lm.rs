@@ -683,9 +683,10 @@ fn iterate<C: CameraModel>(
     // More chunks than points would only add empty partial sums.
     let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(problem);
-    let chunks = Chunk::split(problem, &pattern, threads);
     let nc = problem.num_cameras();
     let dim = C::DIM;
+    let rcs = ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?;
+    let chunks = Chunk::split(problem, &pattern, threads, rcs.needs_pairs());
     let mut solver = Solver {
         pool,
         chunks,
@@ -693,7 +694,7 @@ fn iterate<C: CameraModel>(
         g: vec![0.0; dim * dim * nc],
         g_diag_gn: vec![0.0; dim * nc],
         gc: vec![0.0; dim * nc],
-        rcs: ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+        rcs,
         lambda: options.initial_damping,
         cameras_new: problem.cameras.clone(),
         dc: vec![0.0; dim * nc],

@@ -475,7 +475,7 @@ mod schur_equals_dense {
         fixed[1] = 1 << 4;
         let lambda = 1e-3;
         let pattern = Pattern::new(&problem);
-        let mut chunks = Chunk::split(&problem, &pattern, 3);
+        let mut chunks = Chunk::split(&problem, &pattern, 3, true);
         let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
         for ch in &mut chunks {
             ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, false)
