@@ -294,7 +294,7 @@ fn pattern_traces(n: usize, blocks: &[(usize, usize)], axis: (&str, &str), name:
             (0..cells)
                 .map(|c| {
                     let area = (side(r) * side(c)).max(1) as f64;
-                    let v = count[r * cells + c] as f64 / area;
+                    let v = round(count[r * cells + c] as f64 / area, 4);
                     if v > 0.0 {
                         v
                     } else {
@@ -356,6 +356,11 @@ fn sparsity<C: CameraModel>(p: &Problem<C>) -> (Value, String) {
     (figure, note)
 }
 
+/// `v` to `decimals` decimal places, so that its JSON is short.
+fn round(v: f64, decimals: usize) -> f64 {
+    format!("{v:.decimals$}").parse().unwrap_or(v)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
     if v.is_empty() {
@@ -376,6 +381,9 @@ fn scene_traces<C: CameraModel>(
     depth: f64,
 ) -> (Value, Value, usize) {
     let stride = p.num_points().div_ceil(MAX_POINTS_3D).max(1);
+    // Coordinates to 1e-5 of the scene's radius: ample for drawing, and a
+    // third of the file that full precision would take.
+    let decimals = (5.0 - radius.log10().floor()).clamp(0.0, 15.0) as usize;
     let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
     let mut hidden = 0;
     for (i, q) in p.points.iter().enumerate() {
@@ -387,9 +395,9 @@ fn scene_traces<C: CameraModel>(
             continue;
         }
         if i % stride == 0 {
-            x.push(q[0]);
-            y.push(q[1]);
-            z.push(q[2]);
+            x.push(round(q[0], decimals));
+            y.push(round(q[1], decimals));
+            z.push(round(q[2], decimals));
         }
     }
     let points = json!({"type": "scatter3d", "mode": "markers", "name": format!("points, {label}"),
@@ -426,9 +434,9 @@ fn scene_traces<C: CameraModel>(
         ];
         let mut seg = |u: [f64; 3], w: [f64; 3]| {
             for pnt in [u, w] {
-                fx.push(Some(pnt[0]));
-                fy.push(Some(pnt[1]));
-                fz.push(Some(pnt[2]));
+                fx.push(Some(round(pnt[0], decimals)));
+                fy.push(Some(round(pnt[1], decimals)));
+                fz.push(Some(round(pnt[2], decimals)));
             }
             fx.push(None);
             fy.push(None);
