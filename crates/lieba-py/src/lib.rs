@@ -317,7 +317,7 @@ fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py,
 /// for a moment after every LM trial to look for Ctrl-C and to call
 /// `callback(record: dict)`; a callback returning False stops the solve.
 #[pyfunction]
-#[pyo3(signature = (problem, strategy, gauge_axis, epsilon, function_tolerance, f0, max_iterations, threads, exact_hessian, geodesic_acceleration, loss, linear_solver, callback=None))]
+#[pyo3(signature = (problem, strategy, gauge_axis, epsilon, function_tolerance, f0, max_iterations, threads, exact_hessian, geodesic_acceleration, loss, linear_solver, callback=None, report=None))]
 #[allow(clippy::too_many_arguments)]
 fn solve(
     py: Python<'_>,
@@ -334,6 +334,7 @@ fn solve(
     loss: &str,
     linear_solver: &str,
     callback: Option<Py<PyAny>>,
+    report: Option<std::path::PathBuf>,
 ) -> PyResult<(PyProblem, String, Option<&'static str>)> {
     let options = Options {
         strategy: strategy.parse().map_err(to_py)?,
@@ -424,6 +425,22 @@ fn solve(
         return Err(e);
     }
     let summary = result.map_err(to_py)?;
+    if let Some(path) = &report {
+        let title = format!(
+            "{} cameras, {} points, {} observations",
+            summary.num_cameras, summary.num_points, summary.num_observations
+        );
+        py.detach(|| match (&problem.inner, &out.inner) {
+            (Inner::Kanatani(a), Inner::Kanatani(b)) => {
+                lieba::report::write_report(path, &title, a, b, &summary)
+            }
+            (Inner::Bal(a), Inner::Bal(b)) => {
+                lieba::report::write_report(path, &title, a, b, &summary)
+            }
+            _ => unreachable!("the solve keeps the camera model"),
+        })
+        .map_err(to_py)?;
+    }
     let json = serde_json::to_string(&summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok((out, json, stop))
 }

@@ -265,3 +265,14 @@ def test_bal_errors(tmp_path):
         lieba.read_bal(bad)
     with pytest.raises(ValueError, match="write_bal writes BAL problems"):
         lieba.write_bal(lieba.read_vgg(DATA / "viff.xy", DATA / "dino_Ps.mat"), tmp_path / "x.txt")
+
+
+def test_solve_writes_the_html_report(dino, tmp_path):
+    path = tmp_path / "report.html"
+    r = lieba.solve(dino, threads=2, max_iterations=3, report=path)
+    html = path.read_text()
+    for fig in ("fig-convergence", "fig-sparsity", "fig-scene", "fig-residuals", "fig-residuals-per-camera"):
+        assert f'<div id="{fig}"' in html
+    assert "<script src" not in html
+    assert f"<td>iterations</td><td class=\"num\">{r.summary.iterations}</td>" in html
+    assert not list(tmp_path.glob("*.tmp*"))

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Union
 
 import numpy as np
 
@@ -265,7 +266,8 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
           threads: int = 0, max_iterations: int = 10_000, epsilon: float = 0.01,
           function_tolerance: float = 1e-10, f0: float = 600.0,
           exact_hessian: bool = False, geodesic_acceleration: bool = True,
-          callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None) -> Result:
+          callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
+          report: Optional[Union[str, "os.PathLike[str]"]] = None) -> Result:
     """Bundle-adjusts a copy of `problem` (the input is not modified).
 
     strategy : "default" (geodesic acceleration, gain-ratio damping, stops at
@@ -283,6 +285,10 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
         cost, cost_px2, damping, step_norm, linear_iterations, accepted,
         seconds); returning False stops
         the solve at the best state reached (``Result.interrupted``).
+
+    report : a path: write the self-contained HTML report there (as
+        ``lieba solve --report``: convergence, sparsity, 3-D view, residuals,
+        summary), atomically.
 
     The GIL is released while solving. Ctrl-C stops the solve cleanly and
     returns the best state reached, marked interrupted.
@@ -302,7 +308,8 @@ def solve(problem: Problem, strategy: str = "default", *, gauge_axis: str = "aut
             raise ValueError(f"{name} {v!r}: expected a finite number")
     inner, summary_json, stopped_by = _lieba.solve(
         problem._p, strategy, gauge_axis, float(epsilon), float(function_tolerance), float(f0),
-        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), loss, linear_solver, callback)
+        max_iterations, threads, bool(exact_hessian), bool(geodesic_acceleration), loss, linear_solver, callback,
+        None if report is None else os.fspath(report))
     summary = Summary(json.loads(summary_json))
     return Result(Problem._wrap(inner), summary, summary.termination["reason"] == "interrupted", stopped_by)
 

@@ -1,4 +1,5 @@
-from typing import Any, Callable, Dict, List, Optional
+import os
+from typing import Any, Callable, Dict, List, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -82,6 +83,7 @@ def solve(
     exact_hessian: bool = ...,
     geodesic_acceleration: bool = ...,
     callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = ...,
+    report: Optional[Union[str, os.PathLike[str]]] = ...,
 ) -> Result: ...
 
 from . import colmap as colmap
