@@ -7,14 +7,16 @@ Maps the BAL problem to a pycolmap Reconstruction: one RADIAL camera
 (f, cx = 0, cy = 0, k1, k2) with a trivial rig per BAL camera, one image
 with a trivial frame per camera. BAL: P = R X + t, p = -P.xy/P.z, camera
 looking down -z, y up. COLMAP: x_cam = R' X + t', u = x_cam.xy / x_cam.z,
-camera looking down +z (COLMAP drops points with x_cam.z <= 0 from the
-cost), y down. With F = diag(1, -1, -1), R' = F R and t' = F t, so
+camera looking down +z, y down. With F = diag(1, -1, -1), R' = F R and t' = F t, so
 x_cam = F P, u = (-P.x/P.z, +P.y/P.z): the BAL observation (x, y) is the
 COLMAP pixel (x, -y) (principal point 0). The y flip leaves every squared
 residual as it is, so the cost is BAL's; the script checks that Ceres'
 initial cost equals the numpy BAL cost of bench/peers/bal.py.
 (F = diag(-1, -1, 1) gives the same u but x_cam.z < 0 in front of the
-camera, which COLMAP's cheirality check rejects.)
+camera: COLMAP's cost function returns zero residuals there, and the
+initial cost comes out 0 (checked). For the same reason COLMAP gives the
+behind-camera observations zero residuals when --all-observations keeps
+them: ladybug's initial cost is then 8.5080209034e5, not 8.5091246068e5.)
 
 Options are pycolmap's defaults (BundleAdjustmentOptions(): refine focal
 and extra params, not the principal point; Ceres options as COLMAP sets
