@@ -2,15 +2,28 @@
 
 pub(crate) mod atomic;
 pub(crate) mod bal;
+pub(crate) mod bundler;
+pub(crate) mod colmap;
+pub(crate) mod format;
 pub(crate) mod mat;
 pub(crate) mod matches;
 pub(crate) mod output;
+pub(crate) mod scene;
 pub(crate) mod text;
 pub(crate) mod vgg;
 
 pub use bal::{looks_like_bal, parse_bal, read_bal, write_bal};
+pub use bundler::{looks_like_bundler, parse_bundler, read_bundler, write_bundler};
+pub use colmap::{
+    is_colmap_dir, read_colmap_binary, read_colmap_text, write_colmap_binary, write_colmap_text,
+};
+pub use format::{read_scene, write_ply, write_scene, Format};
 pub use matches::{parse_matches, read_matches};
 pub use output::write_reconstruction;
+pub use scene::{
+    matrix_to_quaternion, quaternion_to_matrix, BalMapping, ColmapModel, Keypoint, Reprojection,
+    Scene, SceneCamera, SceneImage, ScenePoint, TrackElement,
+};
 pub use vgg::{parse_projections, parse_tracks, read_projections, read_tracks, Tracks};
 
 /// Writes a file atomically: a temporary name in the same directory, then a

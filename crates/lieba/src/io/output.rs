@@ -48,19 +48,39 @@ pub fn write_reconstruction(
     }
     let mut pts =
         String::from("# lieba points: track X Y Z (track = 0-based row of the tracks file)\n");
-    let mut ply = format!(
-        "ply\nformat ascii 1.0\ncomment lieba refined points\nelement vertex {}\n\
-         property double x\nproperty double y\nproperty double z\nend_header\n",
-        problem.num_points()
-    );
     for (a, x) in problem.points.iter().enumerate() {
         let row = track_rows.get(a).copied().unwrap_or(a);
         let _ = writeln!(pts, "{row} {:e} {:e} {:e}", x[0], x[1], x[2]);
-        let _ = writeln!(ply, "{:e} {:e} {:e}", x[0], x[1], x[2]);
     }
+    let ply = format_ply(&problem.points, None, "lieba refined points");
     atomic::write(&dir.join("cameras.txt"), cams.as_bytes())?;
     atomic::write(&dir.join("projections.txt"), proj.as_bytes())?;
     atomic::write(&dir.join("points.txt"), pts.as_bytes())?;
     atomic::write(&dir.join("points.ply"), ply.as_bytes())?;
     Ok(())
+}
+
+/// An ASCII PLY cloud of `points`, with a colour per point when given.
+pub(crate) fn format_ply(
+    points: &[[f64; 3]],
+    colours: Option<&[[u8; 3]]>,
+    comment: &str,
+) -> String {
+    let mut ply = format!(
+        "ply\nformat ascii 1.0\ncomment {comment}\nelement vertex {}\n\
+         property double x\nproperty double y\nproperty double z\n",
+        points.len()
+    );
+    if colours.is_some() {
+        ply.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
+    }
+    ply.push_str("end_header\n");
+    for (a, x) in points.iter().enumerate() {
+        let _ = write!(ply, "{:e} {:e} {:e}", x[0], x[1], x[2]);
+        if let Some(c) = colours.and_then(|c| c.get(a)) {
+            let _ = write!(ply, " {} {} {}", c[0], c[1], c[2]);
+        }
+        ply.push('\n');
+    }
+    ply
 }

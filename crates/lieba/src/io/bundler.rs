@@ -1,0 +1,467 @@
+//! Bundler's `bundle.out`, version 0.3 (Snavely, Seitz, Szeliski, "Photo
+//! Tourism", SIGGRAPH 2006; bundler_sfm/README):
+//!
+//! ```text
+//!     # Bundle file v0.3
+//!     num_cameras num_points
+//!     f k1 k2                       per camera: 5 lines
+//!     R (3 lines of 3)
+//!     t
+//!     X Y Z                         per point: 3 lines
+//!     R G B                         (colour, 0 to 255)
+//!     n  cam key x y  cam key x y …  (view list)
+//! ```
+//!
+//! The camera model is BAL's (camera/bal.rs): P = R X + t, p = −P.xy/P.z,
+//! x = f (1 + k1 |p|² + k2 |p|⁴) p, pixels relative to the image centre,
+//! y up. A camera with f = 0 is not registered; a point observed by one is
+//! an error. Blank lines and other `#` lines are skipped; numbers may be
+//! laid out on any lines, as long as each block has its count.
+//!
+//! In the [`Scene`], registered camera k is image k + 1 (see scene.rs for
+//! the image size and principal point), and the writer puts image id i
+//! back as camera i − 1, filling ids no image has with unregistered
+//! cameras (so unregistered cameras after the last registered one, which
+//! the scene does not record, are not written). `key` (the keypoint index in Bundler's .key file) is not kept:
+//! the writer numbers each image's keypoints from 0 in the order of the
+//! scene.
+
+use super::scene::Scene;
+use super::{atomic, text};
+use crate::camera::BalCamera;
+use crate::error::{Error, Location, Result};
+use crate::problem::Observation;
+use std::fmt::Write;
+use std::path::Path;
+
+/// A number of the file takes at least 2 bytes (digit and separator).
+const MIN_TOKEN_BYTES: u64 = 2;
+/// Numbers per camera (f k1 k2, R, t) and per point before its view list.
+const CAMERA_NUMBERS: u64 = 15;
+const POINT_NUMBERS: u64 = 7;
+/// Bundler's rotations are printed to 10 digits; this is far looser and
+/// still catches a matrix that is not a rotation.
+const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// Whether the text starts like a bundle file.
+pub fn looks_like_bundler(content: &str) -> bool {
+    content.trim_start().starts_with("# Bundle file")
+}
+
+/// Reads a bundle file into a [`Scene`]; returns warnings (unregistered
+/// cameras) with it.
+pub fn read_bundler(path: &Path) -> Result<(Scene, Vec<String>)> {
+    let content = text::read_to_string(path)?;
+    parse_bundler(path, &content)
+}
+
+/// Parses bundle-file text; `path` names it in errors.
+pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)> {
+    let first = content.lines().next().unwrap_or("");
+    if !looks_like_bundler(first) {
+        return Err(Error::parse(
+            path,
+            Location::Line(1),
+            "expected the header '# Bundle file v0.3'",
+        ));
+    }
+    if !first.contains("v0.3") {
+        return Err(Error::parse(
+            path,
+            Location::Line(1),
+            format!(
+                "'{}': only version v0.3 is supported",
+                first.trim().chars().take(40).collect::<String>()
+            ),
+        ));
+    }
+    let mut tokens = Tokens {
+        path,
+        it: Box::new(
+            text::data_lines(content).flat_map(|(n, l)| l.split_whitespace().map(move |t| (n, t))),
+        ),
+        line: 1,
+    };
+    let nc: u64 = tokens.int("num_cameras")?;
+    let np: u64 = tokens.int("num_points")?;
+    let need = nc
+        .checked_mul(CAMERA_NUMBERS)
+        .and_then(|a| {
+            np.checked_mul(POINT_NUMBERS + 1)
+                .and_then(|b| a.checked_add(b))
+        })
+        .and_then(|n| n.checked_mul(MIN_TOKEN_BYTES));
+    if need.is_none_or(|n| n > content.len() as u64) || nc > u32::MAX as u64 || np > u32::MAX as u64
+    {
+        return Err(Error::parse(
+            path,
+            Location::Line(tokens.line),
+            format!(
+                "the header declares {nc} cameras and {np} points, more than the file's {} \
+                 bytes can hold",
+                content.len()
+            ),
+        ));
+    }
+    let (nc, np) = (nc as usize, np as usize);
+    let mut cameras: Vec<Option<BalCamera>> = Vec::with_capacity(nc);
+    for k in 0..nc {
+        let mut v = [0.0; 15];
+        for (j, slot) in v.iter_mut().enumerate() {
+            *slot = tokens.f64(&|| format!("number {} of the 15 of camera {k}", j + 1))?;
+        }
+        let line = tokens.line;
+        let r = [[v[3], v[4], v[5]], [v[6], v[7], v[8]], [v[9], v[10], v[11]]];
+        if v[0] == 0.0 {
+            cameras.push(None);
+            continue;
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|m| r[i][m] * r[j][m]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                if (dot - want).abs() > ROTATION_TOLERANCE {
+                    return Err(Error::parse(
+                        path,
+                        Location::Line(line),
+                        format!(
+                            "camera {k}: R is not a rotation (row {} · row {} = {dot})",
+                            i + 1,
+                            j + 1
+                        ),
+                    ));
+                }
+            }
+        }
+        cameras.push(Some(BalCamera {
+            r,
+            t: [v[12], v[13], v[14]],
+            f: v[0],
+            k1: v[1],
+            k2: v[2],
+        }));
+    }
+    let mut points = Vec::with_capacity(np);
+    let mut colours = Vec::with_capacity(np);
+    let mut observations = Vec::new();
+    for j in 0..np {
+        let what = |c: &str| format!("{c} of point {j}");
+        let x = [
+            tokens.f64(&|| what("X"))?,
+            tokens.f64(&|| what("Y"))?,
+            tokens.f64(&|| what("Z"))?,
+        ];
+        let rgb: [u8; 3] = [
+            tokens.int(&what("red (0 to 255)"))?,
+            tokens.int(&what("green (0 to 255)"))?,
+            tokens.int(&what("blue (0 to 255)"))?,
+        ];
+        // Not preallocated: a hostile n fails at the end of the file.
+        let n: u64 = tokens.int(&what("the view count"))?;
+        for v in 0..n {
+            let cam: u64 = tokens.int(&format!("the camera of view {v} of point {j}"))?;
+            let line = tokens.line;
+            let Some(slot) = cameras.get(cam as usize) else {
+                return Err(Error::parse(
+                    path,
+                    Location::Line(line),
+                    format!("view {v} of point {j} names camera {cam}; there are {nc}"),
+                ));
+            };
+            if slot.is_none() {
+                return Err(Error::parse(
+                    path,
+                    Location::Line(line),
+                    format!(
+                        "view {v} of point {j} names camera {cam}, which is not registered \
+                         (f = 0)"
+                    ),
+                ));
+            }
+            let _key: u64 = tokens.int(&format!("the key of view {v} of point {j}"))?;
+            let xy = [
+                tokens.f64(&|| format!("x of view {v} of point {j}"))?,
+                tokens.f64(&|| format!("y of view {v} of point {j}"))?,
+            ];
+            observations.push(Observation {
+                camera: cam as u32,
+                point: j as u32,
+                xy,
+            });
+        }
+        points.push(x);
+        colours.push(rgb);
+    }
+    if let Some((line, t)) = tokens.it.next() {
+        return Err(Error::parse(
+            path,
+            Location::Line(line),
+            format!(
+                "extra field '{}' after the {nc} cameras and {np} points the header declares",
+                t.chars().take(24).collect::<String>()
+            ),
+        ));
+    }
+    let mut warnings = Vec::new();
+    let unregistered: Vec<usize> = (0..nc).filter(|&k| cameras[k].is_none()).collect();
+    if !unregistered.is_empty() {
+        warnings.push(format!(
+            "{} of the {nc} cameras are not registered (f = 0) and are left out: {:?}",
+            unregistered.len(),
+            unregistered
+        ));
+    }
+    let scene = Scene::from_bal_parts(&cameras, &points, Some(&colours), &observations);
+    Ok((scene, warnings))
+}
+
+/// The numbers of the file in order, with their line numbers.
+struct Tokens<'a> {
+    path: &'a Path,
+    it: Box<dyn Iterator<Item = (usize, &'a str)> + 'a>,
+    line: usize,
+}
+
+impl<'a> Tokens<'a> {
+    fn token(&mut self, what: &str) -> Result<&'a str> {
+        match self.it.next() {
+            Some((line, t)) => {
+                self.line = line;
+                Ok(t)
+            }
+            None => Err(Error::parse(
+                self.path,
+                Location::Line(self.line),
+                format!("the file ends where {what} should be"),
+            )),
+        }
+    }
+
+    fn int<T: std::str::FromStr>(&mut self, what: &str) -> Result<T> {
+        let t = self.token(what)?;
+        t.parse().map_err(|_| {
+            Error::parse(
+                self.path,
+                Location::Line(self.line),
+                format!(
+                    "{what} '{}' is not a non-negative integer in range",
+                    t.chars().take(24).collect::<String>()
+                ),
+            )
+        })
+    }
+
+    fn f64(&mut self, what: &dyn Fn() -> String) -> Result<f64> {
+        let t = self.token(&what())?;
+        let at = |m: String| Error::parse(self.path, Location::Line(self.line), m);
+        let v: f64 = t.parse().map_err(|_| {
+            at(format!(
+                "{} '{}' is not a number",
+                what(),
+                t.chars().take(24).collect::<String>()
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(at(format!("{} is {t}, not a finite number", what())));
+        }
+        Ok(v)
+    }
+}
+
+/// Writes a scene as a bundle file, atomically; see the module
+/// documentation for the camera numbering. Every image's camera must map
+/// to the BAL camera (scene.rs).
+pub fn write_bundler(path: &Path, scene: &Scene) -> Result<()> {
+    let mut slot_of = Vec::with_capacity(scene.images.len());
+    let mut nc = 0usize;
+    for im in &scene.images {
+        if im.id == 0 {
+            return Err(Error::InvalidProblem(format!(
+                "cannot write {}: image id 0 ({}) has no Bundler camera number (image i is \
+                 camera i − 1)",
+                path.display(),
+                im.name
+            )));
+        }
+        slot_of.push(im.id as usize - 1);
+        nc = nc.max(im.id as usize);
+    }
+    // Ids far sparser than the images would write mostly empty cameras.
+    if nc > 16 * scene.images.len() + 1024 {
+        return Err(Error::InvalidProblem(format!(
+            "cannot write {}: image ids up to {nc} for {} images would make a bundle file of \
+             mostly unregistered cameras",
+            path.display(),
+            scene.images.len()
+        )));
+    }
+    let mut slots: Vec<Option<(BalCamera, [f64; 2])>> = vec![None; nc];
+    for (ii, &k) in slot_of.iter().enumerate() {
+        if slots[k].is_some() {
+            return Err(Error::InvalidProblem(format!(
+                "cannot write {}: image id {} appears twice",
+                path.display(),
+                k + 1
+            )));
+        }
+        slots[k] = Some(scene.bal_camera_of(ii)?);
+    }
+    let image_of: std::collections::HashMap<u32, usize> = scene
+        .images
+        .iter()
+        .enumerate()
+        .map(|(i, im)| (im.id, i))
+        .collect();
+    let mut out = format!("# Bundle file v0.3\n{} {}\n", nc, scene.points.len());
+    for slot in &slots {
+        match slot {
+            None => out.push_str("0 0 0\n0 0 0\n0 0 0\n0 0 0\n0 0 0\n"),
+            Some((c, _)) => {
+                let _ = writeln!(out, "{:e} {:e} {:e}", c.f, c.k1, c.k2);
+                for row in &c.r {
+                    let _ = writeln!(out, "{:e} {:e} {:e}", row[0], row[1], row[2]);
+                }
+                let _ = writeln!(out, "{:e} {:e} {:e}", c.t[0], c.t[1], c.t[2]);
+            }
+        }
+    }
+    for p in &scene.points {
+        let _ = writeln!(out, "{:e} {:e} {:e}", p.xyz[0], p.xyz[1], p.xyz[2]);
+        let rgb = p.rgb.unwrap_or([0, 0, 0]);
+        let _ = writeln!(out, "{} {} {}", rgb[0], rgb[1], rgb[2]);
+        let _ = write!(out, "{}", p.track.len());
+        for el in &p.track {
+            let ii = *image_of.get(&el.image_id).ok_or_else(|| {
+                Error::InvalidProblem(format!(
+                    "point {}: track names image {}, which the scene does not have",
+                    p.id, el.image_id
+                ))
+            })?;
+            let im = &scene.images[ii];
+            let kp = im.keypoints.get(el.keypoint as usize).ok_or_else(|| {
+                Error::InvalidProblem(format!(
+                    "point {}: track names keypoint {} of image {}, which has {}",
+                    p.id,
+                    el.keypoint,
+                    im.id,
+                    im.keypoints.len()
+                ))
+            })?;
+            let c = slots[slot_of[ii]].map_or([0.0; 2], |s| s.1);
+            let _ = write!(
+                out,
+                " {} {} {:e} {:e}",
+                slot_of[ii],
+                el.keypoint,
+                kp.xy[0] - c[0],
+                -(kp.xy[1] - c[1])
+            );
+        }
+        out.push('\n');
+    }
+    atomic::write(path, out.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ONE: &str = "# Bundle file v0.3
+2 1
+100 0 0
+1 0 0
+0 1 0
+0 0 1
+0 0 -5
+0 0 0
+0 0 0
+0 0 0
+0 0 0
+0 0 0
+0.1 0.2 0.3
+10 20 30
+1 0 5 1.5 -2.5
+";
+
+    fn err(content: &str) -> (Location, String) {
+        match parse_bundler(Path::new("bundle.out"), content) {
+            Err(Error::Parse { at, message, path }) => {
+                assert_eq!(path, Path::new("bundle.out"));
+                (at, message)
+            }
+            Err(e) => panic!("expected a parse error, got {e}"),
+            Ok(_) => panic!("expected a parse error for {content}"),
+        }
+    }
+
+    #[test]
+    fn reads_a_small_file() {
+        let (s, w) = parse_bundler(Path::new("b.out"), ONE).unwrap();
+        assert_eq!(s.images.len(), 1);
+        assert_eq!(s.points.len(), 1);
+        assert_eq!(s.points[0].rgb, Some([10, 20, 30]));
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("[1]"), "{w:?}");
+        // The image is 2⌈1.5⌉ × 2⌈2.5⌉ = 4 × 6 with c = (2, 3), so BAL
+        // (1.5, −2.5) is pixel (2 + 1.5, 3 + 2.5).
+        assert_eq!(s.cameras[0].params, vec![100.0, 2.0, 3.0, 0.0, 0.0]);
+        assert_eq!((s.cameras[0].width, s.cameras[0].height), (4, 6));
+        assert_eq!(s.images[0].keypoints[0].xy, [3.5, 5.5]);
+    }
+
+    #[test]
+    fn bad_files_name_the_line() {
+        let (at, m) = err(&ONE.replace("# Bundle file v0.3", "# Bundle file v0.2"));
+        assert_eq!(at, Location::Line(1), "{m}");
+        let (at, m) = err(&ONE.replace("0.1 0.2 0.3", "0.1 nan 0.3"));
+        assert_eq!(at, Location::Line(13), "{m}");
+        assert!(m.contains("Y of point 0 is nan"), "{m}");
+        let (at, m) = err(&ONE.replace("1 0 5 1.5 -2.5", "1 1 5 1.5 -2.5"));
+        assert_eq!(at, Location::Line(15), "{m}");
+        assert!(m.contains("not registered"), "{m}");
+        let (at, m) = err(&ONE.replace("1 0 5 1.5 -2.5", "1 7 5 1.5 -2.5"));
+        assert_eq!(at, Location::Line(15), "{m}");
+        assert!(m.contains("names camera 7; there are 2"), "{m}");
+        let (at, m) = err(&ONE.replace("1 0 5 1.5 -2.5", "1000000000 0 5 1.5 -2.5"));
+        assert_eq!(at, Location::Line(15), "{m}");
+        assert!(m.contains("the file ends where"), "{m}");
+        let (at, m) = err(&ONE.replace("2 1\n", "99999999 99999999\n"));
+        assert_eq!(at, Location::Line(2), "{m}");
+        assert!(m.contains("more than the file"), "{m}");
+        let (at, m) = err(&ONE.replace("0 1 0\n", "0 2 0\n"));
+        assert_eq!(at, Location::Line(7), "{m}");
+        assert!(m.contains("not a rotation"), "{m}");
+        let (at, m) = err(&ONE.replace("10 20 30", "10 256 30"));
+        assert_eq!(at, Location::Line(14), "{m}");
+        assert!(m.contains("green"), "{m}");
+        let (at, m) = err(&format!("{ONE}7\n"));
+        assert_eq!(at, Location::Line(16), "{m}");
+        assert!(m.contains("extra field '7'"), "{m}");
+    }
+
+    #[test]
+    fn write_then_read_keeps_the_numbers() {
+        let (s, _) = parse_bundler(Path::new("b.out"), ONE).unwrap();
+        let dir = std::env::temp_dir().join(format!("lieba-bundler-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("bundle.out");
+        write_bundler(&out, &s).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        // The trailing unregistered camera is not in the scene.
+        assert!(text.starts_with("# Bundle file v0.3\n1 1\n"), "{text}");
+        let (t, w) = read_bundler(&out).unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        assert_eq!(t, s);
+        // One before a registered camera keeps its place.
+        let mut moved = s.clone();
+        moved.images[0].id = 2;
+        moved.points[0].track[0].image_id = 2;
+        write_bundler(&out, &moved).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        assert!(
+            text.starts_with("# Bundle file v0.3\n2 1\n0 0 0\n"),
+            "{text}"
+        );
+        assert!(text.ends_with("\n1 1 0 1.5e0 -2.5e0\n"), "{text}");
+    }
+}

@@ -1,0 +1,977 @@
+//! A neutral reconstruction, the meeting point of every format: COLMAP
+//! cameras, images and 3-D points, which BAL and Bundler files map into
+//! without loss of the numbers they carry.
+//!
+//! Conventions (COLMAP's): an image's pose is world-to-camera,
+//! x_cam = R X + t with R from the unit quaternion q = (w, x, y, z); pixels
+//! have their origin at the top-left corner, y down, and a camera projects
+//!
+//! ```text
+//!     u = x_cam.xy / x_cam.z,   pixel = f (1 + k1 |u|² + k2 |u|⁴) u + c.
+//! ```
+//!
+//! # Scene → BAL
+//!
+//! The BAL camera (camera/bal.rs) projects P = R_b X + t_b,
+//! p = −P.xy / P.z, x = f (1 + k1 |p|² + k2 |p|⁴) p, origin at the
+//! principal point, y up. With D = diag(1, −1, −1),
+//!
+//! ```text
+//!     R_b = D R,   t_b = D t,   observation (x − cx, −(y − cy)),
+//! ```
+//!
+//! P = D x_cam = (x, −y, −z), so p = (x/z, −y/z) = (u1, −u2), and the BAL
+//! prediction f d p equals the COLMAP pixel minus c with y negated: the two
+//! agree exactly (checked numerically in the tests). D is its own inverse,
+//! so the write-back is R = D R_b, t = D t_b. A point is in front of the
+//! COLMAP camera (x_cam.z > 0) exactly when it is in front of the BAL
+//! camera (P.z < 0).
+//!
+//! SIMPLE_PINHOLE (f, cx, cy), PINHOLE (fx, fy, cx, cy) with fx = fy,
+//! SIMPLE_RADIAL (f, cx, cy, k) and RADIAL (f, cx, cy, k1, k2) map to one
+//! BAL camera per image. The principal point is not a BAL parameter, so it
+//! stays fixed (COLMAP's own bundle adjuster does not refine it by
+//! default); distortion terms the model lacks are held at 0. A COLMAP
+//! camera shared by several images has its f, k1, k2 held fixed in every
+//! image, so that the copies stay equal and the write-back is exact.
+//!
+//! # BAL → Scene
+//!
+//! A BAL file has no image sizes, names or colours. Each BAL camera k
+//! becomes image k + 1 with its own RADIAL camera k + 1 of width
+//! w = 2⌈max |x|⌉ and height h = 2⌈max |y|⌉ over its observations (at least
+//! 2), principal point (w/2, h/2), so that every observation lies inside
+//! the image; point j becomes 3-D point j + 1. Going back gives the same
+//! BAL numbers up to the rounding of x + cx − cx (an ulp of the pixel
+//! coordinate) and of the rotation's round trip through a quaternion.
+
+use crate::camera::bal::{F, K1, K2};
+use crate::camera::{BalCamera, CameraModel};
+use crate::error::{Error, Result};
+use crate::problem::{Observation, Problem};
+use crate::so3::Mat3;
+use std::collections::HashMap;
+
+/// COLMAP's camera models, with their ids and parameter counts
+/// (colmap/src/colmap/sensor/models.h).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColmapModel {
+    SimplePinhole,
+    Pinhole,
+    SimpleRadial,
+    Radial,
+    Opencv,
+    OpencvFisheye,
+    FullOpencv,
+    Fov,
+    SimpleRadialFisheye,
+    RadialFisheye,
+    ThinPrismFisheye,
+}
+
+impl ColmapModel {
+    pub const ALL: [ColmapModel; 11] = [
+        ColmapModel::SimplePinhole,
+        ColmapModel::Pinhole,
+        ColmapModel::SimpleRadial,
+        ColmapModel::Radial,
+        ColmapModel::Opencv,
+        ColmapModel::OpencvFisheye,
+        ColmapModel::FullOpencv,
+        ColmapModel::Fov,
+        ColmapModel::SimpleRadialFisheye,
+        ColmapModel::RadialFisheye,
+        ColmapModel::ThinPrismFisheye,
+    ];
+
+    /// The model id of COLMAP's binary files.
+    pub fn id(self) -> i32 {
+        Self::ALL.iter().position(|m| *m == self).unwrap_or(0) as i32
+    }
+
+    /// The model name of COLMAP's text files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ColmapModel::SimplePinhole => "SIMPLE_PINHOLE",
+            ColmapModel::Pinhole => "PINHOLE",
+            ColmapModel::SimpleRadial => "SIMPLE_RADIAL",
+            ColmapModel::Radial => "RADIAL",
+            ColmapModel::Opencv => "OPENCV",
+            ColmapModel::OpencvFisheye => "OPENCV_FISHEYE",
+            ColmapModel::FullOpencv => "FULL_OPENCV",
+            ColmapModel::Fov => "FOV",
+            ColmapModel::SimpleRadialFisheye => "SIMPLE_RADIAL_FISHEYE",
+            ColmapModel::RadialFisheye => "RADIAL_FISHEYE",
+            ColmapModel::ThinPrismFisheye => "THIN_PRISM_FISHEYE",
+        }
+    }
+
+    pub fn num_params(self) -> usize {
+        match self {
+            ColmapModel::SimplePinhole => 3,
+            ColmapModel::Pinhole | ColmapModel::SimpleRadial => 4,
+            ColmapModel::Radial | ColmapModel::Fov | ColmapModel::RadialFisheye => 5,
+            ColmapModel::SimpleRadialFisheye => 4,
+            ColmapModel::Opencv | ColmapModel::OpencvFisheye => 8,
+            ColmapModel::FullOpencv | ColmapModel::ThinPrismFisheye => 12,
+        }
+    }
+
+    pub fn from_id(id: i32) -> Option<Self> {
+        usize::try_from(id)
+            .ok()
+            .and_then(|i| Self::ALL.get(i).copied())
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|m| m.name() == name)
+    }
+}
+
+/// A COLMAP camera (intrinsics, possibly shared by several images).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneCamera {
+    pub id: u32,
+    pub model: ColmapModel,
+    pub width: u64,
+    pub height: u64,
+    /// `model.num_params()` numbers in COLMAP's order (f or fx fy, cx cy, …).
+    pub params: Vec<f64>,
+}
+
+/// A 2-D keypoint of an image, in pixels, and the 3-D point it observes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Keypoint {
+    pub xy: [f64; 2],
+    pub point3d: Option<u64>,
+}
+
+/// An image: its pose (world to camera) and keypoints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneImage {
+    pub id: u32,
+    pub name: String,
+    pub camera_id: u32,
+    /// Unit quaternion (w, x, y, z) of R in x_cam = R X + t.
+    pub q: [f64; 4],
+    pub t: [f64; 3],
+    pub keypoints: Vec<Keypoint>,
+}
+
+/// One element of a 3-D point's track: keypoint `keypoint` of image
+/// `image_id`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TrackElement {
+    pub image_id: u32,
+    pub keypoint: u32,
+}
+
+/// A 3-D point.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenePoint {
+    pub id: u64,
+    pub xyz: [f64; 3],
+    /// `None` when the source has no colours (BAL).
+    pub rgb: Option<[u8; 3]>,
+    /// Mean reprojection error over the track, pixels (COLMAP's ERROR;
+    /// −1 when unknown).
+    pub error: f64,
+    pub track: Vec<TrackElement>,
+}
+
+/// A reconstruction in COLMAP's terms; see the module documentation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scene {
+    pub cameras: Vec<SceneCamera>,
+    pub images: Vec<SceneImage>,
+    pub points: Vec<ScenePoint>,
+}
+
+/// Which BAL camera and point of a [`Problem`] made by
+/// [`Scene::to_bal_problem`] stand for which image and 3-D point of the
+/// scene (indices into `Scene::images` and `Scene::points`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BalMapping {
+    pub image_of_camera: Vec<usize>,
+    pub point_of: Vec<usize>,
+}
+
+/// Reprojection errors of a scene, pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reprojection {
+    pub count: usize,
+    pub mean: f64,
+    pub rms: f64,
+    pub max: f64,
+}
+
+/// D = diag(1, −1, −1) applied on the left: negates rows 2 and 3.
+fn flip_rows(r: &Mat3) -> Mat3 {
+    [r[0], r[1].map(|v| -v), r[2].map(|v| -v)]
+}
+
+fn flip_vec(t: &[f64; 3]) -> [f64; 3] {
+    [t[0], -t[1], -t[2]]
+}
+
+/// The rotation matrix of quaternion (w, x, y, z), normalised first (text
+/// files round the quaternion to a few digits).
+pub fn quaternion_to_matrix(q: &[f64; 4]) -> Mat3 {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    let [w, x, y, z] = q.map(|v| v / n);
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+/// The unit quaternion (w ≥ 0) of a rotation matrix, by Shepperd's method:
+/// the largest of 4w², 4x², 4y², 4z² (from the trace and the diagonal) is
+/// taken square root of, the other three follow from off-diagonal sums and
+/// differences divided by it, so nothing is divided by a small number.
+pub fn matrix_to_quaternion(r: &Mat3) -> [f64; 4] {
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr >= r[0][0].max(r[1][1]).max(r[2][2]) {
+        let s = 2.0 * (1.0 + tr).sqrt(); // 4w
+        [
+            s / 4.0,
+            (r[2][1] - r[1][2]) / s,
+            (r[0][2] - r[2][0]) / s,
+            (r[1][0] - r[0][1]) / s,
+        ]
+    } else if r[0][0] >= r[1][1] && r[0][0] >= r[2][2] {
+        let s = 2.0 * (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt(); // 4x
+        [
+            (r[2][1] - r[1][2]) / s,
+            s / 4.0,
+            (r[0][1] + r[1][0]) / s,
+            (r[0][2] + r[2][0]) / s,
+        ]
+    } else if r[1][1] >= r[2][2] {
+        let s = 2.0 * (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt(); // 4y
+        [
+            (r[0][2] - r[2][0]) / s,
+            (r[0][1] + r[1][0]) / s,
+            s / 4.0,
+            (r[1][2] + r[2][1]) / s,
+        ]
+    } else {
+        let s = 2.0 * (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt(); // 4z
+        [
+            (r[1][0] - r[0][1]) / s,
+            (r[0][2] + r[2][0]) / s,
+            (r[1][2] + r[2][1]) / s,
+            s / 4.0,
+        ]
+    };
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+    q.map(|v| sign * v / n)
+}
+
+/// Intrinsics of a COLMAP camera in BAL terms.
+#[derive(Clone, Copy, Debug)]
+struct BalIntrinsics {
+    f: f64,
+    c: [f64; 2],
+    k1: f64,
+    k2: f64,
+    /// Whether the model has k1, k2 (else they are held at 0).
+    has: [bool; 2],
+}
+
+fn bal_intrinsics(cam: &SceneCamera) -> Result<BalIntrinsics> {
+    let p = &cam.params;
+    let unsupported = |why: &str| {
+        Error::InvalidProblem(format!(
+            "camera {}: model {} {why}; lieba's BAL camera supports SIMPLE_PINHOLE, \
+             PINHOLE with fx = fy, SIMPLE_RADIAL and RADIAL",
+            cam.id,
+            cam.model.name()
+        ))
+    };
+    if p.len() != cam.model.num_params() {
+        return Err(Error::InvalidProblem(format!(
+            "camera {}: model {} needs {} parameters, it has {}",
+            cam.id,
+            cam.model.name(),
+            cam.model.num_params(),
+            p.len()
+        )));
+    }
+    let i = match cam.model {
+        ColmapModel::SimplePinhole => BalIntrinsics {
+            f: p[0],
+            c: [p[1], p[2]],
+            k1: 0.0,
+            k2: 0.0,
+            has: [false, false],
+        },
+        ColmapModel::Pinhole if p[0] == p[1] => BalIntrinsics {
+            f: p[0],
+            c: [p[2], p[3]],
+            k1: 0.0,
+            k2: 0.0,
+            has: [false, false],
+        },
+        ColmapModel::Pinhole => {
+            return Err(unsupported(&format!(
+                "has fx = {} ≠ fy = {}, and a BAL camera has one focal length",
+                p[0], p[1]
+            )))
+        }
+        ColmapModel::SimpleRadial => BalIntrinsics {
+            f: p[0],
+            c: [p[1], p[2]],
+            k1: p[3],
+            k2: 0.0,
+            has: [true, false],
+        },
+        ColmapModel::Radial => BalIntrinsics {
+            f: p[0],
+            c: [p[1], p[2]],
+            k1: p[3],
+            k2: p[4],
+            has: [true, true],
+        },
+        _ => return Err(unsupported("has no BAL equivalent")),
+    };
+    Ok(i)
+}
+
+/// Writes BAL intrinsics back into a COLMAP camera's parameters.
+fn set_bal_intrinsics(cam: &mut SceneCamera, f: f64, k1: f64, k2: f64) {
+    let p = &mut cam.params;
+    match cam.model {
+        ColmapModel::SimplePinhole => p[0] = f,
+        ColmapModel::Pinhole => {
+            p[0] = f;
+            p[1] = f;
+        }
+        ColmapModel::SimpleRadial => {
+            p[0] = f;
+            p[3] = k1;
+        }
+        ColmapModel::Radial => {
+            p[0] = f;
+            p[3] = k1;
+            p[4] = k2;
+        }
+        _ => {}
+    }
+}
+
+/// How many examples a warning lists.
+const MAX_EXAMPLES: usize = 5;
+
+fn examples<T: std::fmt::Display>(items: &[T]) -> String {
+    let list: Vec<String> = items
+        .iter()
+        .take(MAX_EXAMPLES)
+        .map(|i| i.to_string())
+        .collect();
+    format!(
+        "{}{}",
+        list.join(", "),
+        if items.len() > MAX_EXAMPLES {
+            ", …"
+        } else {
+            ""
+        }
+    )
+}
+
+impl Scene {
+    fn camera_index(&self) -> HashMap<u32, usize> {
+        self.cameras
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.id, i))
+            .collect()
+    }
+
+    fn point_index(&self) -> HashMap<u64, usize> {
+        self.points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.id, i))
+            .collect()
+    }
+
+    /// The BAL camera of image `ii` (an index into `images`) and the
+    /// principal point of its camera.
+    pub(crate) fn bal_camera_of(&self, ii: usize) -> Result<(BalCamera, [f64; 2])> {
+        let image = &self.images[ii];
+        let cam = self
+            .cameras
+            .iter()
+            .find(|c| c.id == image.camera_id)
+            .ok_or_else(|| {
+                Error::InvalidProblem(format!(
+                    "image {} ({}) uses camera {}, which the model does not have",
+                    image.id, image.name, image.camera_id
+                ))
+            })?;
+        self.bal_camera(image, cam)
+    }
+
+    /// The BAL camera of an image with its intrinsics.
+    fn bal_camera(&self, image: &SceneImage, cam: &SceneCamera) -> Result<(BalCamera, [f64; 2])> {
+        let k = bal_intrinsics(cam)?;
+        let r = quaternion_to_matrix(&image.q);
+        Ok((
+            BalCamera {
+                r: flip_rows(&r),
+                t: flip_vec(&image.t),
+                f: k.f,
+                k1: k.k1,
+                k2: k.k2,
+            },
+            k.c,
+        ))
+    }
+
+    /// The BAL problem of the scene (see the module documentation), which
+    /// BAL camera and point stand for which image and 3-D point, and
+    /// warnings: observations skipped because the point is behind the
+    /// camera, several keypoints of one image on one 3-D point merged into
+    /// their mean, shared cameras whose intrinsics are held fixed, images
+    /// and points left out because they have no usable observation.
+    pub fn to_bal_problem(&self) -> Result<(Problem<BalCamera>, BalMapping, Vec<String>)> {
+        let cam_of = self.camera_index();
+        let point_of = self.point_index();
+        let mut warnings = Vec::new();
+        // Per image: its BAL camera and observations (scene point, BAL xy).
+        let mut per_image: Vec<(BalCamera, Vec<(usize, [f64; 2])>)> =
+            Vec::with_capacity(self.images.len());
+        let mut behind = Vec::new();
+        let mut merged = Vec::new();
+        let mut num_behind = 0usize;
+        let mut num_merged = 0usize;
+        for image in &self.images {
+            let ci = *cam_of.get(&image.camera_id).ok_or_else(|| {
+                Error::InvalidProblem(format!(
+                    "image {} ({}) uses camera {}, which the model does not have",
+                    image.id, image.name, image.camera_id
+                ))
+            })?;
+            let (bal, c) = self.bal_camera(image, &self.cameras[ci])?;
+            // (scene point, sum of xy, count)
+            let mut obs: Vec<(usize, [f64; 2], usize)> = Vec::new();
+            for kp in &image.keypoints {
+                let Some(pid) = kp.point3d else { continue };
+                let pi = *point_of.get(&pid).ok_or_else(|| {
+                    Error::InvalidProblem(format!(
+                        "image {} ({}) has a keypoint on 3-D point {pid}, which the model does \
+                         not have",
+                        image.id, image.name
+                    ))
+                })?;
+                obs.push((pi, [kp.xy[0] - c[0], -(kp.xy[1] - c[1])], 1));
+            }
+            obs.sort_by_key(|o| o.0);
+            let mut kept: Vec<(usize, [f64; 2], usize)> = Vec::with_capacity(obs.len());
+            for (pi, xy, _) in obs {
+                match kept.last_mut() {
+                    Some(last) if last.0 == pi => {
+                        last.1[0] += xy[0];
+                        last.1[1] += xy[1];
+                        last.2 += 1;
+                    }
+                    _ => kept.push((pi, xy, 1)),
+                }
+            }
+            let mut usable = Vec::with_capacity(kept.len());
+            for (pi, xy, n) in kept {
+                let xy = if n > 1 {
+                    num_merged += 1;
+                    if merged.len() < MAX_EXAMPLES {
+                        merged.push(format!(
+                            "image {} point {} ({n} keypoints)",
+                            image.id, self.points[pi].id
+                        ));
+                    }
+                    [xy[0] / n as f64, xy[1] / n as f64]
+                } else {
+                    xy
+                };
+                if bal.project(&self.points[pi].xyz).is_none() {
+                    num_behind += 1;
+                    if behind.len() < MAX_EXAMPLES {
+                        behind.push(format!("image {} point {}", image.id, self.points[pi].id));
+                    }
+                    continue;
+                }
+                usable.push((pi, xy));
+            }
+            per_image.push((bal, usable));
+        }
+        if num_merged > 0 {
+            warnings.push(format!(
+                "{num_merged} times an image observes one 3-D point with several keypoints; \
+                 each is one observation at their mean (a camera observes a point once in \
+                 lieba's problem): {}{}",
+                merged.join(", "),
+                if num_merged > MAX_EXAMPLES {
+                    ", …"
+                } else {
+                    ""
+                }
+            ));
+        }
+        if num_behind > 0 {
+            warnings.push(format!(
+                "skipped {num_behind} observations whose point is behind the camera \
+                 (x_cam.z <= 0): {}{}",
+                behind.join(", "),
+                if num_behind > MAX_EXAMPLES {
+                    ", …"
+                } else {
+                    ""
+                }
+            ));
+        }
+
+        // Number the images and points that keep an observation.
+        let mut point_new = vec![u32::MAX; self.points.len()];
+        for (_, obs) in &per_image {
+            for (pi, _) in obs {
+                point_new[*pi] = 0;
+            }
+        }
+        let mut mapping = BalMapping {
+            image_of_camera: Vec::new(),
+            point_of: Vec::new(),
+        };
+        for (pi, slot) in point_new.iter_mut().enumerate() {
+            if *slot == 0 {
+                *slot = mapping.point_of.len() as u32;
+                mapping.point_of.push(pi);
+            }
+        }
+        let unused_points: Vec<u64> = point_new
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s == u32::MAX)
+            .map(|(i, _)| self.points[i].id)
+            .collect();
+        if !unused_points.is_empty() {
+            warnings.push(format!(
+                "{} of the {} 3-D points have no usable observation and are left out of the \
+                 adjustment (kept unchanged): {}",
+                unused_points.len(),
+                self.points.len(),
+                examples(&unused_points)
+            ));
+        }
+        let mut cameras = Vec::new();
+        let mut observations = Vec::new();
+        let mut unused_images = Vec::new();
+        for (ii, (bal, obs)) in per_image.into_iter().enumerate() {
+            if obs.is_empty() {
+                unused_images.push(self.images[ii].id);
+                continue;
+            }
+            let camera = cameras.len() as u32;
+            cameras.push(bal);
+            mapping.image_of_camera.push(ii);
+            for (pi, xy) in obs {
+                observations.push(Observation {
+                    camera,
+                    point: point_new[pi],
+                    xy,
+                });
+            }
+        }
+        if !unused_images.is_empty() {
+            warnings.push(format!(
+                "{} of the {} images observe no usable 3-D point and are left out of the \
+                 adjustment (kept unchanged): {}",
+                unused_images.len(),
+                self.images.len(),
+                examples(&unused_images)
+            ));
+        }
+        if cameras.is_empty() {
+            return Err(Error::InvalidProblem(
+                "no image observes a 3-D point in front of it: nothing to adjust".into(),
+            ));
+        }
+        let points = mapping
+            .point_of
+            .iter()
+            .map(|&pi| self.points[pi].xyz)
+            .collect();
+        let mut problem = Problem::new(cameras, points, observations)?;
+
+        // Hold fixed what the models lack and what cameras share.
+        let mut users = vec![0usize; self.cameras.len()];
+        for &ii in &mapping.image_of_camera {
+            users[cam_of[&self.images[ii].camera_id]] += 1;
+        }
+        let mut shared = Vec::new();
+        for (c, &ii) in mapping.image_of_camera.iter().enumerate() {
+            let ci = cam_of[&self.images[ii].camera_id];
+            let k = bal_intrinsics(&self.cameras[ci])?;
+            if users[ci] > 1 {
+                for param in [F, K1, K2] {
+                    problem.fix(c, param)?;
+                }
+            } else {
+                for (param, has) in [(K1, k.has[0]), (K2, k.has[1])] {
+                    if !has {
+                        problem.fix(c, param)?;
+                    }
+                }
+            }
+        }
+        for (ci, &n) in users.iter().enumerate() {
+            if n > 1 {
+                shared.push(format!("camera {} ({n} images)", self.cameras[ci].id));
+            }
+        }
+        if !shared.is_empty() {
+            warnings.push(format!(
+                "{} cameras are shared by several images; their f, k1, k2 are held fixed \
+                 (lieba's BAL camera has intrinsics per image): {}",
+                shared.len(),
+                examples(&shared)
+            ));
+        }
+        Ok((problem, mapping, warnings))
+    }
+
+    /// Writes the solved values of `problem` (made by
+    /// [`Scene::to_bal_problem`] with `mapping`) back: image poses, the
+    /// intrinsics of their cameras, point positions and their ERROR (the
+    /// mean reprojection error over the track). Ids, names, colours,
+    /// keypoints and everything left out of the problem stay as they were.
+    pub fn apply_bal_solution(
+        &mut self,
+        problem: &Problem<BalCamera>,
+        mapping: &BalMapping,
+    ) -> Result<()> {
+        if problem.num_cameras() != mapping.image_of_camera.len()
+            || problem.num_points() != mapping.point_of.len()
+        {
+            return Err(Error::InvalidProblem(format!(
+                "the problem ({} cameras, {} points) does not match the mapping ({} images, {} \
+                 points)",
+                problem.num_cameras(),
+                problem.num_points(),
+                mapping.image_of_camera.len(),
+                mapping.point_of.len()
+            )));
+        }
+        let cam_of = self.camera_index();
+        for (bal, &ii) in problem.cameras.iter().zip(&mapping.image_of_camera) {
+            let image = &mut self.images[ii];
+            image.q = matrix_to_quaternion(&flip_rows(&bal.r));
+            image.t = flip_vec(&bal.t);
+            if let Some(&ci) = cam_of.get(&image.camera_id) {
+                set_bal_intrinsics(&mut self.cameras[ci], bal.f, bal.k1, bal.k2);
+            }
+        }
+        for (x, &pi) in problem.points.iter().zip(&mapping.point_of) {
+            self.points[pi].xyz = *x;
+        }
+        let errors = self.point_errors()?;
+        for &pi in &mapping.point_of {
+            if let Some(e) = errors[pi] {
+                self.points[pi].error = e;
+            }
+        }
+        Ok(())
+    }
+
+    /// Per 3-D point, the mean reprojection error over its track (pixels),
+    /// `None` when no track element projects (behind every camera).
+    fn point_errors(&self) -> Result<Vec<Option<f64>>> {
+        let mut sums = vec![(0.0, 0usize); self.points.len()];
+        self.for_each_residual(|pi, d| {
+            sums[pi].0 += d;
+            sums[pi].1 += 1;
+        })?;
+        Ok(sums
+            .into_iter()
+            .map(|(s, n)| (n > 0).then(|| s / n as f64))
+            .collect())
+    }
+
+    /// Calls `f(point index, |residual|)` for every track element whose
+    /// point is in front of its camera.
+    fn for_each_residual(&self, mut f: impl FnMut(usize, f64)) -> Result<()> {
+        let cam_of = self.camera_index();
+        let image_of: HashMap<u32, usize> = self
+            .images
+            .iter()
+            .enumerate()
+            .map(|(i, im)| (im.id, i))
+            .collect();
+        let mut cache: Vec<Option<(BalCamera, [f64; 2])>> = vec![None; self.images.len()];
+        for (pi, p) in self.points.iter().enumerate() {
+            for el in &p.track {
+                let Some(&ii) = image_of.get(&el.image_id) else {
+                    return Err(Error::InvalidProblem(format!(
+                        "3-D point {}: track names image {}, which the model does not have",
+                        p.id, el.image_id
+                    )));
+                };
+                let image = &self.images[ii];
+                let Some(kp) = image.keypoints.get(el.keypoint as usize) else {
+                    return Err(Error::InvalidProblem(format!(
+                        "3-D point {}: track names keypoint {} of image {}, which has {}",
+                        p.id,
+                        el.keypoint,
+                        image.id,
+                        image.keypoints.len()
+                    )));
+                };
+                if cache[ii].is_none() {
+                    let ci = *cam_of.get(&image.camera_id).ok_or_else(|| {
+                        Error::InvalidProblem(format!(
+                            "image {} uses camera {}, which the model does not have",
+                            image.id, image.camera_id
+                        ))
+                    })?;
+                    cache[ii] = Some(self.bal_camera(image, &self.cameras[ci])?);
+                }
+                let Some((bal, c)) = &cache[ii] else { continue };
+                if let Some(x) = bal.project(&p.xyz) {
+                    let dx = x[0] - (kp.xy[0] - c[0]);
+                    let dy = x[1] + (kp.xy[1] - c[1]);
+                    f(pi, dx.hypot(dy));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Reprojection errors over every track element in front of its
+    /// camera (cameras must map to the BAL camera; see the module doc).
+    pub fn reprojection(&self) -> Result<Reprojection> {
+        let (mut n, mut sum, mut sum2, mut max) = (0usize, 0.0, 0.0, 0.0f64);
+        self.for_each_residual(|_, d| {
+            n += 1;
+            sum += d;
+            sum2 += d * d;
+            max = max.max(d);
+        })?;
+        let nf = n.max(1) as f64;
+        Ok(Reprojection {
+            count: n,
+            mean: sum / nf,
+            rms: (sum2 / nf).sqrt(),
+            max,
+        })
+    }
+
+    /// A scene from BAL cameras (`None` = not registered, as Bundler's
+    /// f = 0), points, optional colours and observations (camera, point,
+    /// BAL xy); see the module documentation for the numbering and image
+    /// sizes.
+    pub(crate) fn from_bal_parts(
+        cameras: &[Option<BalCamera>],
+        points: &[[f64; 3]],
+        colours: Option<&[[u8; 3]]>,
+        observations: &[Observation],
+    ) -> Scene {
+        // Half-extent of each camera's observations.
+        let mut extent = vec![[1.0f64; 2]; cameras.len()];
+        for o in observations {
+            let e = &mut extent[o.camera as usize];
+            e[0] = e[0].max(o.xy[0].abs().ceil());
+            e[1] = e[1].max(o.xy[1].abs().ceil());
+        }
+        let mut scene = Scene::default();
+        let mut image_index = vec![usize::MAX; cameras.len()];
+        for (k, cam) in cameras.iter().enumerate() {
+            let Some(cam) = cam else { continue };
+            let [ex, ey] = extent[k];
+            let (w, h) = (2.0 * ex, 2.0 * ey);
+            let id = k as u32 + 1;
+            scene.cameras.push(SceneCamera {
+                id,
+                model: ColmapModel::Radial,
+                width: w as u64,
+                height: h as u64,
+                params: vec![cam.f, ex, ey, cam.k1, cam.k2],
+            });
+            image_index[k] = scene.images.len();
+            scene.images.push(SceneImage {
+                id,
+                name: format!("camera{k:05}"),
+                camera_id: id,
+                q: matrix_to_quaternion(&flip_rows(&cam.r)),
+                t: flip_vec(&cam.t),
+                keypoints: Vec::new(),
+            });
+        }
+        scene.points = points
+            .iter()
+            .enumerate()
+            .map(|(j, x)| ScenePoint {
+                id: j as u64 + 1,
+                xyz: *x,
+                rgb: colours.and_then(|c| c.get(j).copied()),
+                error: -1.0,
+                track: Vec::new(),
+            })
+            .collect();
+        for o in observations {
+            let ii = image_index[o.camera as usize];
+            let Some(image) = scene.images.get_mut(ii) else {
+                continue;
+            };
+            let [ex, ey] = extent[o.camera as usize];
+            let point = &mut scene.points[o.point as usize];
+            point.track.push(TrackElement {
+                image_id: image.id,
+                keypoint: image.keypoints.len() as u32,
+            });
+            image.keypoints.push(Keypoint {
+                xy: [o.xy[0] + ex, ey - o.xy[1]],
+                point3d: Some(point.id),
+            });
+        }
+        if let Ok(errors) = scene.point_errors() {
+            for (p, e) in scene.points.iter_mut().zip(errors) {
+                if let Some(e) = e {
+                    p.error = e;
+                }
+            }
+        }
+        scene
+    }
+
+    /// The scene of a BAL problem; see the module documentation.
+    pub fn from_bal(problem: &Problem<BalCamera>) -> Scene {
+        let cameras: Vec<Option<BalCamera>> = problem.cameras.iter().copied().map(Some).collect();
+        Scene::from_bal_parts(&cameras, &problem.points, None, problem.observations())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::so3;
+
+    /// COLMAP's projection written out directly.
+    fn colmap_pixel(cam: &SceneCamera, image: &SceneImage, x: &[f64; 3]) -> [f64; 2] {
+        let r = quaternion_to_matrix(&image.q);
+        let xc = so3::mul_vec(&r, x);
+        let xc = [xc[0] + image.t[0], xc[1] + image.t[1], xc[2] + image.t[2]];
+        let u = [xc[0] / xc[2], xc[1] / xc[2]];
+        let p = &cam.params;
+        let r2 = u[0] * u[0] + u[1] * u[1];
+        let d = 1.0 + p[3] * r2 + p[4] * r2 * r2;
+        [p[0] * d * u[0] + p[1], p[0] * d * u[1] + p[2]]
+    }
+
+    fn radial_camera() -> SceneCamera {
+        SceneCamera {
+            id: 7,
+            model: ColmapModel::Radial,
+            width: 1000,
+            height: 800,
+            params: vec![900.0, 480.0, 410.0, -0.12, 0.03],
+        }
+    }
+
+    fn image(q: [f64; 4]) -> SceneImage {
+        SceneImage {
+            id: 3,
+            name: "a.jpg".into(),
+            camera_id: 7,
+            q,
+            t: [0.3, -0.2, 4.0],
+            keypoints: vec![],
+        }
+    }
+
+    #[test]
+    fn colmap_and_bal_projections_agree() {
+        let cam = radial_camera();
+        let q = matrix_to_quaternion(&so3::exp(&[0.2, -0.4, 0.1]));
+        let im = image(q);
+        let scene = Scene {
+            cameras: vec![cam.clone()],
+            images: vec![im.clone()],
+            points: vec![],
+        };
+        let (bal, c) = scene.bal_camera(&im, &cam).unwrap();
+        for x in [[0.5, -0.3, 1.0], [-1.0, 0.7, 2.5], [0.0, 0.0, 0.0]] {
+            let px = colmap_pixel(&cam, &im, &x);
+            let b = bal.project(&x).unwrap();
+            let want = [px[0] - c[0], -(px[1] - c[1])];
+            for i in 0..2 {
+                assert!((b[i] - want[i]).abs() < 1e-9, "{b:?} vs {want:?}");
+            }
+        }
+        // Behind the COLMAP camera is behind the BAL camera.
+        assert!(bal.project(&[0.0, 0.0, -10.0]).is_none());
+    }
+
+    #[test]
+    fn quaternions_round_trip() {
+        for w in [
+            [0.0, 0.0, 0.0],
+            [3.1, 0.0, 0.0],
+            [0.0, -3.1, 0.1],
+            [0.1, 0.2, 3.0],
+            [1.0, -2.0, 0.5],
+        ] {
+            let r = so3::exp(&w);
+            let q = matrix_to_quaternion(&r);
+            assert!(q[0] >= 0.0);
+            let back = quaternion_to_matrix(&q);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((r[i][j] - back[i][j]).abs() < 1e-15, "{w:?}");
+                }
+            }
+        }
+        // COLMAP's convention: q = (cos θ/2, sin θ/2 · axis), R = I + …
+        let q = [0.5f64.sqrt(), 0.0, 0.0, 0.5f64.sqrt()]; // 90° about z
+        let r = quaternion_to_matrix(&q);
+        assert!((r[0][1] + 1.0).abs() < 1e-15 && (r[1][0] - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn unsupported_models_are_named() {
+        let mut cam = radial_camera();
+        cam.model = ColmapModel::Opencv;
+        cam.params = vec![1.0; 8];
+        let err = bal_intrinsics(&cam).unwrap_err().to_string();
+        assert!(err.contains("camera 7: model OPENCV"), "{err}");
+        cam.model = ColmapModel::Pinhole;
+        cam.params = vec![900.0, 901.0, 1.0, 1.0];
+        let err = bal_intrinsics(&cam).unwrap_err().to_string();
+        assert!(err.contains("fx = 900 ≠ fy = 901"), "{err}");
+    }
+
+    #[test]
+    fn model_ids_are_colmaps() {
+        assert_eq!(ColmapModel::SimplePinhole.id(), 0);
+        assert_eq!(ColmapModel::Pinhole.id(), 1);
+        assert_eq!(ColmapModel::SimpleRadial.id(), 2);
+        assert_eq!(ColmapModel::Radial.id(), 3);
+        assert_eq!(ColmapModel::Opencv.id(), 4);
+        assert_eq!(ColmapModel::ThinPrismFisheye.id(), 10);
+        assert_eq!(ColmapModel::from_id(11), None);
+        assert_eq!(ColmapModel::from_name("FOV"), Some(ColmapModel::Fov));
+    }
+}
