@@ -1,6 +1,8 @@
 //! The `lieba` command: argument parsing and printing only; the work is in
 //! the `lieba` crate.
 
+mod convert;
+
 use clap::{Args, Parser, Subcommand};
 use lieba::init::Sequence;
 use lieba::{CameraModel, GaugeAxis, IterationRecord, Options, Strategy, Summary};
@@ -37,6 +39,8 @@ enum Command {
     Experiment(ExperimentCommand),
     /// Write a seeded synthetic BAL problem (cameras on a ring, noisy views).
     Synthetic(SyntheticArgs),
+    /// Convert between BAL, COLMAP (text, binary), Bundler and PLY (write only).
+    Convert(convert::ConvertArgs),
     /// Time the paper's and the default strategy on the bundled dinosaur
     /// (reading and initial values excluded) and print the per-phase split.
     Bench(BenchArgs),
@@ -44,10 +48,12 @@ enum Command {
 
 #[derive(Args)]
 struct InputArgs {
-    /// A problem file (BAL); without it, --tracks/--projections or the bundled dinosaur.
+    /// A problem: a BAL file, a COLMAP model directory or a bundle.out;
+    /// without it, --tracks/--projections or the bundled dinosaur.
     #[arg(conflicts_with_all = ["tracks", "projections"])]
     problem: Option<PathBuf>,
-    /// Format of the problem file: bal (guessed from the content when omitted).
+    /// Format of the problem: bal, colmap, colmap-bin or bundler (guessed
+    /// from the content or the directory's files when omitted).
     #[arg(long)]
     format: Option<String>,
     /// Tracks file (x y pairs per frame, -1 -1 = missing), e.g. viff.xy.
@@ -207,6 +213,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench(args),
         Command::TwoView(args) => two_view(args),
         Command::Synthetic(args) => synthetic(args),
+        Command::Convert(args) => convert::convert(args),
         Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
     };
     match result {
@@ -249,6 +256,16 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     };
     options.validate()?;
     if let Some(path) = &args.input.problem {
+        if let Some(format) = convert::scene_format(path, args.input.format.as_deref())? {
+            let (scene, mut problem, mapping) = convert::load_for_solve(path, format)?;
+            fix_all(&mut problem, &args.fix)?;
+            let summary = run_solve(&mut problem, &options, args.quiet)?;
+            finish(&args, &summary)?;
+            if let Some(dir) = &args.output {
+                convert::write_solved(dir, format, scene, &problem, &mapping)?;
+            }
+            return Ok(());
+        }
         let text = std::fs::read_to_string(path).map_err(|e| lieba::Error::Io {
             path: path.clone(),
             source: e,

@@ -63,9 +63,12 @@ impl Format {
         if path.extension().is_some_and(|e| e == "ply") {
             return Ok(Format::Ply);
         }
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        // Two lines suffice for either test.
-        let head = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]);
+        // The first two lines suffice for either test.
+        let mut bytes = Vec::with_capacity(4096);
+        std::fs::File::open(path)
+            .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut bytes))
+            .map_err(|e| Error::io(path, e))?;
+        let head = String::from_utf8_lossy(&bytes);
         if bundler::looks_like_bundler(&head) {
             return Ok(Format::Bundler);
         }

@@ -1,0 +1,121 @@
+//! `lieba convert IN OUT`, and the reading and writing `lieba solve` does
+//! for scene formats (COLMAP models, bundle files): argument handling and
+//! printing only; the formats are in `lieba::io`.
+
+use clap::Args;
+use lieba::io::{BalMapping, Format, Scene};
+use lieba::{BalCamera, Problem};
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct ConvertArgs {
+    /// Input: a BAL file, a COLMAP model directory (text or binary) or a
+    /// Bundler bundle.out.
+    pub input: PathBuf,
+    /// Output: a file (bal, bundler, ply) or a directory (colmap, colmap-bin).
+    pub output: PathBuf,
+    /// Input format: bal, colmap, colmap-bin or bundler (guessed from the
+    /// content or the directory's files when omitted).
+    #[arg(long)]
+    pub from: Option<Format>,
+    /// Output format: bal, colmap, colmap-bin, bundler or ply (guessed from
+    /// the extension — .txt bal, .out bundler, .ply — or an existing
+    /// model directory when omitted).
+    #[arg(long)]
+    pub to: Option<Format>,
+}
+
+fn warn(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("lieba: warning: {w}");
+    }
+}
+
+pub fn convert(args: ConvertArgs) -> lieba::Result<()> {
+    let from = match args.from {
+        Some(f) => f,
+        None => Format::guess_input(&args.input)?,
+    };
+    let to = args
+        .to
+        .or_else(|| Format::guess_output(&args.output))
+        .ok_or_else(|| {
+            lieba::Error::InvalidOption(format!(
+                "{}: cannot tell the output format from the name; pass --to with one of bal, \
+                 colmap, colmap-bin, bundler, ply",
+                args.output.display()
+            ))
+        })?;
+    let (scene, warnings) = lieba::io::read_scene(&args.input, from)?;
+    warn(&warnings);
+    let warnings = lieba::io::write_scene(&args.output, to, &scene)?;
+    warn(&warnings);
+    println!(
+        "{} ({from}) -> {} ({to}): {} cameras, {} images, {} points",
+        args.input.display(),
+        args.output.display(),
+        scene.cameras.len(),
+        scene.images.len(),
+        scene.points.len()
+    );
+    Ok(())
+}
+
+/// The scene format `lieba solve` should read `path` as, or `None` when it
+/// is BAL (solved by the BAL path) or cannot be told (that path then says
+/// so).
+pub fn scene_format(path: &Path, format: Option<&str>) -> lieba::Result<Option<Format>> {
+    let format = match format {
+        Some(word) => word.parse()?,
+        None => match Format::guess_input(path) {
+            Ok(f) => f,
+            Err(_) if !path.is_dir() => return Ok(None),
+            Err(e) => return Err(e),
+        },
+    };
+    match format {
+        Format::Bal => Ok(None),
+        Format::Ply => Err(lieba::Error::InvalidOption(format!(
+            "{}: PLY holds only points, there is nothing to adjust",
+            path.display()
+        ))),
+        f => Ok(Some(f)),
+    }
+}
+
+/// A scene read for solving: the scene, its BAL problem and which camera
+/// and point stand for which image and 3-D point. Prints the warnings.
+pub fn load_for_solve(
+    path: &Path,
+    format: Format,
+) -> lieba::Result<(Scene, Problem<BalCamera>, BalMapping)> {
+    let (scene, warnings) = lieba::io::read_scene(path, format)?;
+    warn(&warnings);
+    let (problem, mapping, warnings) = scene.to_bal_problem()?;
+    warn(&warnings);
+    Ok((scene, problem, mapping))
+}
+
+/// Writes the solved scene to `dir` in the input's format (a COLMAP model
+/// in `dir` itself, or `dir/bundle.out`), with `dir/points.ply`.
+pub fn write_solved(
+    dir: &Path,
+    format: Format,
+    mut scene: Scene,
+    problem: &Problem<BalCamera>,
+    mapping: &BalMapping,
+) -> lieba::Result<()> {
+    scene.apply_bal_solution(problem, mapping)?;
+    std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    let out = match format {
+        Format::Bundler => dir.join("bundle.out"),
+        _ => dir.to_path_buf(),
+    };
+    lieba::io::write_scene(&out, format, &scene)?;
+    lieba::io::write_ply(&dir.join("points.ply"), &scene)?;
+    println!("wrote {} ({format}) and points.ply", out.display());
+    Ok(())
+}
