@@ -913,3 +913,317 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CAMERAS: &str =
+        "# c\n1 SIMPLE_RADIAL 640 480 500 320 240 0.01\n2 PINHOLE 640 480 400 400 320 240\n";
+    const IMAGES: &str = "# i\n\
+        5 1 0 0 0 0 0 2 1 a.jpg\n\
+        100 200 7 300 100 -1 310 120 8\n\
+        6 1 0 0 0 0.5 0 2 2 b c.jpg\n\
+        \n";
+    const POINTS: &str = "# p\n7 0.1 0.2 1 10 20 30 0.5 5 0\n8 -0.1 0 1.5 1 2 3 0.25 5 2\n";
+
+    fn dir_with(name: &str, files: [&str; 3]) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        for (f, text) in FILES.iter().zip(files) {
+            std::fs::write(d.join(format!("{f}.txt")), text).unwrap();
+        }
+        d
+    }
+
+    /// The file name, location and message of reading a broken model.
+    fn text_err(name: &str, files: [&str; 3]) -> (String, Location, String) {
+        match read_colmap_text(&dir_with(name, files)) {
+            Err(Error::Parse { path, at, message }) => (
+                path.file_name().unwrap().to_string_lossy().into_owned(),
+                at,
+                message,
+            ),
+            Err(e) => panic!("expected a parse error, got {e}"),
+            Ok(_) => panic!("expected a parse error"),
+        }
+    }
+
+    fn assert_text_err(files: [&str; 3], file: &str, line: usize, fragment: &str) {
+        let (f, at, m) = text_err(&format!("{file}{line}"), files);
+        assert_eq!((f.as_str(), at), (file, Location::Line(line)), "{m}");
+        assert!(m.contains(fragment), "'{m}' does not contain '{fragment}'");
+    }
+
+    #[test]
+    fn reads_a_small_text_model() {
+        let s = read_colmap_text(&dir_with("good", [CAMERAS, IMAGES, POINTS])).unwrap();
+        assert_eq!(s.cameras.len(), 2);
+        assert_eq!(s.images[1].name, "b c.jpg");
+        // The empty line is image 6's (empty) keypoint list.
+        assert!(s.images[1].keypoints.is_empty());
+        assert_eq!(
+            s.images[0].keypoints[1],
+            Keypoint {
+                xy: [300.0, 100.0],
+                point3d: None
+            }
+        );
+        assert_eq!(s.points[1].rgb, Some([1, 2, 3]));
+        assert_eq!(
+            s.points[1].track,
+            vec![TrackElement {
+                image_id: 5,
+                keypoint: 2
+            }]
+        );
+    }
+
+    #[test]
+    fn bad_text_names_file_and_line() {
+        let swap = |text: &str, from: &str, to: &str| {
+            assert!(text.contains(from), "{from}");
+            text.replacen(from, to, 1)
+        };
+        let c = |from, to| [swap(CAMERAS, from, to), IMAGES.into(), POINTS.into()];
+        let i = |from, to| [CAMERAS.into(), swap(IMAGES, from, to), POINTS.into()];
+        let p = |from, to| [CAMERAS.into(), IMAGES.into(), swap(POINTS, from, to)];
+        let r = |v: [String; 3]| [v[0].clone(), v[1].clone(), v[2].clone()];
+        let check = |v: [String; 3], file, line, frag| {
+            let v = r(v);
+            assert_text_err([&v[0], &v[1], &v[2]], file, line, frag)
+        };
+        check(
+            c("SIMPLE_RADIAL", "OPENCV_WHATEVER"),
+            "cameras.txt",
+            2,
+            "unknown camera model 'OPENCV_WHATEVER'",
+        );
+        check(
+            c(" 0.01", ""),
+            "cameras.txt",
+            2,
+            "parameter 4 of the 4 of SIMPLE_RADIAL",
+        );
+        check(c(" 0.01", " 0.01 7"), "cameras.txt", 2, "extra field '7'");
+        check(c("500", "nan"), "cameras.txt", 2, "not a finite number");
+        check(
+            c("640 480 400", "640 -480 400"),
+            "cameras.txt",
+            3,
+            "HEIGHT '-480'",
+        );
+        check(
+            c("\n2 PINHOLE", "\n1 PINHOLE"),
+            "cameras.txt",
+            3,
+            "camera id 1 appears twice (first at line 2)",
+        );
+        check(
+            i("0 2 1 a.jpg", "0 inf 1 a.jpg"),
+            "images.txt",
+            2,
+            "TZ is inf",
+        );
+        check(
+            i("5 1 0 0 0", "5 0 0 0 0"),
+            "images.txt",
+            2,
+            "quaternion is zero",
+        );
+        check(
+            i("0 2 1 a.jpg", "0 2 9 a.jpg"),
+            "images.txt",
+            2,
+            "uses camera 9",
+        );
+        check(i("0 2 1 a.jpg", "0 2 1"), "images.txt", 2, "NAME");
+        check(
+            i("310 120 8", "310 120"),
+            "images.txt",
+            3,
+            "POINT3D_ID of keypoint 2",
+        );
+        check(
+            i("310 120 8", "310 1x0 8"),
+            "images.txt",
+            3,
+            "Y of keypoint 2 '1x0'",
+        );
+        check(i("300 100 -1", "300 100 -2"), "images.txt", 3, "is -2");
+        check(
+            i("300 100 -1", "300 100 9"),
+            "images.txt",
+            2,
+            "observes 3-D point 9, which",
+        );
+        check(p("10 20 30", "10 256 30"), "points3D.txt", 2, "G '256'");
+        check(
+            p("5 0\n", "5\n"),
+            "points3D.txt",
+            2,
+            "POINT2D_IDX of track element 0",
+        );
+        check(p("5 0\n", "4 0\n"), "points3D.txt", 2, "names image 4");
+        check(
+            p("5 0\n", "5 9\n"),
+            "points3D.txt",
+            2,
+            "keypoint 9 of image 5, which has 3",
+        );
+        check(
+            p("5 0\n", "5 1\n"),
+            "points3D.txt",
+            2,
+            "observes no 3-D point",
+        );
+        check(
+            p("5 0\n", "5 0 5 0\n"),
+            "points3D.txt",
+            2,
+            "repeats keypoint 0",
+        );
+        check(
+            p("5 2\n", "\n"),
+            "images.txt",
+            2,
+            "keypoint 2 of image 5 observes 3-D point 8, but",
+        );
+        check(
+            p("\n8 ", "\n7 "),
+            "points3D.txt",
+            3,
+            "point id 7 appears twice",
+        );
+    }
+
+    fn binary_model() -> [Vec<u8>; 3] {
+        let s = read_colmap_text(&dir_with("bin-src", [CAMERAS, IMAGES, POINTS])).unwrap();
+        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-bin", std::process::id()));
+        write_colmap_binary(&d, &s).unwrap();
+        assert_eq!(read_colmap_binary(&d).unwrap(), s);
+        FILES.map(|f| std::fs::read(d.join(format!("{f}.bin"))).unwrap())
+    }
+
+    fn binary_err(which: usize, bytes: &[u8]) -> (Location, String) {
+        let path = Path::new("x.bin");
+        let r = match which {
+            0 => parse_cameras_binary(path, bytes).map(|_| ()),
+            1 => parse_images_binary(path, bytes).map(|_| ()),
+            _ => parse_points_binary(path, bytes).map(|_| ()),
+        };
+        match r {
+            Err(Error::Parse {
+                path: p,
+                at,
+                message,
+            }) => {
+                assert_eq!(p, path);
+                (at, message)
+            }
+            Err(e) => panic!("expected a parse error, got {e}"),
+            Ok(()) => panic!("expected a parse error"),
+        }
+    }
+
+    #[test]
+    fn bad_binary_names_the_byte() {
+        let [cams, images, points] = binary_model();
+        // Layout of cameras.bin: count (8), then id (4), model (4) at 12.
+        let mut c = cams.clone();
+        c[12..16].copy_from_slice(&42i32.to_le_bytes());
+        let (at, m) = binary_err(0, &c);
+        assert_eq!(at, Location::Byte(12), "{m}");
+        assert!(m.contains("unknown camera model id 42"), "{m}");
+        // Too short for the 2 cameras it declares (48 bytes each at least).
+        let (at, m) = binary_err(0, &cams[..60]);
+        assert_eq!(at, Location::Byte(0), "{m}");
+        assert!(
+            m.contains("declares 2 cameras, but the 52 bytes left hold at most 1"),
+            "{m}"
+        );
+        // Truncated inside camera 1's 3rd parameter (at 8 + 56 + 24 + 16).
+        let (at, m) = binary_err(0, &cams[..108]);
+        assert_eq!(at, Location::Byte(104), "{m}");
+        assert!(
+            m.contains("ends inside parameter 3 of the 4 of camera 1"),
+            "{m}"
+        );
+        // A hostile count fails before allocating.
+        let mut c = cams.clone();
+        c[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+        let (at, m) = binary_err(0, &c);
+        assert_eq!(at, Location::Byte(0), "{m}");
+        assert!(m.contains("declares 18446744073709551615 cameras"), "{m}");
+        // Trailing bytes.
+        let mut c = cams.clone();
+        c.push(0);
+        let (at, m) = binary_err(0, &c);
+        assert_eq!(at, Location::Byte(cams.len()), "{m}");
+        // NaN in images.bin: qw of image 0 at 8 + 4.
+        let mut i = images.clone();
+        i[12..20].copy_from_slice(&f64::NAN.to_le_bytes());
+        let (at, m) = binary_err(1, &i);
+        assert_eq!(at, Location::Byte(12), "{m}");
+        assert!(m.contains("qw of image 0 (id 5) is NaN"), "{m}");
+        // Keypoint count of image 0 after id, pose, camera and "a.jpg\0".
+        let kp = 8 + 4 + 56 + 4 + 6;
+        let mut i = images.clone();
+        i[kp..kp + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let (at, m) = binary_err(1, &i);
+        assert_eq!(at, Location::Byte(kp), "{m}");
+        assert!(m.contains("keypoints of image 0 (id 5)"), "{m}");
+        // One image whose name has no NUL before the end.
+        let mut i = 1u64.to_le_bytes().to_vec();
+        i.extend_from_slice(&images[8..72]);
+        i.extend_from_slice(b"a.jpgxxxx");
+        let (at, m) = binary_err(1, &i);
+        assert_eq!(at, Location::Byte(72), "{m}");
+        assert!(
+            m.contains("the name of image 0 (id 5) has no terminating NUL"),
+            "{m}"
+        );
+        // points3D.bin: track length of point 0 at 8 + 43.
+        let mut p = points.clone();
+        p[51..59].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let (at, m) = binary_err(2, &p);
+        assert_eq!(at, Location::Byte(51), "{m}");
+        assert!(m.contains("track elements of point 0 (id 7)"), "{m}");
+        // Truncated in the last track: its length (at 8 + 59 + 43) fails.
+        let (at, m) = binary_err(2, &points[..points.len() - 3]);
+        assert_eq!(at, Location::Byte(110), "{m}");
+        assert!(
+            m.contains("declares 1 track elements of point 1 (id 8), but the 5 bytes"),
+            "{m}"
+        );
+        // Trailing bytes after the last point.
+        let mut p = points.clone();
+        p.extend_from_slice(&[1, 0, 0]);
+        let (at, m) = binary_err(2, &p);
+        assert_eq!(at, Location::Byte(points.len()), "{m}");
+        assert!(m.contains("3 bytes after the last record"), "{m}");
+    }
+
+    #[test]
+    fn dangling_binary_ids_name_the_record() {
+        let [cams, images, points] = binary_model();
+        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-dangling", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        // Point 8's track names image 5 at 8 + 59 (point 7) + 43 + 8.
+        let mut p = points.clone();
+        let at = 8 + 59 + 51;
+        p[at..at + 4].copy_from_slice(&9u32.to_le_bytes());
+        for (f, b) in FILES.iter().zip([&cams, &images, &p]) {
+            std::fs::write(d.join(format!("{f}.bin")), b).unwrap();
+        }
+        match read_colmap_binary(&d) {
+            Err(Error::Parse { path, at, message }) => {
+                assert!(path.ends_with("points3D.bin"));
+                assert_eq!(at, Location::Byte(8 + 59), "{message}");
+                assert!(message.contains("names image 9"), "{message}");
+            }
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+}
