@@ -974,4 +974,170 @@ mod tests {
         assert_eq!(ColmapModel::from_id(11), None);
         assert_eq!(ColmapModel::from_name("FOV"), Some(ColmapModel::Fov));
     }
+
+    /// Two images on their own SIMPLE_RADIAL cameras and one shared
+    /// PINHOLE camera for two more; four points.
+    fn small_scene() -> Scene {
+        let cam = |id, model, params: Vec<f64>| SceneCamera {
+            id,
+            model,
+            width: 640,
+            height: 480,
+            params,
+        };
+        let mut scene = Scene {
+            cameras: vec![
+                cam(
+                    1,
+                    ColmapModel::SimpleRadial,
+                    vec![500.0, 320.0, 240.0, 0.01],
+                ),
+                cam(
+                    2,
+                    ColmapModel::SimpleRadial,
+                    vec![510.0, 320.0, 240.0, -0.02],
+                ),
+                cam(3, ColmapModel::Pinhole, vec![480.0, 480.0, 300.0, 250.0]),
+            ],
+            images: vec![],
+            points: vec![],
+        };
+        let xs = [
+            [0.1, 0.2, 5.0],
+            [-0.3, 0.1, 6.0],
+            [0.2, -0.2, 4.0],
+            [0.0, 0.0, -5.0],
+        ];
+        for (k, camera_id) in [1u32, 2, 3, 3].into_iter().enumerate() {
+            let q = matrix_to_quaternion(&so3::exp(&[0.01 * k as f64, -0.02, 0.0]));
+            let mut im = SceneImage {
+                id: 10 + k as u32,
+                name: format!("{k}.jpg"),
+                camera_id,
+                q,
+                t: [0.1 * k as f64, 0.0, 0.0],
+                keypoints: vec![Keypoint {
+                    xy: [1.0, 2.0],
+                    point3d: None,
+                }],
+            };
+            let ci = (camera_id - 1) as usize;
+            for (j, x) in xs.iter().enumerate() {
+                let px = if x[2] > 0.0 {
+                    let c = &scene.cameras[ci];
+                    let (bal, pp) = scene.bal_camera(&im, c).unwrap();
+                    let b = bal.project(x).unwrap();
+                    [b[0] + pp[0] + 0.3, pp[1] - b[1] - 0.2]
+                } else {
+                    [5.0, 5.0]
+                };
+                im.keypoints.push(Keypoint {
+                    xy: px,
+                    point3d: Some(100 + j as u64),
+                });
+            }
+            // Image 10 sees point 100 twice, at ±0.5 px about the first.
+            if k == 0 {
+                let xy = im.keypoints[1].xy;
+                im.keypoints[1].xy = [xy[0] + 0.5, xy[1]];
+                im.keypoints.push(Keypoint {
+                    xy: [xy[0] - 0.5, xy[1]],
+                    point3d: Some(100),
+                });
+            }
+            scene.images.push(im);
+        }
+        for (j, x) in xs.iter().enumerate() {
+            let id = 100 + j as u64;
+            let track = scene
+                .images
+                .iter()
+                .flat_map(|im| {
+                    im.keypoints
+                        .iter()
+                        .enumerate()
+                        .filter(move |(_, kp)| kp.point3d == Some(id))
+                        .map(move |(k, _)| TrackElement {
+                            image_id: im.id,
+                            keypoint: k as u32,
+                        })
+                })
+                .collect();
+            scene.points.push(ScenePoint {
+                id,
+                xyz: *x,
+                rgb: Some([1, 2, 3]),
+                error: -1.0,
+                track,
+            });
+        }
+        scene
+    }
+
+    #[test]
+    fn to_bal_problem_fixes_merges_and_skips_as_documented() {
+        let scene = small_scene();
+        let (problem, mapping, warnings) = scene.to_bal_problem().unwrap();
+        let all = warnings.join("\n");
+        // Point 103 is behind every camera: skipped, then left out.
+        assert!(
+            all.contains("skipped 4 observations whose point is behind"),
+            "{all}"
+        );
+        assert!(
+            all.contains("1 of the 4 3-D points have no usable observation"),
+            "{all}"
+        );
+        assert!(all.contains("image 10 point 100 (2 keypoints)"), "{all}");
+        assert!(all.contains("camera 3 (2 images)"), "{all}");
+        assert_eq!(mapping.image_of_camera, vec![0, 1, 2, 3]);
+        assert_eq!(mapping.point_of, vec![0, 1, 2]);
+        assert_eq!(problem.num_observations(), 12);
+        // Own SIMPLE_RADIAL camera: f and k1 free, k2 fixed; shared
+        // PINHOLE: f, k1, k2 fixed.
+        assert_eq!(problem.fixed(), &[1 << K2, 1 << K2, 7 << F, 7 << F]);
+        // The merged observation is the mean of the two keypoints.
+        let o = problem.observations()[0];
+        assert_eq!((o.camera, o.point), (0, 0));
+        let want = scene.images[0].keypoints[1].xy[0] - 0.5 - 320.0;
+        assert!((o.xy[0] - want).abs() < 1e-12, "{o:?} vs {want}");
+    }
+
+    #[test]
+    fn write_back_is_exact_and_keeps_the_rest() {
+        let scene = small_scene();
+        let (mut problem, mapping, _) = scene.to_bal_problem().unwrap();
+        // Write the problem's own values back: nothing may change but the
+        // quaternion's last bits and the errors.
+        let mut same = scene.clone();
+        same.apply_bal_solution(&problem, &mapping).unwrap();
+        assert_eq!(same.cameras, scene.cameras);
+        for (a, b) in same.images.iter().zip(&scene.images) {
+            for i in 0..4 {
+                assert!((a.q[i] - b.q[i]).abs() < 1e-15);
+            }
+            assert_eq!((&a.name, &a.keypoints, a.t), (&b.name, &b.keypoints, b.t));
+        }
+        // Errors are the mean reprojection over the track: 0.3, 0.2 off
+        // for points 101 and 102 in every image.
+        let e = 0.3f64.hypot(0.2);
+        assert!(
+            (same.points[1].error - e).abs() < 1e-9,
+            "{}",
+            same.points[1].error
+        );
+        assert_eq!(
+            same.points[3].error, -1.0,
+            "point 103 is not in the problem"
+        );
+        // A changed focal length goes to the image's own camera.
+        problem.cameras[1].f = 555.0;
+        problem.cameras[1].k1 = 0.5;
+        problem.points[2] = [0.0, 0.0, 3.0];
+        same.apply_bal_solution(&problem, &mapping).unwrap();
+        assert_eq!(same.cameras[1].params, vec![555.0, 320.0, 240.0, 0.5]);
+        assert_eq!(same.cameras[0], scene.cameras[0]);
+        assert_eq!(same.points[2].xyz, [0.0, 0.0, 3.0]);
+        assert_eq!(same.points[2].rgb, Some([1, 2, 3]));
+    }
 }
