@@ -1,6 +1,8 @@
 //! The `lieba` command: argument parsing and printing only; the work is in
 //! the `lieba` crate.
 
+mod convert;
+
 use clap::{Args, Parser, Subcommand};
 use lieba::init::Sequence;
 use lieba::{CameraModel, GaugeAxis, IterationRecord, Options, Strategy, Summary};
@@ -40,6 +42,8 @@ enum Command {
     Experiment(ExperimentCommand),
     /// Write a seeded synthetic BAL problem (cameras on a ring, noisy views).
     Synthetic(SyntheticArgs),
+    /// Convert between BAL, COLMAP (text, binary), Bundler and PLY (write only).
+    Convert(convert::ConvertArgs),
     /// Time the paper's and the default strategy on the bundled dinosaur
     /// (reading and initial values excluded) and print the per-phase split.
     Bench(BenchArgs),
@@ -47,10 +51,12 @@ enum Command {
 
 #[derive(Args)]
 struct InputArgs {
-    /// A problem file (BAL); without it, --tracks/--projections or the bundled dinosaur.
+    /// A problem: a BAL file, a COLMAP model directory or a bundle.out;
+    /// without it, --tracks/--projections or the bundled dinosaur.
     #[arg(conflicts_with_all = ["tracks", "projections"])]
     problem: Option<PathBuf>,
-    /// Format of the problem file: bal (guessed from the content when omitted).
+    /// Format of the problem: bal, colmap, colmap-bin or bundler (guessed
+    /// from the content or the directory's files when omitted).
     #[arg(long)]
     format: Option<String>,
     /// Tracks file (x y pairs per frame, -1 -1 = missing), e.g. viff.xy.
@@ -236,6 +242,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench(args),
         Command::TwoView(args) => two_view(args),
         Command::Synthetic(args) => synthetic(args),
+        Command::Convert(args) => convert::convert(args),
         Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
     };
     match result {
@@ -279,6 +286,22 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     options.validate()?;
     let verbosity = args.verbosity();
     if let Some(path) = &args.input.problem {
+        if let Some(format) = convert::scene_format(path, args.input.format.as_deref())? {
+            let reading = Phase::start("reading", verbosity);
+            let (scene, mut problem, mapping) = convert::load_for_solve(path, format, verbosity)?;
+            drop(reading);
+            fix_all(&mut problem, &args.fix)?;
+            let initial = args.report.is_some().then(|| problem.clone());
+            let summary = run_solve(&mut problem, &options, verbosity)?;
+            finish(&args, &summary)?;
+            if let (Some(path), Some(initial)) = (&args.report, &initial) {
+                write_report(path, initial, &problem, &summary, verbosity)?;
+            }
+            if let Some(dir) = &args.output {
+                convert::write_solved(dir, format, scene, &problem, &mapping)?;
+            }
+            return Ok(());
+        }
         let text = terminal::read_text(path, verbosity)?;
         let format = match args.input.format.as_deref() {
             Some(f) => f.to_string(),
