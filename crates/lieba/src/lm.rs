@@ -31,7 +31,8 @@
 //!   r_vv ≈ (2/h)[(r(x + hΔ) − r(x))/h − JΔ] with h = 0.1, gives the
 //!   correction Δ₂ = −(H + λD)⁻¹ Jᵀ r_vv with the factorisation already
 //!   made (one more residual pass and two triangular solves); the step
-//!   Δ + ½Δ₂ bends along the valley. It is kept while 2‖Δ₂‖/‖Δ‖ ≤ 0.75.
+//!   Δ + ½Δ₂ bends along the valley. It is kept while 2‖Δ₂‖/‖Δ‖ ≤ 0.75,
+//!   and beyond that the plain Δ is tried instead.
 //!   (2) Damping by the gain ratio ρ = actual / predicted decrease
 //!   (Nielsen 1999): λ ← λ·max(1/3, 1 − (2ρ − 1)³) after a success,
 //!   λ ← λ·ν, ν ← 2ν after a failure, instead of factors of 10, which
@@ -190,8 +191,9 @@ impl Options {
 const MAX_DAMPING: f64 = 1e32;
 
 /// Geodesic acceleration is kept while 2‖Δ₂‖_D / ‖Δ‖_D ≤ α (Transtrum &
-/// Sethna recommend α ≈ 0.75); a larger correction means the quadratic
-/// model is not trusted that far, and the step is rejected (λ grows).
+/// Sethna recommend α ≈ 0.75); a larger correction means the curvature is
+/// not trusted that far: Transtrum & Sethna reject the step, lieba falls
+/// back to the unaccelerated Δ and lets the cost decide.
 const ACCELERATION_LIMIT: f64 = 0.75;
 
 /// Solves `problem` in place: on return its cameras and points are the
@@ -493,6 +495,18 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         }
     }
 
+    /// Takes the acceleration back out of the step: Δ + ½Δ₂ becomes Δ.
+    fn drop_acceleration(&mut self) {
+        for i in 0..self.dc.len() {
+            self.dc[i] -= 0.5 * self.dc2[i];
+        }
+        for ch in &mut self.chunks {
+            for i in 0..ch.dp.len() {
+                ch.dp[i] -= 0.5 * ch.dp2[i];
+            }
+        }
+    }
+
     /// Forms the candidate state + α·Δ (cameras on the manifold) from the
     /// last step and returns its cost (+∞ when a point is behind a camera).
     fn candidate(&mut self, alpha: f64) -> f64 {
@@ -773,11 +787,14 @@ fn iterate<C: CameraModel>(
                     // correction is small against the step, 2‖Δ₂‖/‖Δ‖ ≤ α.
                     let t = Instant::now();
                     let ratio = solver.accelerate();
-                    let cand = if 2.0 * ratio <= ACCELERATION_LIMIT {
-                        solver.candidate(1.0)
-                    } else {
-                        f64::INFINITY
-                    };
+                    // Otherwise the plain step Δ is tried: it costs one
+                    // evaluation where a rejection would cost another
+                    // elimination and factorisation (on ladybug 69
+                    // iterations and 69 solves instead of 73 and 76).
+                    if 2.0 * ratio > ACCELERATION_LIMIT {
+                        solver.drop_acceleration();
+                    }
+                    let cand = solver.candidate(1.0);
                     seconds.update += t.elapsed().as_secs_f64();
                     (cand, predicted)
                 }
