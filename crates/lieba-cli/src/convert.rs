@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct ConvertArgs {
-    /// Input: a BAL file, a COLMAP model directory (text or binary) or a
-    /// Bundler bundle.out.
+    /// Input: a BAL file, a COLMAP model directory (text or binary), a
+    /// Bundler bundle.out, or with --projections a VGG tracks file.
     pub input: PathBuf,
     /// Output: a file (bal, bundler, ply) or a directory (colmap, colmap-bin).
     pub output: PathBuf,
@@ -24,6 +24,15 @@ pub struct ConvertArgs {
     /// model directory when omitted).
     #[arg(long)]
     pub to: Option<Format>,
+    /// The input is a VGG tracks file (e.g. viff.xy) with these projection
+    /// matrices (MAT, stacked text or a directory of *.P): the scene is the
+    /// initial reconstruction (Appendix A and B), one SIMPLE_PINHOLE camera
+    /// per frame.
+    #[arg(long, conflicts_with = "from")]
+    pub projections: Option<PathBuf>,
+    /// Scale constant f0 of the VGG initial values, pixels.
+    #[arg(long, default_value_t = 600.0, requires = "projections")]
+    pub f0: f64,
 }
 
 fn warn(warnings: &[String]) {
@@ -31,10 +40,6 @@ fn warn(warnings: &[String]) {
 }
 
 pub fn convert(args: ConvertArgs) -> lieba::Result<()> {
-    let from = match args.from {
-        Some(f) => f,
-        None => Format::guess_input(&args.input)?,
-    };
     let to = args
         .to
         .or_else(|| Format::guess_output(&args.output))
@@ -46,9 +51,22 @@ pub fn convert(args: ConvertArgs) -> lieba::Result<()> {
             ))
         })?;
     let reading = Phase::start("reading", Verbosity::Normal);
-    let (scene, warnings) = lieba::io::read_scene(&args.input, from)?;
+    let (from, scene) = if let Some(projections) = &args.projections {
+        let tracks = lieba::io::read_tracks(&args.input)?;
+        let ps = lieba::io::read_projections(projections)?;
+        let seq = lieba::init::from_vgg(&tracks, &ps, args.f0)?;
+        warn(&seq.warnings);
+        ("vgg".to_string(), Scene::from_kanatani(&seq.problem))
+    } else {
+        let from = match args.from {
+            Some(f) => f,
+            None => Format::guess_input(&args.input)?,
+        };
+        let (scene, warnings) = lieba::io::read_scene(&args.input, from)?;
+        warn(&warnings);
+        (from.to_string(), scene)
+    };
     drop(reading);
-    warn(&warnings);
     let _writing = Phase::start("writing", Verbosity::Normal);
     let warnings = lieba::io::write_scene(&args.output, to, &scene)?;
     warn(&warnings);

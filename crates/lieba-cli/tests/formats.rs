@@ -273,3 +273,31 @@ fn bad_files_exit_non_zero_naming_file_and_place() {
     let err = fails(lieba(&[p("convert"), &src, &d.join("noext")]));
     assert!(err.contains("pass --to"), "{err}");
 }
+
+#[test]
+fn vgg_sequence_converts_to_a_colmap_model_that_reprojects_the_same() {
+    // The dinosaur's initial reconstruction (Appendix A/B) as a COLMAP model:
+    // its reprojection error must be the initial cost lieba solves from,
+    // ½Σρ² = 94489.215402 px² over 16432 observations.
+    let d = scratch("vgg-colmap");
+    let model = d.join("model");
+    ok(lieba(&[
+        p("convert"),
+        &data("viff.xy"),
+        &model,
+        p("--projections"),
+        &data("dino_Ps.mat"),
+        p("--to"),
+        p("colmap"),
+    ]));
+    let (scene, _) = lieba::io::read_scene(&model, lieba::io::Format::Colmap).unwrap();
+    assert_eq!((scene.images.len(), scene.points.len()), (36, 4983));
+    assert!(scene
+        .cameras
+        .iter()
+        .all(|c| c.model == lieba::io::ColmapModel::SimplePinhole));
+    let r = scene.reprojection().unwrap();
+    assert_eq!(r.count, 16432);
+    let half_sse = 0.5 * r.rms * r.rms * r.count as f64;
+    assert!(close(half_sse, 94489.215402, 1e-9), "{half_sse}");
+}

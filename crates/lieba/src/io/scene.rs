@@ -857,6 +857,70 @@ impl Scene {
         scene
     }
 
+    /// The scene of a problem over the paper's camera (a VGG sequence with
+    /// its initial or refined values): one SIMPLE_PINHOLE camera (f, u0, v0)
+    /// per frame — the same model, COLMAP's projection f·x/z + c — and the
+    /// pose x_cam = Rᵀ(X − t), i.e. R_cw = Rᵀ, t_cw = −Rᵀt. VGG files carry
+    /// no image size: each image is made just large enough for its
+    /// observations and principal point. Image k is named `frameNNN`.
+    pub fn from_kanatani(problem: &Problem<crate::camera::KanataniCamera>) -> Scene {
+        let nc = problem.num_cameras();
+        let mut size = vec![[1.0f64; 2]; nc];
+        for (k, c) in problem.cameras.iter().enumerate() {
+            size[k] = [size[k][0].max(c.u0.ceil()), size[k][1].max(c.v0.ceil())];
+        }
+        for o in problem.observations() {
+            let s = &mut size[o.camera as usize];
+            s[0] = s[0].max(o.xy[0].ceil() + 1.0);
+            s[1] = s[1].max(o.xy[1].ceil() + 1.0);
+        }
+        let mut scene = Scene::default();
+        for (k, c) in problem.cameras.iter().enumerate() {
+            let id = k as u32 + 1;
+            let r_cw = crate::so3::transpose(&c.r);
+            let t = crate::so3::mul_vec(&r_cw, &c.t);
+            scene.cameras.push(SceneCamera {
+                id,
+                model: ColmapModel::SimplePinhole,
+                width: size[k][0].clamp(1.0, 1e9) as u64,
+                height: size[k][1].clamp(1.0, 1e9) as u64,
+                params: vec![c.f, c.u0, c.v0],
+            });
+            scene.images.push(SceneImage {
+                id,
+                name: format!("frame{k:03}"),
+                camera_id: id,
+                q: matrix_to_quaternion(&r_cw),
+                t: [-t[0], -t[1], -t[2]],
+                keypoints: Vec::new(),
+            });
+        }
+        scene.points = problem
+            .points
+            .iter()
+            .enumerate()
+            .map(|(j, x)| ScenePoint {
+                id: j as u64 + 1,
+                xyz: *x,
+                rgb: None,
+                error: -1.0,
+                track: Vec::new(),
+            })
+            .collect();
+        for o in problem.observations() {
+            let image = &mut scene.images[o.camera as usize];
+            scene.points[o.point as usize].track.push(TrackElement {
+                image_id: image.id,
+                keypoint: image.keypoints.len() as u32,
+            });
+            image.keypoints.push(Keypoint {
+                xy: o.xy,
+                point3d: Some(o.point as u64 + 1),
+            });
+        }
+        scene
+    }
+
     /// The scene of a BAL problem; see the module documentation.
     pub fn from_bal(problem: &Problem<BalCamera>) -> Scene {
         let cameras: Vec<Option<BalCamera>> = problem.cameras.iter().copied().map(Some).collect();
