@@ -29,6 +29,24 @@
 //! `None` when the caller holds points or pose parameters constant: those
 //! already fix the frame, and the gauge's constants would over-constrain
 //! it.
+//!
+//! `Auto` is the paper's gauge for the paper's camera and no gauge for the
+//! BAL camera (`CameraModel::AUTO_GAUGE`). Holding camera 1 does not move
+//! the minimum, but it changes the path LM takes: the damping λ·diag(H)
+//! then acts on coordinates anchored at camera 1, in which a gentle bend of
+//! a long chain or ring of cameras is a large motion of the far cameras,
+//! so the soft modes are damped hard and LM creeps. Left free, the damped
+//! step takes the smallest representative of each motion. Measured with 2
+//! threads (`lieba solve FILE --gauge-axis auto|none`, the paper's gauge
+//! against none): a synthetic ring of 1000 cameras reaches Ceres
+//! SPARSE_SCHUR's final cost in 3 iterations instead of more than 25;
+//! problem-16-22106 reaches Ceres' cost in 5 iterations instead of 7,
+//! problem-49-7776 in 26 instead of 27. On the dinosaur the paper's gauge
+//! is the method (and 127 against 133 iterations), so it stays there.
+//!
+//! Without a gauge the 7 unobservable freedoms still are no unknowns of the
+//! statistic: dof of Eq. 33 counts them out (`free_freedoms`), so e does
+//! not depend on the choice.
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -39,7 +57,8 @@ use crate::so3::{self, Mat3};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum GaugeAxis {
-    /// The axis of largest |R₁ᵀ(t₂ − t₁)| component.
+    /// The paper's camera: the paper's gauge on the axis of largest
+    /// |R₁ᵀ(t₂ − t₁)| component. The BAL camera: no gauge (see above).
     #[default]
     Auto,
     X,
@@ -92,6 +111,9 @@ pub(crate) struct Gauge {
     pub active: bool,
     /// Per camera, the bits of the tangent parameters the gauge holds.
     pub fixed: Vec<u32>,
+    /// The unobservable freedoms (7) left among the unknowns when no gauge
+    /// is applied and no constant fixes the frame; 0 otherwise.
+    pub free_freedoms: usize,
 }
 
 impl Gauge {
@@ -106,8 +128,10 @@ impl Gauge {
         }
         let user_fixes_frame = problem.fixed_points.iter().any(|&f| f)
             || (0..problem.num_cameras()).any(|k| seen[k] && problem.fixed[k] & pose_bits != 0);
-        if axis == GaugeAxis::None || (axis == GaugeAxis::Auto && user_fixes_frame) {
+        let free = axis == GaugeAxis::None || (axis == GaugeAxis::Auto && !C::AUTO_GAUGE);
+        if free || (axis == GaugeAxis::Auto && user_fixes_frame) {
             return Ok(Gauge {
+                free_freedoms: if user_fixes_frame { 0 } else { 7 },
                 r1: so3::IDENTITY,
                 t1: [0.0; 3],
                 scale: 1.0,
@@ -185,6 +209,7 @@ impl Gauge {
             component,
             active: true,
             fixed,
+            free_freedoms: 0,
         })
     }
 

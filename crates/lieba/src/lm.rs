@@ -552,7 +552,8 @@ fn run<C: CameraModel>(
         .collect();
     let n = problem.num_observations();
     let num_unknowns = 3 * problem.num_free_points() + problem.num_free_camera_params(&gauge.fixed);
-    let dof = 2 * n as i64 - num_unknowns as i64;
+    // The frame's 7 freedoms are not estimated whichever the gauge (Eq. 33).
+    let dof = 2 * n as i64 - (num_unknowns - gauge.free_freedoms.min(num_unknowns)) as i64;
     check_observability(problem, &fixed)?;
     // Constant points come back exactly as given, not through the rounding
     // of the gauge's map and its inverse.

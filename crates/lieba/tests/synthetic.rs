@@ -306,6 +306,9 @@ fn gauge_choices_and_unsolvable_problems() {
     assert_eq!(free.num_unknowns, 3 * 30 + 4 * 9);
     assert_eq!(fixed.num_unknowns, 3 * 30 + 4 * 9 - 7);
     assert!((free.final_cost_px2 - fixed.final_cost_px2).abs() < 1e-6 * fixed.final_cost_px2);
+    // The frame's freedoms are no unknowns of e's statistic either way.
+    assert_eq!(free.dof, fixed.dof);
+    assert!((free.final_e_px - fixed.final_e_px).abs() < 1e-6 * fixed.final_e_px);
     // Constant pose parameters with an explicit axis are ambiguous.
     let mut p = Problem::new(c0.clone(), p0.clone(), obs.clone()).unwrap();
     p.fix(2, 3).unwrap();

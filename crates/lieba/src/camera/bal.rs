@@ -158,6 +158,7 @@ impl CameraModel for BalCamera {
     const CENTRE: usize = T;
     const ROTATION: usize = OMEGA;
     const CENTRE_IS_OPTICAL_CENTRE: bool = false;
+    const AUTO_GAUGE: bool = false;
 
     /// The optical centre c = −Rᵀ t.
     fn gauge_translation(&self) -> [f64; 3] {

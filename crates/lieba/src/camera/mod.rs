@@ -56,6 +56,11 @@ pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
     const ROTATION: usize;
     /// Whether the `CENTRE` parameters are the optical centre itself.
     const CENTRE_IS_OPTICAL_CENTRE: bool;
+    /// Whether `GaugeAxis::Auto` applies the paper's gauge (Eq. 27: camera
+    /// 1 held, one component of camera 2) to this model, or leaves the
+    /// gauge free for the damping to handle, as Ceres and COLMAP do. See
+    /// gauge.rs for why the BAL camera leaves it free.
+    const AUTO_GAUGE: bool;
 
     /// Optical centre in the world frame.
     fn centre(&self) -> [f64; 3];
