@@ -290,13 +290,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             let reading = Phase::start("reading", verbosity);
             let (scene, mut problem, mapping) = convert::load_for_solve(path, format, verbosity)?;
             drop(reading);
-            fix_all(&mut problem, &args.fix)?;
-            let initial = args.report.is_some().then(|| problem.clone());
-            let summary = run_solve(&mut problem, &options, verbosity)?;
-            finish(&args, &summary)?;
-            if let (Some(path), Some(initial)) = (&args.report, &initial) {
-                write_report(path, initial, &problem, &summary, verbosity)?;
-            }
+            solve_reported(&mut problem, &args, &options, None)?;
             if let Some(dir) = &args.output {
                 convert::write_solved(dir, format, scene, &problem, &mapping)?;
             }
@@ -322,13 +316,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         let (mut problem, warnings) = lieba::io::parse_bal(path, &text)?;
         drop((parsing, text));
         terminal::warnings(&warnings, verbosity);
-        fix_all(&mut problem, &args.fix)?;
-        let initial = args.report.is_some().then(|| problem.clone());
-        let summary = run_solve(&mut problem, &options, verbosity)?;
-        finish(&args, &summary)?;
-        if let (Some(path), Some(initial)) = (&args.report, &initial) {
-            write_report(path, initial, &problem, &summary, verbosity)?;
-        }
+        solve_reported(&mut problem, &args, &options, None)?;
         if let Some(dir) = &args.output {
             std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
                 path: dir.clone(),
@@ -344,19 +332,33 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     let mut seq = load(&args.input)?;
     drop(loading);
     terminal::warnings(&seq.warnings, verbosity);
-    fix_all(&mut seq.problem, &args.fix)?;
-    let initial = args.report.is_some().then(|| seq.problem.clone());
-    let mut summary = run_solve(&mut seq.problem, &options, verbosity)?;
-    summary.initialisation = Some(seq.report.clone());
-    finish(&args, &summary)?;
-    if let (Some(path), Some(initial)) = (&args.report, &initial) {
-        write_report(path, initial, &seq.problem, &summary, verbosity)?;
-    }
+    let init = Some(seq.report.clone());
+    solve_reported(&mut seq.problem, &args, &options, init)?;
     if let Some(dir) = &args.output {
         lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
         println!("wrote {}", dir.display());
     }
     Ok(())
+}
+
+/// The constants of --fix, the solve with its table, the summary (printed
+/// and --json) and the --report, for every input.
+fn solve_reported<C: CameraModel>(
+    problem: &mut lieba::Problem<C>,
+    args: &SolveArgs,
+    options: &Options,
+    initialisation: Option<lieba::InitReport>,
+) -> lieba::Result<Summary> {
+    let verbosity = args.verbosity();
+    fix_all(problem, &args.fix)?;
+    let initial = args.report.is_some().then(|| problem.clone());
+    let mut summary = run_solve(problem, options, verbosity)?;
+    summary.initialisation = initialisation;
+    finish(args, &summary)?;
+    if let (Some(path), Some(initial)) = (&args.report, &initial) {
+        write_report(path, initial, problem, &summary, verbosity)?;
+    }
+    Ok(summary)
 }
 
 /// Holds the named parameters constant in every camera.

@@ -771,43 +771,49 @@ fn parse_points_binary(path: &Path, data: &[u8]) -> Result<(Vec<ScenePoint>, Vec
 
 // -------------------------------------------------------------- checks
 
+/// The record index of each id, refusing an id that appears twice.
+fn index_ids<K: std::hash::Hash + Eq + Copy + std::fmt::Display>(
+    ids: impl ExactSizeIterator<Item = K>,
+    what: &str,
+    locations: &[Location],
+    error: impl Fn(usize, String) -> Error,
+) -> Result<HashMap<K, usize>> {
+    let mut index = HashMap::with_capacity(ids.len());
+    for (i, id) in ids.enumerate() {
+        if let Some(first) = index.insert(id, i) {
+            return Err(error(
+                i,
+                format!(
+                    "{what} id {id} appears twice (first at {})",
+                    locations[first]
+                ),
+            ));
+        }
+    }
+    Ok(index)
+}
+
 /// Unique ids and references resolved both ways; see the module doc.
 fn check(scene: &Scene, at: &Locations) -> Result<()> {
-    let mut cameras: HashMap<u32, usize> = HashMap::with_capacity(scene.cameras.len());
-    for (i, c) in scene.cameras.iter().enumerate() {
-        if let Some(first) = cameras.insert(c.id, i) {
-            return Err(at.camera(
-                i,
-                format!(
-                    "camera id {} appears twice (first at {})",
-                    c.id, at.cameras[first]
-                ),
-            ));
-        }
-    }
-    let mut points: HashMap<u64, usize> = HashMap::with_capacity(scene.points.len());
-    for (i, p) in scene.points.iter().enumerate() {
-        if let Some(first) = points.insert(p.id, i) {
-            return Err(at.point(
-                i,
-                format!(
-                    "point id {} appears twice (first at {})",
-                    p.id, at.points[first]
-                ),
-            ));
-        }
-    }
-    let mut images: HashMap<u32, usize> = HashMap::with_capacity(scene.images.len());
+    let cameras = index_ids(
+        scene.cameras.iter().map(|c| c.id),
+        "camera",
+        &at.cameras,
+        |i, m| at.camera(i, m),
+    )?;
+    let points = index_ids(
+        scene.points.iter().map(|p| p.id),
+        "point",
+        &at.points,
+        |i, m| at.point(i, m),
+    )?;
+    let images = index_ids(
+        scene.images.iter().map(|im| im.id),
+        "image",
+        &at.images,
+        |i, m| at.image(i, m),
+    )?;
     for (i, im) in scene.images.iter().enumerate() {
-        if let Some(first) = images.insert(im.id, i) {
-            return Err(at.image(
-                i,
-                format!(
-                    "image id {} appears twice (first at {})",
-                    im.id, at.images[first]
-                ),
-            ));
-        }
         if !cameras.contains_key(&im.camera_id) {
             return Err(at.image(
                 i,
