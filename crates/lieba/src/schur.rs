@@ -379,6 +379,8 @@ impl Chunk {
 #[inline(always)]
 fn sub_wt_y_lower<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
     let dim = C::DIM;
+    // Exact lengths up front, so that the loops run without bounds checks.
+    let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
     for k in 0..dim {
         let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
         let row = &mut s[k * dim..k * dim + k + 1];
@@ -392,11 +394,13 @@ fn sub_wt_y_lower<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
 #[inline(always)]
 fn sub_wt_y<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
     let dim = C::DIM;
+    let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
+    let (y0, y1, y2) = (&y[..dim], &y[dim..2 * dim], &y[2 * dim..]);
     for k in 0..dim {
         let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
         let row = &mut s[k * dim..(k + 1) * dim];
         for l in 0..dim {
-            row[l] -= w0 * y[l] + w1 * y[dim + l] + w2 * y[2 * dim + l];
+            row[l] -= w0 * y0[l] + w1 * y1[l] + w2 * y2[l];
         }
     }
 }
