@@ -284,6 +284,20 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         ..Options::default()
     };
     options.validate()?;
+    // Refuse an output that cannot be written before spending the solve.
+    for path in [&args.json, &args.report].into_iter().flatten() {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        if !dir.is_dir() {
+            return Err(lieba::Error::InvalidOption(format!(
+                "{}: the directory {} does not exist",
+                path.display(),
+                dir.display()
+            )));
+        }
+    }
     let verbosity = args.verbosity();
     if let Some(path) = &args.input.problem {
         if let Some(format) = convert::scene_format(path, args.input.format.as_deref())? {

@@ -183,3 +183,19 @@ fn bal_report_renders_every_figure() {
     let (report, summary) = solve_with_report(&dir, &[file.to_str().unwrap()]);
     check_report(&report, &summary);
 }
+
+#[test]
+fn an_unwritable_report_is_refused_before_solving() {
+    let o = Command::new(env!("CARGO_BIN_EXE_lieba"))
+        .args(["solve", "--report", "/nonexistent-lieba-dir/r.html"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("/nonexistent-lieba-dir/r.html") && err.contains("does not exist"),
+        "{err}"
+    );
+    // Refused before the solve: no iteration table was printed.
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("iter"));
+}
