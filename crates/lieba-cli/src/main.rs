@@ -298,6 +298,14 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             )));
         }
     }
+    if let Some(dir) = &args.output {
+        if dir.exists() && !dir.is_dir() {
+            return Err(lieba::Error::InvalidOption(format!(
+                "--output {}: exists and is not a directory",
+                dir.display()
+            )));
+        }
+    }
     let verbosity = args.verbosity();
     if let Some(path) = &args.input.problem {
         if let Some(format) = convert::scene_format(path, args.input.format.as_deref())? {

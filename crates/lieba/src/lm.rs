@@ -429,7 +429,8 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     /// Geodesic acceleration (Transtrum & Sethna 2012): after a trial, the
     /// second-order correction Δ₂ = −(H + λD)⁻¹ Jᵀ r_vv, r_vv the second
     /// directional derivative of the residuals along Δ; the step becomes
-    /// Δ + ½Δ₂, which bends with a curved valley. Returns ‖Δ₂‖_D/‖Δ‖_D.
+    /// Δ + ½Δ₂, which bends with a curved valley. Computes Δ₂ (`dc2`, the
+    /// chunks' `dp2`) and returns ‖Δ₂‖_D/‖Δ‖_D; the step is left as Δ.
     fn accelerate(&mut self) -> f64 {
         const H: f64 = 0.1;
         let dim = C::DIM;
@@ -460,18 +461,26 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             n1 += self.g_diag_gn[i] * self.dc[i] * self.dc[i];
             n2 += self.g_diag_gn[i] * self.dc2[i] * self.dc2[i];
         }
-        for ch in &mut self.chunks {
+        for ch in &self.chunks {
             for i in 0..ch.dp.len() {
                 let d = ch.e_diag_gn[i];
                 n1 += d * ch.dp[i] * ch.dp[i];
                 n2 += d * ch.dp2[i] * ch.dp2[i];
+            }
+        }
+        (n2 / n1.max(f64::MIN_POSITIVE)).sqrt()
+    }
+
+    /// The step becomes Δ + ½Δ₂ (after [`Solver::accelerate`]).
+    fn keep_acceleration(&mut self) {
+        for ch in &mut self.chunks {
+            for i in 0..ch.dp.len() {
                 ch.dp[i] += 0.5 * ch.dp2[i];
             }
         }
         for i in 0..self.dc.len() {
             self.dc[i] += 0.5 * self.dc2[i];
         }
-        (n2 / n1.max(f64::MIN_POSITIVE)).sqrt()
     }
 
     /// Solves the reduced camera system last assembled (its solution is then
@@ -492,18 +501,6 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             Ok(())
         } else {
             self.pool.install(|| self.rcs.solve(&mut op))
-        }
-    }
-
-    /// Takes the acceleration back out of the step: Δ + ½Δ₂ becomes Δ.
-    fn drop_acceleration(&mut self) {
-        for i in 0..self.dc.len() {
-            self.dc[i] -= 0.5 * self.dc2[i];
-        }
-        for ch in &mut self.chunks {
-            for i in 0..ch.dp.len() {
-                ch.dp[i] -= 0.5 * ch.dp2[i];
-            }
         }
     }
 
@@ -792,8 +789,9 @@ fn iterate<C: CameraModel>(
                     // evaluation where a rejection would cost another
                     // elimination and factorisation (on ladybug 69
                     // iterations and 69 solves instead of 73 and 76).
-                    if 2.0 * ratio > ACCELERATION_LIMIT {
-                        solver.drop_acceleration();
+                    // (A NaN ratio — a non-finite Δ₂ — is not kept either.)
+                    if 2.0 * ratio <= ACCELERATION_LIMIT {
+                        solver.keep_acceleration();
                     }
                     let cand = solver.candidate(1.0);
                     seconds.update += t.elapsed().as_secs_f64();

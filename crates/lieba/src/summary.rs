@@ -42,7 +42,8 @@ pub struct IterationRecord {
     pub cost_px2: Option<f64>,
     /// The damping c (λ) this trial was solved with.
     pub damping: f64,
-    /// ‖Δ‖ of the LM step over all unknowns, in the solver's normalised
+    /// ‖Δ‖ of the LM step (before the geodesic correction) over all
+    /// unknowns, in the solver's normalised
     /// units (`None` for the initial state and failed factorisations).
     pub step_norm: Option<f64>,
     /// Iterations of the linear solver for this trial: conjugate-gradient

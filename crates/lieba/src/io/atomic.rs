@@ -6,7 +6,33 @@ use std::io::Write;
 use std::path::Path;
 
 /// Writes `contents` to `path` atomically (same directory, then rename).
+///
+/// A symbolic link is followed (the file it names is replaced, the link
+/// stays). A target that exists and is not a regular file — a device such
+/// as /dev/stdout, a pipe — cannot be replaced by a rename; it is written
+/// in place.
 pub fn write(path: &Path, contents: &[u8]) -> Result<()> {
+    if let Ok(meta) = std::fs::metadata(path) {
+        if !meta.is_file() {
+            return std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .and_then(|mut f| f.write_all(contents).and_then(|_| f.flush()))
+                .map_err(|e| Error::io(path, e));
+        }
+    }
+    let resolved;
+    let path = match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            let target = std::fs::read_link(path).map_err(|e| Error::io(path, e))?;
+            resolved = match path.parent() {
+                Some(dir) if target.is_relative() => dir.join(target),
+                _ => target,
+            };
+            resolved.as_path()
+        }
+        _ => path,
+    };
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -26,4 +52,26 @@ pub fn write(path: &Path, contents: &[u8]) -> Result<()> {
         let _ = std::fs::remove_file(&tmp);
         Error::io(path, e)
     })
+}
+
+#[cfg(all(test, unix))]
+mod tests {
+    #[test]
+    fn links_are_followed_and_devices_written_in_place() {
+        let d = std::env::temp_dir().join(format!("lieba-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let link = d.join("link.json");
+        std::os::unix::fs::symlink("real.json", &link).unwrap();
+        super::write(&link, b"{}").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(d.join("real.json")).unwrap(), b"{}");
+        // A device is written, not replaced by a regular file.
+        super::write(std::path::Path::new("/dev/null"), b"x").unwrap();
+        assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

@@ -133,6 +133,16 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
                 }
             }
         }
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+            - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+        if !(det > 0.0) {
+            return Err(Error::parse(
+                path,
+                Location::Line(line),
+                format!("camera {k}: R is a reflection (det R = {det}), not a rotation"),
+            ));
+        }
         cameras.push(Some(BalCamera {
             r,
             t: [v[12], v[13], v[14]],
@@ -431,6 +441,10 @@ mod tests {
         let (at, m) = err(&ONE.replace("0 1 0\n", "0 2 0\n"));
         assert_eq!(at, Location::Line(7), "{m}");
         assert!(m.contains("not a rotation"), "{m}");
+        // A reflection passes RRᵀ = I but is no rotation.
+        let (at, m) = err(&ONE.replace("0 1 0\n", "0 -1 0\n"));
+        assert_eq!(at, Location::Line(7), "{m}");
+        assert!(m.contains("reflection"), "{m}");
         let (at, m) = err(&ONE.replace("10 20 30", "10 256 30"));
         assert_eq!(at, Location::Line(14), "{m}");
         assert!(m.contains("green"), "{m}");

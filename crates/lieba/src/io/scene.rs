@@ -217,7 +217,15 @@ fn flip_vec(t: &[f64; 3]) -> [f64; 3] {
 /// The rotation matrix of quaternion (w, x, y, z), normalised first (text
 /// files round the quaternion to a few digits).
 pub fn quaternion_to_matrix(q: &[f64; 4]) -> Mat3 {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    let mut q = *q;
+    let mut n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if !(n > 1e-150 && n < 1e150) {
+        // A tiny (or huge) quaternion: scaled by its largest component
+        // first, so that the norm does not underflow (or overflow).
+        let m = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        q = q.map(|v| v / m);
+        n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    }
     let [w, x, y, z] = q.map(|v| v / n);
     [
         [
@@ -349,6 +357,12 @@ fn bal_intrinsics(cam: &SceneCamera) -> Result<BalIntrinsics> {
         },
         _ => return Err(unsupported("has no BAL equivalent")),
     };
+    if !(i.f > 0.0) {
+        return Err(Error::InvalidProblem(format!(
+            "camera {}: focal length {} (it must be positive)",
+            cam.id, i.f
+        )));
+    }
     Ok(i)
 }
 
@@ -545,6 +559,29 @@ impl Scene {
             ));
         }
 
+        // A point needs two usable observations, or its depth is free (the
+        // solver would refuse the whole problem): such points are left out.
+        let mut views = vec![0usize; self.points.len()];
+        for (_, obs) in &per_image {
+            for (pi, _) in obs {
+                views[*pi] += 1;
+            }
+        }
+        let single: Vec<u64> = (0..self.points.len())
+            .filter(|&pi| views[pi] == 1)
+            .map(|pi| self.points[pi].id)
+            .collect();
+        if !single.is_empty() {
+            for (_, obs) in &mut per_image {
+                obs.retain(|(pi, _)| views[*pi] >= 2);
+            }
+            warnings.push(format!(
+                "{} 3-D points have a single usable observation (their depth is undetermined) \
+                 and are left out of the adjustment (kept unchanged): {}",
+                single.len(),
+                examples(&single)
+            ));
+        }
         // Number the images and points that keep an observation.
         let mut point_new = vec![u32::MAX; self.points.len()];
         for (_, obs) in &per_image {
@@ -565,7 +602,7 @@ impl Scene {
         let unused_points: Vec<u64> = point_new
             .iter()
             .enumerate()
-            .filter(|(_, s)| **s == u32::MAX)
+            .filter(|&(i, s)| *s == u32::MAX && views[i] != 1)
             .map(|(i, _)| self.points[i].id)
             .collect();
         if !unused_points.is_empty() {
@@ -618,9 +655,13 @@ impl Scene {
         let mut problem = Problem::new(cameras, points, observations)?;
 
         // Hold fixed what the models lack and what cameras share.
+        // Every image counts, kept or not: a camera shared with a left-out
+        // image must not change under it either.
         let mut users = vec![0usize; self.cameras.len()];
-        for &ii in &mapping.image_of_camera {
-            users[cam_of[&self.images[ii].camera_id]] += 1;
+        for im in &self.images {
+            if let Some(&ci) = cam_of.get(&im.camera_id) {
+                users[ci] += 1;
+            }
         }
         let mut shared = Vec::new();
         for (c, &ii) in mapping.image_of_camera.iter().enumerate() {
@@ -1165,6 +1206,58 @@ mod tests {
         assert_eq!((o.camera, o.point), (0, 0));
         let want = scene.images[0].keypoints[1].xy[0] - 0.5 - 320.0;
         assert!((o.xy[0] - want).abs() < 1e-12, "{o:?} vs {want}");
+    }
+
+    #[test]
+    fn single_view_points_and_bad_focal_lengths() {
+        // Point 101 keeps one observation only: left out with a warning
+        // (its depth is undetermined), the rest is solved.
+        let mut scene = small_scene();
+        let keep = scene.images[0].id;
+        for im in &mut scene.images {
+            if im.id != keep {
+                for kp in &mut im.keypoints {
+                    if kp.point3d == Some(101) {
+                        kp.point3d = None;
+                    }
+                }
+            }
+        }
+        for p in &mut scene.points {
+            if p.id == 101 {
+                p.track.retain(|t| t.image_id == keep);
+            }
+        }
+        let (problem, mapping, warnings) = scene.to_bal_problem().unwrap();
+        let all = warnings.join("\n");
+        assert!(
+            all.contains("1 3-D points have a single usable observation"),
+            "{all}"
+        );
+        assert!(!mapping
+            .point_of
+            .iter()
+            .any(|&pi| scene.points[pi].id == 101));
+        assert!(problem.observations_of(0).len() >= 2);
+        // A focal length that is not positive is refused, naming the camera.
+        let mut scene = small_scene();
+        scene.cameras[0].params[0] = 0.0;
+        let e = scene.to_bal_problem().unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("camera {}", scene.cameras[0].id)) && e.contains("positive"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn tiny_quaternions_normalise() {
+        let r = quaternion_to_matrix(&[1e-200, 0.0, 0.0, 1e-200]);
+        let want = so3::exp(&[0.0, 0.0, std::f64::consts::FRAC_PI_2]);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r[i][j] - want[i][j]).abs() < 1e-15, "{r:?}");
+            }
+        }
     }
 
     #[test]
