@@ -787,9 +787,9 @@ fn iterate<C: CameraModel>(
                     let ratio = solver.accelerate();
                     // Otherwise the plain step Δ is tried: it costs one
                     // evaluation where a rejection would cost another
-                    // elimination and factorisation (on ladybug 69
-                    // iterations and 69 solves instead of 73 and 76).
-                    // (A NaN ratio — a non-finite Δ₂ — is not kept either.)
+                    // elimination and factorisation (on ladybug, with camera
+                    // 1 held, 69 iterations and 69 solves instead of 73 and
+                    // 76). A NaN ratio (a non-finite Δ₂) is not kept either.
                     if 2.0 * ratio <= ACCELERATION_LIMIT {
                         solver.keep_acceleration();
                     }
