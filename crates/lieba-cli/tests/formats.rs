@@ -301,3 +301,34 @@ fn vgg_sequence_converts_to_a_colmap_model_that_reprojects_the_same() {
     let half_sse = 0.5 * r.rms * r.rms * r.count as f64;
     assert!(close(half_sse, 94489.215402, 1e-9), "{half_sse}");
 }
+
+#[test]
+fn a_text_model_is_not_written_beside_a_binary_one() {
+    let d = scratch("two-models");
+    let model = d.join("model");
+    let maupertuis = data("colmap-maupertuis");
+    ok(lieba(&[
+        p("convert"),
+        &maupertuis,
+        &model,
+        p("--to"),
+        p("colmap-bin"),
+    ]));
+    let err = fails(lieba(&[
+        p("convert"),
+        &maupertuis,
+        &model,
+        p("--to"),
+        p("colmap"),
+    ]));
+    assert!(err.contains("holds a COLMAP model in .bin files"), "{err}");
+    assert!(!model.join("cameras.txt").exists());
+    // The same encoding again is an ordinary overwrite.
+    ok(lieba(&[
+        p("convert"),
+        &maupertuis,
+        &model,
+        p("--to"),
+        p("colmap-bin"),
+    ]));
+}

@@ -124,8 +124,25 @@ pub fn read_colmap_binary(dir: &Path) -> Result<Scene> {
     Ok(scene)
 }
 
+/// A directory that holds a model in the other encoding would end up with
+/// two models, and readers (lieba's among them) prefer the binary one.
+fn refuse_other_model(dir: &Path, other: &str) -> Result<()> {
+    if FILES
+        .iter()
+        .any(|f| dir.join(format!("{f}.{other}")).exists())
+    {
+        return Err(Error::InvalidOption(format!(
+            "{}: holds a COLMAP model in .{other} files; writing the other encoding \
+             beside it would leave two models: choose another directory",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Writes a text model to `dir` (created if needed), each file atomically.
 pub fn write_colmap_text(dir: &Path, scene: &Scene) -> Result<()> {
+    refuse_other_model(dir, "bin")?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut cams = format!(
         "# Camera list with one line of data per camera:\n\
@@ -202,6 +219,7 @@ pub fn write_colmap_text(dir: &Path, scene: &Scene) -> Result<()> {
 
 /// Writes a binary model to `dir` (created if needed), each file atomically.
 pub fn write_colmap_binary(dir: &Path, scene: &Scene) -> Result<()> {
+    refuse_other_model(dir, "txt")?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut cams = Vec::new();
     put_u64(&mut cams, scene.cameras.len() as u64);
