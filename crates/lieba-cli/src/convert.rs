@@ -81,26 +81,20 @@ pub fn convert(args: ConvertArgs) -> lieba::Result<()> {
     Ok(())
 }
 
-/// The scene format `lieba solve` should read `path` as, or `None` when it
-/// is BAL (solved by the BAL path) or cannot be told (that path then says
-/// so).
-pub fn scene_format(path: &Path, format: Option<&str>) -> lieba::Result<Option<Format>> {
+/// The format `lieba solve` reads `path` as: the one named, or the one
+/// its content or files show. PLY is refused (points only).
+pub fn input_format(path: &Path, format: Option<Format>) -> lieba::Result<Format> {
     let format = match format {
-        Some(word) => word.parse()?,
-        None => match Format::guess_input(path) {
-            Ok(f) => f,
-            Err(_) if !path.is_dir() => return Ok(None),
-            Err(e) => return Err(e),
-        },
+        Some(f) => f,
+        None => Format::guess_input(path)?,
     };
-    match format {
-        Format::Bal => Ok(None),
-        Format::Ply => Err(lieba::Error::InvalidOption(format!(
+    if format == Format::Ply {
+        return Err(lieba::Error::InvalidOption(format!(
             "{}: PLY holds only points, there is nothing to adjust",
             path.display()
-        ))),
-        f => Ok(Some(f)),
+        )));
     }
+    Ok(format)
 }
 
 /// A scene read for solving: the scene, its BAL problem and which camera

@@ -58,7 +58,7 @@ struct InputArgs {
     /// Format of the problem: bal, colmap, colmap-bin or bundler (guessed
     /// from the content or the directory's files when omitted).
     #[arg(long)]
-    format: Option<String>,
+    format: Option<lieba::io::Format>,
     /// Tracks file (x y pairs per frame, -1 -1 = missing), e.g. viff.xy.
     #[arg(long, requires = "projections")]
     tracks: Option<PathBuf>,
@@ -308,7 +308,8 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     }
     let verbosity = args.verbosity();
     if let Some(path) = &args.input.problem {
-        if let Some(format) = convert::scene_format(path, args.input.format.as_deref())? {
+        let format = convert::input_format(path, args.input.format)?;
+        if format != lieba::io::Format::Bal {
             let reading = Phase::start("reading", verbosity);
             let (scene, mut problem, mapping) = convert::load_for_solve(path, format, verbosity)?;
             drop(reading);
@@ -319,21 +320,6 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             return Ok(());
         }
         let text = terminal::read_text(path, verbosity)?;
-        let format = match args.input.format.as_deref() {
-            Some(f) => f.to_string(),
-            None if lieba::io::looks_like_bal(&text) => "bal".to_string(),
-            None => {
-                return Err(lieba::Error::InvalidOption(format!(
-                    "{}: cannot tell the format; pass --format bal (VGG sequences use --tracks and --projections)",
-                    path.display()
-                )))
-            }
-        };
-        if format != "bal" {
-            return Err(lieba::Error::InvalidOption(format!(
-                "--format {format}: expected bal"
-            )));
-        }
         let parsing = Phase::start("parsing", verbosity);
         let (mut problem, warnings) = lieba::io::parse_bal(path, &text)?;
         drop((parsing, text));

@@ -586,8 +586,6 @@ fn run<C: CameraModel>(
         linear_solver,
     } = outcome?;
     seconds.total = start.elapsed().as_secs_f64();
-    let e_px = |cost: f64| e_of(cost, dof);
-    let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
     Ok(Summary {
         strategy: options.strategy.to_string(),
         loss: options.loss.to_string(),
@@ -606,12 +604,12 @@ fn run<C: CameraModel>(
         },
         gauge_scale: gauge.scale,
         gauge_fixed_value: gauge.fixed_value,
-        initial_cost: big_e(initial_cost),
-        final_cost: big_e(cost),
+        initial_cost: big_e(initial_cost, f0),
+        final_cost: big_e(cost, f0),
         initial_cost_px2: initial_cost,
         final_cost_px2: cost,
-        initial_e_px: e_px(initial_cost),
-        final_e_px: e_px(cost),
+        initial_e_px: e_of(initial_cost, dof),
+        final_e_px: e_of(cost, dof),
         iterations,
         linear_solves,
         termination,
@@ -690,8 +688,6 @@ fn iterate<C: CameraModel>(
     let f0 = options.f0;
     let n = problem.num_observations();
     let fixed = fixed.to_vec();
-    let e_px = |cost: f64| e_of(cost, dof);
-    let big_e = |cost: f64| 2.0 * cost / (f0 * f0);
     // More chunks than points would only add empty partial sums.
     let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(problem);
@@ -737,8 +733,8 @@ fn iterate<C: CameraModel>(
                   accepted,
                   start: &Instant| IterationRecord {
         iteration,
-        e_px: cost.map(e_px),
-        cost: cost.map(big_e),
+        e_px: cost.map(|c| e_of(c, dof)),
+        cost: cost.map(|c| big_e(c, f0)),
         cost_px2: cost,
         damping,
         step_norm: step.map(|s| s.0),
@@ -854,7 +850,7 @@ fn iterate<C: CameraModel>(
         cost = new_cost;
         if paper {
             // |Ẽ − E| ≤ δ, both in units of E.
-            let value = big_e(change.abs());
+            let value = big_e(change.abs(), f0);
             if value <= delta_e {
                 break Termination {
                     reason: "converged".into(),
@@ -886,6 +882,11 @@ fn iterate<C: CameraModel>(
         seconds,
         linear_solver: solver.rcs.name(),
     })
+}
+
+/// E of Eq. 4 (Σρ²/f0²) from the cost ½Σρ² in px².
+fn big_e(cost: f64, f0: f64) -> f64 {
+    2.0 * cost / (f0 * f0)
 }
 
 /// e = f0·sqrt(E/dof) with E = Σρ²/f0² (Eqs. 4, 33), from the cost ½Σρ²

@@ -256,22 +256,6 @@ fn convergence(summary: &Summary) -> Value {
     })
 }
 
-/// Every camera pair that sees a common point, sorted.
-fn camera_pairs<C: CameraModel>(p: &Problem<C>) -> Vec<(u32, u32)> {
-    let mut pairs = Vec::new();
-    for a in 0..p.num_points() {
-        let obs = p.observations_of(a);
-        for i in 0..obs.len() {
-            for j in i + 1..obs.len() {
-                pairs.push((obs[i].camera, obs[j].camera));
-            }
-        }
-    }
-    pairs.sort_unstable();
-    pairs.dedup();
-    pairs
-}
-
 /// One block-pattern subplot: the exact blocks as squares when the matrix
 /// is small, otherwise the share of non-zero blocks per cell as a heatmap.
 fn pattern_traces(n: usize, blocks: &[(usize, usize)], axis: (&str, &str), name: &str) -> Value {
@@ -315,7 +299,7 @@ fn pattern_traces(n: usize, blocks: &[(usize, usize)], axis: (&str, &str), name:
 
 fn sparsity<C: CameraModel>(p: &Problem<C>) -> (Value, String) {
     let (nc, np) = (p.num_cameras(), p.num_points());
-    let pairs = camera_pairs(p);
+    let pairs = crate::blocks::Pattern::new(p).pairs;
     // Normal equations: cameras first, then points; camera blocks and point
     // blocks on the diagonal, one camera-point block (and its transpose) per
     // observation.
@@ -356,6 +340,17 @@ fn sparsity<C: CameraModel>(p: &Problem<C>) -> (Value, String) {
     (figure, note)
 }
 
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// The `q`-quantile (0 to 1) of the finite values, by rank.
+fn percentile(values: impl IntoIterator<Item = f64>, q: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    v.sort_unstable_by(|a, b| a.total_cmp(b));
+    v.get(((v.len() as f64) * q) as usize).or(v.last()).copied()
+}
+
 /// `v` to `decimals` decimal places, so that its JSON is short.
 fn round(v: f64, decimals: usize) -> f64 {
     format!("{v:.decimals$}").parse().unwrap_or(v)
@@ -387,10 +382,7 @@ fn scene_traces<C: CameraModel>(
     let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
     let mut hidden = 0;
     for (i, q) in p.points.iter().enumerate() {
-        let d =
-            ((q[0] - centre[0]).powi(2) + (q[1] - centre[1]).powi(2) + (q[2] - centre[2]).powi(2))
-                .sqrt();
-        if d > radius {
+        if distance(q, &centre) > radius {
             hidden += 1;
             continue;
         }
@@ -457,54 +449,21 @@ fn scene<C: CameraModel>(initial: &Problem<C>, solved: &Problem<C>) -> (Value, S
     // percentile of distances from it.
     let centre: [f64; 3] =
         std::array::from_fn(|k| median(solved.points.iter().map(|q| q[k]).collect()));
-    let mut dist: Vec<f64> = solved
-        .points
-        .iter()
-        .map(|q| {
-            ((q[0] - centre[0]).powi(2) + (q[1] - centre[1]).powi(2) + (q[2] - centre[2]).powi(2))
-                .sqrt()
-        })
-        .filter(|d| d.is_finite())
-        .collect();
-    dist.sort_unstable_by(|a, b| a.total_cmp(b));
-    let radius = dist
-        .get(((dist.len() as f64) * 0.98) as usize)
-        .or(dist.last())
-        .copied()
+    let radius = percentile(solved.points.iter().map(|q| distance(q, &centre)), 0.98)
         .unwrap_or(1.0)
         .max(1e-12);
     let cam_dist = median(
         solved
             .cameras
             .iter()
-            .map(|c| {
-                let o = c.centre();
-                ((o[0] - centre[0]).powi(2)
-                    + (o[1] - centre[1]).powi(2)
-                    + (o[2] - centre[2]).powi(2))
-                .sqrt()
-            })
+            .map(|c| distance(&c.centre(), &centre))
             .collect(),
     );
     let depth = 0.08 * cam_dist.max(radius);
     // Cameras far from the scene are still drawn: the view includes them.
-    let (p0, f0, h0) = scene_traces(
-        initial,
-        "initial",
-        "#7f7f7f",
-        centre,
-        3.0 * radius.max(cam_dist),
-        depth,
-    );
-    let (p1, f1, h1) = scene_traces(
-        solved,
-        "final",
-        "#d62728",
-        centre,
-        3.0 * radius.max(cam_dist),
-        depth,
-    );
-    let _ = h0;
+    let limit = 3.0 * radius.max(cam_dist);
+    let (p0, f0, _) = scene_traces(initial, "initial", "#7f7f7f", centre, limit, depth);
+    let (p1, f1, h1) = scene_traces(solved, "final", "#d62728", centre, limit, depth);
     let visible = |a: bool, b: bool| json!([a, a, b, b]);
     let figure = json!({
         "data": [p0, f0, p1, f1],
@@ -545,14 +504,7 @@ fn histograms<C: CameraModel>(
     before: &[f64],
     after: &[f64],
 ) -> (Value, Value, String) {
-    let pct = |v: &[f64]| {
-        let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-        s.sort_unstable_by(|a, b| a.total_cmp(b));
-        s.get(((s.len() as f64) * 0.995) as usize)
-            .or(s.last())
-            .copied()
-            .unwrap_or(1.0)
-    };
+    let pct = |v: &[f64]| percentile(v.iter().copied(), 0.995).unwrap_or(1.0);
     let hi = pct(before).max(pct(after)).max(1e-9);
     let width = hi / HISTOGRAM_BINS as f64;
     let bin = |r: f64| ((r / width) as usize).min(HISTOGRAM_BINS - 1);

@@ -77,24 +77,12 @@ pub fn read_colmap_text(dir: &Path) -> Result<Scene> {
         super::text::read_to_string(&paths[1])?,
         super::text::read_to_string(&paths[2])?,
     ];
-    let (cameras, cam_locs) = parse_cameras_text(&paths[0], &texts[0])?;
-    let (images, image_locs) = parse_images_text(&paths[1], &texts[1])?;
-    let (points, point_locs) = parse_points_text(&paths[2], &texts[2])?;
-    let scene = Scene {
-        cameras,
-        images,
-        points,
-    };
-    check(
-        &scene,
-        &Locations {
-            paths,
-            cameras: cam_locs,
-            images: image_locs,
-            points: point_locs,
-        },
-    )?;
-    Ok(scene)
+    checked(
+        paths.clone(),
+        parse_cameras_text(&paths[0], &texts[0])?,
+        parse_images_text(&paths[1], &texts[1])?,
+        parse_points_text(&paths[2], &texts[2])?,
+    )
 }
 
 /// Reads a binary model (`cameras.bin`, `images.bin`, `points3D.bin`).
@@ -104,9 +92,21 @@ pub fn read_colmap_binary(dir: &Path) -> Result<Scene> {
     for p in &paths {
         bytes.push(std::fs::read(p).map_err(|e| Error::io(p, e))?);
     }
-    let (cameras, cam_locs) = parse_cameras_binary(&paths[0], &bytes[0])?;
-    let (images, image_locs) = parse_images_binary(&paths[1], &bytes[1])?;
-    let (points, point_locs) = parse_points_binary(&paths[2], &bytes[2])?;
+    checked(
+        paths.clone(),
+        parse_cameras_binary(&paths[0], &bytes[0])?,
+        parse_images_binary(&paths[1], &bytes[1])?,
+        parse_points_binary(&paths[2], &bytes[2])?,
+    )
+}
+
+/// The scene of three parsed files, after the cross-file checks.
+fn checked(
+    paths: [PathBuf; 3],
+    (cameras, cam_locs): (Vec<SceneCamera>, Vec<Location>),
+    (images, image_locs): (Vec<SceneImage>, Vec<Location>),
+    (points, point_locs): (Vec<ScenePoint>, Vec<Location>),
+) -> Result<Scene> {
     let scene = Scene {
         cameras,
         images,
