@@ -115,8 +115,8 @@ pub(crate) struct Chunk {
     /// here so that the LM loop allocates nothing).
     pub behind: Option<crate::evaluate::BehindCamera>,
     pub indefinite: bool,
-    /// g_pᵀΔp and λ·Δpᵀ D_p Δp of the last back substitution.
-    pub step_dot: (f64, f64),
+    /// g_pᵀΔp, λ·Δpᵀ D_p Δp and ‖Δp‖² of the last back substitution.
+    pub step_dot: (f64, f64, f64),
     // Geodesic acceleration: the second right-hand side and its solution.
     pub gc2: Vec<f64>,  // D per camera: J_cᵀ r_vv
     pub rhs2: Vec<f64>, // D per camera: Σ Wᵀ E⁻¹ J_pᵀ r_vv
@@ -183,7 +183,7 @@ impl Chunk {
             cost: 0.0,
             behind: None,
             indefinite: false,
-            step_dot: (0.0, 0.0),
+            step_dot: (0.0, 0.0, 0.0),
             gc2: vec![0.0; dim * problem_cameras],
             rhs2: vec![0.0; dim * problem_cameras],
             gp2: vec![0.0; 3 * np],

@@ -409,7 +409,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         for c in &self.chunks {
             gd += c.step_dot.0;
             dd += c.step_dot.1;
-            step2 += c.dp.iter().map(|v| v * v).sum::<f64>();
+            step2 += c.step_dot.2;
         }
         // With geodesic acceleration the candidate is formed after the
         // correction, not here.

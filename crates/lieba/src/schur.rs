@@ -178,13 +178,13 @@ impl Chunk {
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
     /// step `dc` (DIM per camera), into `dp`. Returns
-    /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease.
+    /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease, and ‖Δp‖².
     pub fn back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         dc: &[f64],
-    ) -> (f64, f64) {
-        let (mut gdp, mut dpd) = (0.0, 0.0);
+    ) -> (f64, f64, f64) {
+        let (mut gdp, mut dpd, mut norm2) = (0.0, 0.0, 0.0);
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp[la * 3], self.gp[la * 3 + 1], self.gp[la * 3 + 2]];
@@ -193,9 +193,10 @@ impl Chunk {
                 self.dp[la * 3 + r] = dp[r];
                 gdp += g[r] * dp[r];
                 dpd += self.lambda_point[la] * self.e_diag_gn[la * 3 + r] * dp[r] * dp[r];
+                norm2 += dp[r] * dp[r];
             }
         }
-        (gdp, dpd)
+        (gdp, dpd, norm2)
     }
 
     /// −E_α⁻¹ (g + Σ_κ W_ακ Δc_κ) for point α, with the E_α⁻¹ of the last
