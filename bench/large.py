@@ -189,6 +189,19 @@ def main():
               f"{r['final']:>14.7e} {r['per_iteration']:>7.3f} {r['seconds']:>8.2f} {r['to_common']:>9.2f} "
               f"{r['wall']:>7.1f} {r['rss']:>7.0f} {r['load']:>5.2f}")
     print()
+    # The issue's measure: lieba's time to reach each Ceres configuration's
+    # final cost x (1 + 1e-6), over that configuration's solve time.
+    for c in (r for r in rows if r["solver"].startswith("Ceres")):
+        target = c["final"] * (1 + 1e-6)
+        for r in (r for r in rows if r["solver"].startswith("lieba")):
+            t = next((t for cost, t in r["history"] if cost <= target), None)
+            if t is None:
+                print(f"  {r['solver']} does not reach {c['solver']}'s final cost {c['final']:.7e} "
+                      f"within its {r['iterations']} iterations")
+            else:
+                print(f"  {r['solver']} reaches {c['solver']}'s final cost {c['final']:.7e} x (1+1e-6) "
+                      f"after {t:.2f} s: {t / c['seconds']:.3f} of its {c['seconds']:.2f} s")
+    print()
     for r in rows:
         extra = ""
         if "phases" in r:
