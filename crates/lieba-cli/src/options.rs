@@ -41,6 +41,8 @@ fn flag(s: &'static Spec) -> Arg {
             .allow_negative_numbers(true)
             .default_value(s.default),
         Kind::Loss => arg.value_name("LOSS").default_value(s.default),
+        Kind::List(_) => arg.value_name("LIST").default_value(s.default),
+        Kind::Ids => arg.value_name("IDS").default_value(s.default),
     }
 }
 

@@ -441,6 +441,18 @@ fn options_from(kwargs: &Bound<'_, PyDict>) -> PyResult<Options> {
             Value::Float(x)
         } else if let Ok(t) = v.extract::<String>() {
             Value::Text(t)
+        } else if let Ok(items) = v.extract::<Vec<i64>>() {
+            // constant_images=[1, 2]: the CLI's "1,2".
+            Value::Text(
+                items
+                    .iter()
+                    .map(|i| i.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            )
+        } else if let Ok(items) = v.extract::<Vec<String>>() {
+            // refine=["focal", "extra"]: the CLI's "focal,extra".
+            Value::Text(items.join(","))
         } else {
             return Err(PyValueError::new_err(format!(
                 "{name} {}: expected a bool, a number, a string or None",
@@ -465,6 +477,8 @@ fn option_specs() -> Vec<(&'static str, String, &'static str, &'static str)> {
                 Kind::Count => "count".into(),
                 Kind::Switch { .. } => "switch".into(),
                 Kind::Loss => "loss".into(),
+                Kind::List(words) => format!("list:{}", words.join("|")),
+                Kind::Ids => "ids".into(),
             };
             (s.name, kind, s.default, s.help)
         })

@@ -47,7 +47,7 @@ pub use error::{Error, GaugeFailure, Location, ProjectionFailure, Result};
 pub use init::InitReport;
 pub use lm::{solve, solve_with_callback};
 pub use loss::Loss;
-pub use options::{GaugeAxis, LinearSolver, Options, Strategy};
+pub use options::{GaugeAxis, GaugeMethod, LinearSolver, Options, Refine, Strategy};
 pub use problem::{Observation, Problem};
 pub use summary::{IterationRecord, Seconds, StopMeasure, Summary, Termination};
 pub use words::counted;

@@ -54,6 +54,132 @@ words! {
     }
 }
 
+words! {
+    /// How the frame of a COLMAP model is fixed (COLMAP's
+    /// `BundleAdjustmentGauge`), or lieba's own gauge (`gauge_axis`).
+    #[derive(Default)]
+    pub enum GaugeMethod as "gauge" {
+        /// lieba's: `gauge_axis` (for COLMAP and BAL cameras `auto` leaves
+        /// the frame free, as COLMAP does by default).
+        #[default]
+        Lieba = "lieba",
+        /// COLMAP's TWO_CAMS_FROM_WORLD: one image's pose and one
+        /// translation component of another's are held (io/colmap_problem.rs).
+        TwoCamsFromWorld = "two-cams-from-world",
+        /// COLMAP's THREE_POINTS: three 3-D points are held.
+        ThreePoints = "three-points",
+    }
+}
+
+/// What is refined, in the words of COLMAP's `BundleAdjustmentOptions`
+/// (`refine_focal_length`, …). `None` in [`Options::refine`] means each
+/// input's own default: COLMAP's for a COLMAP model (focal length, extra
+/// parameters, poses, sensor_from_rig and points; not the principal
+/// point), everything for the paper's and BAL's cameras.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Refine {
+    pub focal_length: bool,
+    pub principal_point: bool,
+    pub extra_params: bool,
+    pub poses: bool,
+    pub sensor_from_rig: bool,
+    pub points: bool,
+}
+
+impl Refine {
+    /// The words of `refine`, in this order.
+    pub const WORDS: &'static [&'static str] = &[
+        "focal",
+        "principal-point",
+        "extra",
+        "poses",
+        "sensor-from-rig",
+        "points",
+    ];
+
+    /// COLMAP's defaults.
+    pub const COLMAP: Refine = Refine {
+        focal_length: true,
+        principal_point: false,
+        extra_params: true,
+        poses: true,
+        sensor_from_rig: true,
+        points: true,
+    };
+
+    /// Everything.
+    pub const ALL: Refine = Refine {
+        focal_length: true,
+        principal_point: true,
+        extra_params: true,
+        poses: true,
+        sensor_from_rig: true,
+        points: true,
+    };
+
+    fn flags(&self) -> [bool; 6] {
+        [
+            self.focal_length,
+            self.principal_point,
+            self.extra_params,
+            self.poses,
+            self.sensor_from_rig,
+            self.points,
+        ]
+    }
+
+    /// `auto`, `none` or a comma-separated list of [`Refine::WORDS`].
+    fn parse(text: &str) -> Result<Option<Refine>> {
+        let text = text.trim();
+        if text == "auto" {
+            return Ok(None);
+        }
+        let mut on = [false; 6];
+        if text != "none" && !text.is_empty() {
+            for word in text.split(',').map(str::trim) {
+                let k = Refine::WORDS
+                    .iter()
+                    .position(|w| *w == word)
+                    .ok_or_else(|| {
+                        Error::option(
+                            "refine",
+                            text,
+                            format!(
+                                "auto, none or a comma-separated list of {}",
+                                Refine::WORDS.join(", ")
+                            ),
+                        )
+                    })?;
+                on[k] = true;
+            }
+        }
+        Ok(Some(Refine {
+            focal_length: on[0],
+            principal_point: on[1],
+            extra_params: on[2],
+            poses: on[3],
+            sensor_from_rig: on[4],
+            points: on[5],
+        }))
+    }
+}
+
+impl std::fmt::Display for Refine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let words: Vec<&str> = Refine::WORDS
+            .iter()
+            .zip(self.flags())
+            .filter(|(_, on)| *on)
+            .map(|(w, _)| *w)
+            .collect();
+        if words.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&words.join(","))
+        }
+    }
+}
+
 /// Solver options. `Options::default()` is lieba's default configuration.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -86,6 +212,17 @@ pub struct Options {
     pub loss: Loss,
     /// Solver of the reduced camera system.
     pub linear_solver: LinearSolver,
+    /// What is refined; `None`: the input's default ([`Refine`]).
+    pub refine: Option<Refine>,
+    /// Images whose pose is held (COLMAP image ids; for a BAL file the
+    /// camera index).
+    pub constant_images: Vec<u64>,
+    /// COLMAP cameras whose intrinsics are held (camera ids).
+    pub constant_cameras: Vec<u64>,
+    /// 3-D points held (COLMAP point ids; for a BAL file the point index).
+    pub constant_points: Vec<u64>,
+    /// lieba's gauge or one of COLMAP's.
+    pub gauge: GaugeMethod,
 }
 
 impl Default for Options {
@@ -104,6 +241,11 @@ impl Default for Options {
             geodesic_acceleration: true,
             loss: Loss::Trivial,
             linear_solver: LinearSolver::Auto,
+            refine: None,
+            constant_images: Vec::new(),
+            constant_cameras: Vec::new(),
+            constant_points: Vec::new(),
+            gauge: GaugeMethod::Lieba,
         }
     }
 }
@@ -121,6 +263,10 @@ pub enum Kind {
     Switch { cli_sets: bool },
     /// A robust loss: `none`, `huber:A`, `cauchy:A`, `soft_l1:A`.
     Loss,
+    /// `auto`, `none` or a comma-separated list of these words.
+    List(&'static [&'static str]),
+    /// Comma-separated ids (integers ≥ 0); from Python also a list.
+    Ids,
 }
 
 /// One option a user can set.
@@ -233,6 +379,44 @@ pub const SPECS: &[Spec] = &[
         help: "solver of the reduced camera system: auto (by size), dense, sparse (faer's Cholesky, \
                symbolic analysis once) or iterative (Schur–Jacobi preconditioned CG)",
     },
+    Spec {
+        name: "refine",
+        flag: "refine",
+        kind: Kind::List(Refine::WORDS),
+        default: "auto",
+        help: "what is refined, as COLMAP's BundleAdjustmentOptions: a comma list of focal, \
+               principal-point, extra, poses, sensor-from-rig, points; none; or auto = COLMAP's \
+               defaults for a COLMAP model (all but principal-point), everything otherwise",
+    },
+    Spec {
+        name: "constant_images",
+        flag: "constant-images",
+        kind: Kind::Ids,
+        default: "",
+        help: "ids of images whose pose is held (a BAL file: camera indices)",
+    },
+    Spec {
+        name: "constant_cameras",
+        flag: "constant-cameras",
+        kind: Kind::Ids,
+        default: "",
+        help: "ids of COLMAP cameras whose intrinsics are held",
+    },
+    Spec {
+        name: "constant_points",
+        flag: "constant-points",
+        kind: Kind::Ids,
+        default: "",
+        help: "ids of 3-D points held (a BAL file: point indices)",
+    },
+    Spec {
+        name: "gauge",
+        flag: "gauge",
+        kind: Kind::Choice(GaugeMethod::WORDS),
+        default: "lieba",
+        help: "how the frame is fixed: lieba (--gauge-axis), or COLMAP's two-cams-from-world or \
+               three-points",
+    },
 ];
 
 /// The spec of the option `name`.
@@ -291,6 +475,11 @@ impl Options {
             "threads_exact" => self.threads_exact = switch(n, &value)?,
             "exact_hessian" => self.exact_hessian = switch(n, &value)?,
             "geodesic_acceleration" => self.geodesic_acceleration = switch(n, &value)?,
+            "refine" => self.refine = Refine::parse(word(n, &value)?)?,
+            "constant_images" => self.constant_images = ids(n, &value)?,
+            "constant_cameras" => self.constant_cameras = ids(n, &value)?,
+            "constant_points" => self.constant_points = ids(n, &value)?,
+            "gauge" => self.gauge = word(n, &value)?.parse()?,
             _ => unreachable!("every spec has its arm (tested)"),
         }
         Ok(())
@@ -333,6 +522,19 @@ impl Options {
                 reason: format!(
                     "the exact Hessian is not available with the robust loss {}",
                     self.loss
+                ),
+            });
+        }
+        if self.gauge != GaugeMethod::Lieba
+            && !matches!(self.gauge_axis, GaugeAxis::Auto | GaugeAxis::None)
+        {
+            return Err(Error::Conflict {
+                first: "gauge",
+                second: "gauge_axis",
+                reason: format!(
+                    "COLMAP's gauge {} and lieba's gauge on axis {} both fix the frame; choose one",
+                    self.gauge.word(),
+                    self.gauge_axis.word()
                 ),
             });
         }
@@ -399,6 +601,20 @@ fn count(name: &'static str, v: &Value) -> Result<usize> {
     match v {
         Value::Int(i) => usize::try_from(*i).map_err(|_| bad()),
         Value::Text(s) => s.trim().parse().map_err(|_| bad()),
+        _ => Err(bad()),
+    }
+}
+
+/// Comma-separated integers ≥ 0 (an empty text: none).
+fn ids(name: &'static str, v: &Value) -> Result<Vec<u64>> {
+    let bad = || Error::option(name, v, "comma-separated integers ≥ 0");
+    match v {
+        Value::Int(i) => Ok(vec![u64::try_from(*i).map_err(|_| bad())?]),
+        Value::Text(s) if s.trim().is_empty() => Ok(Vec::new()),
+        Value::Text(s) => s
+            .split(',')
+            .map(|t| t.trim().parse::<u64>().map_err(|_| bad()))
+            .collect(),
         _ => Err(bad()),
     }
 }

@@ -39,15 +39,18 @@ impl Preprocessed {
     /// Steps 1–3 above; the problem is not moved yet.
     pub fn new<C: CameraModel>(problem: &Problem<C>, options: &Options) -> Result<Self> {
         let gauge = Gauge::choose(problem, options.gauge_axis)?;
-        let fixed: Vec<u32> = problem
+        let mut fixed: Vec<u32> = problem
             .fixed
             .iter()
             .zip(&gauge.fixed)
             .map(|(a, b)| a | b)
             .collect();
+        // A shared parameter is held in every copy or in none.
+        if let Some(layout) = &problem.layout {
+            layout.unify(&mut fixed, C::DIM);
+        }
         let n = problem.num_observations();
-        let num_unknowns =
-            3 * problem.num_free_points() + problem.num_free_camera_params(&gauge.fixed);
+        let num_unknowns = 3 * problem.num_free_points() + problem.num_free_camera_params(&fixed);
         let dof = 2 * n as i64 - (num_unknowns - gauge.free_freedoms.min(num_unknowns)) as i64;
         if n == 0 || num_unknowns == 0 {
             return Err(Error::NothingToSolve {

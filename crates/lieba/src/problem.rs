@@ -29,6 +29,67 @@ pub struct Problem<C: CameraModel> {
     pub(crate) fixed_points: Vec<bool>,
     /// `point_start[α]..point_start[α+1]` are point α's observations.
     point_start: Vec<usize>,
+    /// Which parameters several cameras share; `None`: every camera's
+    /// parameters are its own (the paper's and BAL's cameras).
+    pub(crate) layout: Option<Layout>,
+}
+
+/// Parameters shared by several cameras of a problem: a COLMAP camera's
+/// intrinsics, used by every image taken with it.
+///
+/// A camera of the solver is one image; its tangent vector lists all the
+/// parameters its projection depends on, its own (the pose) and shared
+/// ones (the intrinsics), in groups (`[pose, intrinsics]`). Each group of
+/// each camera is a copy of one parameter block; cameras whose groups name
+/// the same block hold equal values there, receive the same step and so
+/// stay equal. The unknowns of the reduced camera system are the blocks'
+/// parameters, each once: with P the 0/1 matrix that copies unknowns into
+/// the cameras' tangent vectors (Δc = P Δu), the reduced system in the
+/// unknowns is Pᵀ S P Δu = Pᵀ b (see linear/folded.rs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// `unknown[κ·DIM + k]`: the unknown that parameter k of camera κ is.
+    unknown: Vec<u32>,
+    num_unknowns: usize,
+}
+
+impl Layout {
+    /// The unknown of parameter k of camera κ is `unknown[κ·dim + k]`.
+    pub(crate) fn unknowns(&self) -> &[u32] {
+        &self.unknown
+    }
+
+    pub(crate) fn num_unknowns(&self) -> usize {
+        self.num_unknowns
+    }
+
+    /// Makes the constant parameters agree between copies: an unknown is
+    /// constant when any copy of it is held (`fixed[κ]` bit k), and then
+    /// every copy is.
+    pub(crate) fn unify(&self, fixed: &mut [u32], dim: usize) {
+        let mut held = vec![false; self.num_unknowns];
+        for (i, &u) in self.unknown.iter().enumerate() {
+            if fixed[i / dim] & (1 << (i % dim)) != 0 {
+                held[u as usize] = true;
+            }
+        }
+        for (i, &u) in self.unknown.iter().enumerate() {
+            if held[u as usize] {
+                fixed[i / dim] |= 1 << (i % dim);
+            }
+        }
+    }
+
+    /// Number of unknowns not held constant (after [`Layout::unify`]).
+    pub(crate) fn num_free(&self, fixed: &[u32], dim: usize) -> usize {
+        let mut free = vec![false; self.num_unknowns];
+        for (i, &u) in self.unknown.iter().enumerate() {
+            if fixed[i / dim] & (1 << (i % dim)) == 0 {
+                free[u as usize] = true;
+            }
+        }
+        free.iter().filter(|f| **f).count()
+    }
 }
 
 impl<C: CameraModel> Problem<C> {
@@ -91,7 +152,58 @@ impl<C: CameraModel> Problem<C> {
             points,
             observations,
             point_start,
+            layout: None,
         })
+    }
+
+    /// Declares which cameras share parameter blocks. `groups` are the
+    /// sizes of the groups of a camera's tangent vector (summing to DIM,
+    /// e.g. `[6, 4]` for a pose and four intrinsics); `block_of[κ·G + g]`
+    /// names the block that group g of camera κ is a copy of. Cameras that
+    /// name one block must hold equal values in that group (the caller
+    /// builds them from one source) and the block must be the same group g
+    /// in each. Replaces any earlier layout.
+    pub fn share_blocks(&mut self, groups: &[usize], block_of: &[u32]) -> Result<()> {
+        let ng = groups.len();
+        let nc = self.cameras.len();
+        if groups.iter().sum::<usize>() != C::DIM || block_of.len() != ng * nc {
+            return Err(Error::InvalidProblem(format!(
+                "parameter blocks: groups {groups:?} must sum to {} and name a block for each \
+                 of the {nc} cameras' {ng} groups ({} given)",
+                C::DIM,
+                block_of.len()
+            )));
+        }
+        // Block id → (group, first unknown).
+        let mut start: std::collections::HashMap<u32, (usize, u32)> = Default::default();
+        let mut unknown = Vec::with_capacity(nc * C::DIM);
+        let mut next = 0u32;
+        for k in 0..nc {
+            for (g, &size) in groups.iter().enumerate() {
+                let b = block_of[k * ng + g];
+                let &mut (group, first) = start.entry(b).or_insert_with(|| {
+                    next += size as u32;
+                    (g, next - size as u32)
+                });
+                if group != g {
+                    return Err(Error::InvalidProblem(format!(
+                        "parameter block {b} is group {group} of one camera and group {g} of \
+                         camera {k}"
+                    )));
+                }
+                unknown.extend((0..size as u32).map(|i| first + i));
+            }
+        }
+        self.layout = Some(Layout {
+            unknown,
+            num_unknowns: next as usize,
+        });
+        Ok(())
+    }
+
+    /// The shared parameter blocks, if any ([`Problem::share_blocks`]).
+    pub fn layout(&self) -> Option<&Layout> {
+        self.layout.as_ref()
     }
 
     pub fn num_cameras(&self) -> usize {
@@ -159,14 +271,15 @@ impl<C: CameraModel> Problem<C> {
         self.fixed_points.iter().filter(|f| !**f).count()
     }
 
-    /// Number of free camera parameters given the extra `gauge` mask bits.
-    pub(crate) fn num_free_camera_params(&self, gauge: &[u32]) -> usize {
+    /// Number of free camera unknowns given the constant parameters
+    /// `fixed` (the caller's and the gauge's, unified over shared blocks):
+    /// a shared parameter counts once.
+    pub(crate) fn num_free_camera_params(&self, fixed: &[u32]) -> usize {
+        if let Some(layout) = &self.layout {
+            return layout.num_free(fixed, C::DIM);
+        }
         let all = (1u32 << C::DIM) - 1;
-        self.fixed
-            .iter()
-            .zip(gauge)
-            .map(|(f, g)| (all & !(f | g)).count_ones() as usize)
-            .sum()
+        fixed.iter().map(|f| (all & !f).count_ones() as usize).sum()
     }
 
     /// E of Eq. 4 in pixels² (Σ squared pixel residuals, not divided by f0²),

@@ -7,11 +7,13 @@
 //! over it unrolls.
 
 pub(crate) mod bal;
+pub(crate) mod colmap;
 pub(crate) mod kanatani;
 #[cfg(test)]
 mod tests;
 
 pub use bal::BalCamera;
+pub use colmap::ColmapCamera;
 pub use kanatani::KanataniCamera;
 
 /// A camera model with analytic derivatives.

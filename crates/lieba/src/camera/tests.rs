@@ -17,7 +17,8 @@
 //! A new model joins the suite by implementing [`TestCamera`] and adding a
 //! `camera_suite!` line at the end of this file.
 
-use super::{BalCamera, CameraModel, KanataniCamera};
+use super::{BalCamera, CameraModel, ColmapCamera, KanataniCamera};
+use crate::intrinsics::{self, Intrinsics};
 use crate::rng::Rng;
 use crate::so3::{self, Mat3};
 
@@ -76,6 +77,35 @@ impl TestCamera for BalCamera {
     }
     fn principal_point(&self) -> [f64; 2] {
         [0.0, 0.0]
+    }
+}
+
+/// A COLMAP image: any pose, focal lengths 300–1500 px (fx = fy, so that
+/// the axis check below has one focal length), principal point 200–600 px,
+/// distortion parameters of ±0.05 (each model's Jacobians with fx ≠ fy are
+/// checked in intrinsics/tests.rs).
+impl<M: Intrinsics> TestCamera for ColmapCamera<M> {
+    fn random(rng: &mut Rng) -> Self {
+        let mut params = vec![0.0; M::NUM_PARAMS];
+        let f = 300.0 + 1200.0 * rng.uniform();
+        for &i in M::FOCAL_LENGTH_IDXS {
+            params[i] = f;
+        }
+        for &i in M::PRINCIPAL_POINT_IDXS {
+            params[i] = 200.0 + 400.0 * rng.uniform();
+        }
+        for &i in M::EXTRA_PARAMS_IDXS {
+            params[i] = 0.1 * (rng.uniform() - 0.5);
+        }
+        ColmapCamera::new(random_rotation(rng), random_vec(rng, 3.0), &params)
+    }
+    const AXIS: f64 = 1.0;
+    fn focal(&self) -> f64 {
+        self.params[M::FOCAL_LENGTH_IDXS[0]]
+    }
+    fn principal_point(&self) -> [f64; 2] {
+        let c = M::PRINCIPAL_POINT_IDXS;
+        [self.params[c[0]], self.params[c[1]]]
     }
 }
 
@@ -582,3 +612,19 @@ const SEEDS: [u64; 6] = [1, 2, 3, 42, 1234, 987654321];
 
 camera_suite!(kanatani, KanataniCamera);
 camera_suite!(bal, BalCamera);
+camera_suite!(colmap_simple_radial, ColmapCamera<intrinsics::SimpleRadial>);
+camera_suite!(colmap_pinhole, ColmapCamera<intrinsics::Pinhole>);
+camera_suite!(colmap_opencv, ColmapCamera<intrinsics::OpenCv>);
+camera_suite!(colmap_full_opencv, ColmapCamera<intrinsics::FullOpenCv>);
+camera_suite!(
+    colmap_opencv_fisheye,
+    ColmapCamera<intrinsics::OpenCvFisheye>
+);
+camera_suite!(
+    colmap_rad_tan_thin_prism_fisheye,
+    ColmapCamera<intrinsics::RadTanThinPrismFisheye>
+);
+camera_suite!(
+    colmap_simple_division,
+    ColmapCamera<intrinsics::SimpleDivision>
+);

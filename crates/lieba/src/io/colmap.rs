@@ -441,7 +441,7 @@ trait Reader {
 
     fn model(&mut self, field: &Field) -> Result<ColmapModel> {
         let (model, key) = match self.model_key(field)? {
-            ModelKey::Name(n) => (ColmapModel::from_name(n), format!("'{}'", truncate(n))),
+            ModelKey::Name(n) => (ColmapModel::from_name(n).ok(), format!("'{}'", truncate(n))),
             ModelKey::Id(i) => (ColmapModel::from_id(i), format!("id {i}")),
         };
         model.ok_or_else(|| {

@@ -59,81 +59,9 @@ use crate::problem::{Observation, Problem};
 use crate::so3::Mat3;
 use std::collections::HashMap;
 
-/// COLMAP's camera models, with their ids and parameter counts
-/// (colmap/src/colmap/sensor/models.h).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ColmapModel {
-    SimplePinhole,
-    Pinhole,
-    SimpleRadial,
-    Radial,
-    Opencv,
-    OpencvFisheye,
-    FullOpencv,
-    Fov,
-    SimpleRadialFisheye,
-    RadialFisheye,
-    ThinPrismFisheye,
-}
-
-impl ColmapModel {
-    pub const ALL: [ColmapModel; 11] = [
-        ColmapModel::SimplePinhole,
-        ColmapModel::Pinhole,
-        ColmapModel::SimpleRadial,
-        ColmapModel::Radial,
-        ColmapModel::Opencv,
-        ColmapModel::OpencvFisheye,
-        ColmapModel::FullOpencv,
-        ColmapModel::Fov,
-        ColmapModel::SimpleRadialFisheye,
-        ColmapModel::RadialFisheye,
-        ColmapModel::ThinPrismFisheye,
-    ];
-
-    /// The model id of COLMAP's binary files.
-    pub fn id(self) -> i32 {
-        Self::ALL.iter().position(|m| *m == self).unwrap_or(0) as i32
-    }
-
-    /// The model name of COLMAP's text files.
-    pub fn name(self) -> &'static str {
-        match self {
-            ColmapModel::SimplePinhole => "SIMPLE_PINHOLE",
-            ColmapModel::Pinhole => "PINHOLE",
-            ColmapModel::SimpleRadial => "SIMPLE_RADIAL",
-            ColmapModel::Radial => "RADIAL",
-            ColmapModel::Opencv => "OPENCV",
-            ColmapModel::OpencvFisheye => "OPENCV_FISHEYE",
-            ColmapModel::FullOpencv => "FULL_OPENCV",
-            ColmapModel::Fov => "FOV",
-            ColmapModel::SimpleRadialFisheye => "SIMPLE_RADIAL_FISHEYE",
-            ColmapModel::RadialFisheye => "RADIAL_FISHEYE",
-            ColmapModel::ThinPrismFisheye => "THIN_PRISM_FISHEYE",
-        }
-    }
-
-    pub fn num_params(self) -> usize {
-        match self {
-            ColmapModel::SimplePinhole => 3,
-            ColmapModel::Pinhole | ColmapModel::SimpleRadial => 4,
-            ColmapModel::Radial | ColmapModel::Fov | ColmapModel::RadialFisheye => 5,
-            ColmapModel::SimpleRadialFisheye => 4,
-            ColmapModel::Opencv | ColmapModel::OpencvFisheye => 8,
-            ColmapModel::FullOpencv | ColmapModel::ThinPrismFisheye => 12,
-        }
-    }
-
-    pub fn from_id(id: i32) -> Option<Self> {
-        usize::try_from(id)
-            .ok()
-            .and_then(|i| Self::ALL.get(i).copied())
-    }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.iter().copied().find(|m| m.name() == name)
-    }
-}
+/// COLMAP's camera models: every model of pycolmap 4.2, with COLMAP's
+/// names, ids and parameter order ([`crate::intrinsics`]).
+pub use crate::intrinsics::AnyModel as ColmapModel;
 
 /// A COLMAP camera (intrinsics, possibly shared by several images).
 #[derive(Clone, Debug, PartialEq)]
@@ -242,6 +170,27 @@ impl Invented {
 pub struct BalMapping {
     pub image_of_camera: Vec<usize>,
     pub point_of: Vec<usize>,
+}
+
+/// How a COLMAP pixel becomes a model's observation: (x − cx, ±(y − cy)).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Pixels {
+    pub offset: [f64; 2],
+    /// BAL's y axis points up.
+    pub flip_y: bool,
+}
+
+impl Pixels {
+    /// COLMAP's own pixels.
+    pub const COLMAP: Pixels = Pixels {
+        offset: [0.0, 0.0],
+        flip_y: false,
+    };
+
+    fn of(&self, xy: [f64; 2]) -> [f64; 2] {
+        let y = xy[1] - self.offset[1];
+        [xy[0] - self.offset[0], if self.flip_y { -y } else { y }]
+    }
 }
 
 /// Reprojection errors of a scene, pixels.
@@ -515,19 +464,19 @@ impl Scene {
         ))
     }
 
-    /// The BAL problem of the scene (see the module documentation), which
-    /// BAL camera and point stand for which image and 3-D point, and
-    /// warnings: observations skipped because the point is behind the
-    /// camera, several keypoints of one image on one 3-D point merged into
-    /// their mean, shared cameras whose intrinsics are held fixed, images
-    /// and points left out because they have no usable observation.
-    pub fn to_bal_problem(&self) -> Result<(Problem<BalCamera>, BalMapping, Vec<String>)> {
+    /// The problem of the scene in camera model `C`, made by `camera` from
+    /// each image and its camera, with the observations in the model's
+    /// pixels (`Pixels`): what [`Scene::to_bal_problem`] documents, without
+    /// the holding of parameters, which is the caller's.
+    pub(crate) fn gather<C: CameraModel>(
+        &self,
+        camera: impl Fn(&SceneImage, &SceneCamera) -> Result<(C, Pixels)>,
+    ) -> Result<(Problem<C>, BalMapping, Vec<String>)> {
         let cam_of = self.camera_index();
         let point_of = self.point_index();
         let mut warnings = Vec::new();
         // Per image: its BAL camera and observations (scene point, BAL xy).
-        let mut per_image: Vec<(BalCamera, Vec<(usize, [f64; 2])>)> =
-            Vec::with_capacity(self.images.len());
+        let mut per_image: Vec<(C, Vec<(usize, [f64; 2])>)> = Vec::with_capacity(self.images.len());
         let mut behind = Vec::new();
         let mut merged = Vec::new();
         let mut num_behind = 0usize;
@@ -539,7 +488,7 @@ impl Scene {
                     image.id, image.name, image.camera_id
                 ))
             })?;
-            let (bal, c) = self.bal_camera(image, &self.cameras[ci])?;
+            let (bal, px) = camera(image, &self.cameras[ci])?;
             // (scene point, sum of xy, count)
             let mut obs: Vec<(usize, [f64; 2], usize)> = Vec::new();
             for kp in &image.keypoints {
@@ -552,7 +501,7 @@ impl Scene {
                     ))
                 })?;
                 let xy = kp.xy.ok_or_else(|| unplaced(image, pid))?;
-                obs.push((pi, [xy[0] - c[0], -(xy[1] - c[1])], 1));
+                obs.push((pi, px.of(xy), 1));
             }
             obs.sort_by_key(|o| o.0);
             let mut kept: Vec<(usize, [f64; 2], usize)> = Vec::with_capacity(obs.len());
@@ -719,8 +668,28 @@ impl Scene {
             .iter()
             .map(|&pi| self.points[pi].xyz)
             .collect();
-        let mut problem = Problem::new(cameras, points, observations)?;
+        let problem = Problem::new(cameras, points, observations)?;
+        Ok((problem, mapping, warnings))
+    }
 
+    /// The BAL problem of the scene (see the module documentation), which
+    /// BAL camera and point stand for which image and 3-D point, and
+    /// warnings: observations skipped because the point is behind the
+    /// camera, several keypoints of one image on one 3-D point merged into
+    /// their mean, shared cameras whose intrinsics are held fixed, images
+    /// and points left out because they have no usable observation.
+    pub fn to_bal_problem(&self) -> Result<(Problem<BalCamera>, BalMapping, Vec<String>)> {
+        let cam_of = self.camera_index();
+        let (mut problem, mapping, mut warnings) = self.gather(|image, camera| {
+            let (bal, c) = self.bal_camera(image, camera)?;
+            Ok((
+                bal,
+                Pixels {
+                    offset: c,
+                    flip_y: true,
+                },
+            ))
+        })?;
         // Hold fixed what the models lack and what cameras share.
         // Every image counts, kept or not: a camera shared with a left-out
         // image must not change under it either.

@@ -80,6 +80,21 @@ impl DenseSystem {
         }
     }
 
+    /// Fills S from its lower triangle in compressed columns (the folded
+    /// system of shared parameters, linear/folded.rs) and b.
+    pub fn set_lower(&mut self, col_ptr: &[usize], row_idx: &[usize], values: &[f64], rhs: &[f64]) {
+        let n = rhs.len();
+        for c in 0..n {
+            for r in c..n {
+                self.mat[(r, c)] = 0.0;
+            }
+            for i in col_ptr[c]..col_ptr[c + 1] {
+                self.mat[(row_idx[i], c)] = values[i];
+            }
+            self.rhs[(c, 0)] = rhs[c];
+        }
+    }
+
     /// Solves S x = b again with the factor of the last successful
     /// [`DenseSystem::solve`], overwriting `b` with x.
     pub fn solve_again(&mut self, b: &mut [f64]) {

@@ -72,6 +72,24 @@ impl IterativeSystem {
         Ok(())
     }
 
+    /// For a system of 1×1 blocks (dim 1): the Jacobi preconditioner from
+    /// the diagonal, and b.
+    pub fn assemble_diagonal(
+        &mut self,
+        diag: &[f64],
+        b: &[f64],
+    ) -> Result<(), NotPositiveDefinite> {
+        debug_assert_eq!(self.dim, 1);
+        for (i, &d) in diag.iter().enumerate() {
+            if !(d > 0.0) || !d.is_finite() {
+                return Err(NotPositiveDefinite::CameraBlock { camera: i });
+            }
+            self.precond[i] = 1.0 / d;
+        }
+        self.b.copy_from_slice(b);
+        Ok(())
+    }
+
     /// Solves S x = b by preconditioned CG; `apply(v, out)` computes S v.
     pub fn solve(
         &mut self,

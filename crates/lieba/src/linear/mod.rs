@@ -3,6 +3,7 @@
 //! per problem) for many, chosen by size unless the caller says.
 
 pub(crate) mod dense;
+pub(crate) mod folded;
 pub(crate) mod iterative;
 pub(crate) mod sparse;
 
@@ -11,6 +12,7 @@ use crate::blocks::{Chunk, Pattern};
 use crate::error::{Error, Result};
 pub(crate) use crate::options::LinearSolver;
 use dense::DenseSystem;
+use folded::FoldedSystem;
 use iterative::IterativeSystem;
 use sparse::SparseSystem;
 
@@ -81,14 +83,49 @@ impl CameraBlocks<'_> {
 /// cameras of 9 parameters). `auto` never chooses dense beyond 6000 unknowns.
 const MAX_DENSE_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
 
+/// Refuses a dense system of `n` unknowns beyond [`MAX_DENSE_BYTES`].
+pub(crate) fn check_dense_size(num_cameras: usize, n: usize) -> Result<()> {
+    let bytes = (n as f64).powi(2) * 8.0;
+    if bytes > MAX_DENSE_BYTES {
+        return Err(Error::DenseTooLarge {
+            cameras: num_cameras,
+            gib: bytes / (1u64 << 30) as f64,
+            max_gib: MAX_DENSE_BYTES / (1u64 << 30) as f64,
+        });
+    }
+    Ok(())
+}
+
 /// The reduced camera system with the solver chosen for it.
 pub(crate) enum ReducedSystem {
     Dense(DenseSystem),
     Sparse(SparseSystem),
     Iterative(IterativeSystem),
+    /// Cameras that share parameters: the system in the unknowns.
+    Folded(Box<FoldedSystem>),
 }
 
 impl ReducedSystem {
+    /// The system in the unknowns of a problem whose cameras share
+    /// parameters (`unknown`: per camera parameter, its unknown).
+    pub fn folded(
+        choice: LinearSolver,
+        unknown: &[u32],
+        num_unknowns: usize,
+        dim: usize,
+        pattern: &Pattern,
+        threads: usize,
+    ) -> Result<Self> {
+        Ok(ReducedSystem::Folded(Box::new(FoldedSystem::new(
+            choice,
+            unknown,
+            num_unknowns,
+            dim,
+            pattern,
+            threads,
+        )?)))
+    }
+
     pub fn new(
         choice: LinearSolver,
         num_cameras: usize,
@@ -105,13 +142,8 @@ impl ReducedSystem {
             LinearSolver::Auto => LinearSolver::Sparse,
             other => other,
         };
-        let bytes = (n as f64).powi(2) * 8.0;
-        if choice == LinearSolver::Dense && bytes > MAX_DENSE_BYTES {
-            return Err(Error::DenseTooLarge {
-                cameras: num_cameras,
-                gib: bytes / (1u64 << 30) as f64,
-                max_gib: MAX_DENSE_BYTES / (1u64 << 30) as f64,
-            });
+        if choice == LinearSolver::Dense {
+            check_dense_size(num_cameras, n)?;
         }
         Ok(match choice {
             LinearSolver::Dense => {
@@ -129,6 +161,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(_) => LinearSolver::Dense,
             ReducedSystem::Sparse(_) => LinearSolver::Sparse,
             ReducedSystem::Iterative(_) => LinearSolver::Iterative,
+            ReducedSystem::Folded(s) => s.kind(),
         }
     }
 
@@ -143,6 +176,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.assemble(blocks, pattern),
             ReducedSystem::Sparse(s) => s.assemble(blocks, pattern),
             ReducedSystem::Iterative(s) => return s.assemble(blocks),
+            ReducedSystem::Folded(s) => return s.assemble(blocks, pattern),
         }
         Ok(())
     }
@@ -161,6 +195,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve(),
             ReducedSystem::Sparse(s) => s.solve(),
             ReducedSystem::Iterative(s) => s.solve(apply),
+            ReducedSystem::Folded(s) => s.solve(),
         }?;
         // A factor that passed but left the solution non-finite (a pivot at
         // the edge of rounding) is treated like a failed factorisation.
@@ -175,6 +210,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve_again(b),
             ReducedSystem::Sparse(s) => s.solve_again(b),
             ReducedSystem::Iterative(s) => s.solve_again(b, apply),
+            ReducedSystem::Folded(s) => s.solve_again(b),
         }
     }
 
@@ -183,6 +219,7 @@ impl ReducedSystem {
     pub fn last_iterations(&self) -> usize {
         match self {
             ReducedSystem::Iterative(s) => s.last_iterations,
+            ReducedSystem::Folded(s) => s.last_iterations(),
             _ => 1,
         }
     }
@@ -192,6 +229,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solution(),
             ReducedSystem::Sparse(s) => s.solution(),
             ReducedSystem::Iterative(s) => s.solution(),
+            ReducedSystem::Folded(s) => s.solution(),
         }
     }
 }

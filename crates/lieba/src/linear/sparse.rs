@@ -71,6 +71,23 @@ impl SparseSystem {
                 col_ptr.push(row_idx.len());
             }
         }
+        Self::from_structure(dim, col_ptr, row_idx, col_start, pair_start, threads)
+    }
+
+    /// A system of the given lower-triangular compressed-column structure
+    /// (each column's diagonal first): the symbolic analysis is done here,
+    /// once. `col_start` and `pair_start` locate the blocks for
+    /// [`SparseSystem::assemble`]; a caller that fills the values itself
+    /// ([`SparseSystem::set_values`]) may leave `pair_start` empty.
+    pub fn from_structure(
+        dim: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        col_start: Vec<usize>,
+        pair_start: Vec<usize>,
+        threads: usize,
+    ) -> Result<Self, Error> {
+        let n = col_ptr.len() - 1;
         let symbolic_ref = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
         let symbolic = factorize_symbolic_cholesky(
             symbolic_ref,
@@ -125,6 +142,15 @@ impl SparseSystem {
                     self.values[start + l] = blocks.pair(p, a, b, k, l);
                 }
             }
+        }
+    }
+
+    /// Sets the matrix's values (in the order of its structure) and the
+    /// right-hand side.
+    pub fn set_values(&mut self, values: &[f64], rhs: &[f64]) {
+        self.values.copy_from_slice(values);
+        for (i, v) in rhs.iter().enumerate() {
+            self.rhs[(i, 0)] = *v;
         }
     }
 

@@ -68,7 +68,17 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         let threads = threads.min(problem.num_points()).max(1);
         let pattern = Pattern::new(problem);
         let (nc, dim) = (problem.num_cameras(), C::DIM);
-        let rcs = ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?;
+        let rcs = match &problem.layout {
+            Some(layout) => ReducedSystem::folded(
+                options.linear_solver,
+                layout.unknowns(),
+                layout.num_unknowns(),
+                dim,
+                &pattern,
+                threads,
+            )?,
+            None => ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+        };
         let chunks = Chunk::split(problem, &pattern, threads, rcs.needs_pairs());
         Ok(Solver {
             pool,
