@@ -221,6 +221,12 @@ pub fn write_solved(
     mapping: &BalMapping,
 ) -> lieba::Result<()> {
     scene.apply_bal_solution(problem, mapping)?;
+    write_scene_to(dir, format, &scene)
+}
+
+/// Writes `scene` to `dir` in `format` (a COLMAP model in `dir` itself, or
+/// `dir/bundle.out`), with `dir/points.ply`.
+pub fn write_scene_to(dir: &Path, format: Format, scene: &Scene) -> lieba::Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
         path: dir.to_path_buf(),
         source: e,
@@ -229,9 +235,9 @@ pub fn write_solved(
         Format::Bundler => dir.join("bundle.out"),
         _ => dir.to_path_buf(),
     };
-    let warnings = lieba::io::write_scene(&out, format, &scene)?;
+    let warnings = lieba::io::write_scene(&out, format, scene)?;
     warn(&warnings);
-    lieba::io::write_ply(&dir.join("points.ply"), &scene)?;
+    lieba::io::write_ply(&dir.join("points.ply"), scene)?;
     println!("wrote {} ({format}) and points.ply", out.display());
     Ok(())
 }

@@ -268,11 +268,25 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         if let Some(dir) = &args.output {
             convert::refuse_solving_over_input(path, dir, format)?;
         }
+        if format.is_directory() {
+            let reading = Phase::start("reading", verbosity);
+            let (scene, warnings) = lieba::io::read_scene(path, format)?;
+            drop(reading);
+            terminal::warnings(&warnings, verbosity);
+            let model = lieba::io::scene_model(&scene)?;
+            return model.visit(ColmapSolve {
+                args: &args,
+                options: &options,
+                scene,
+                format,
+            });
+        }
+        refuse_colmap_only_options(&options)?;
         if format != lieba::io::Format::Bal {
             let reading = Phase::start("reading", verbosity);
             let (scene, mut problem, mapping) = convert::load_for_solve(path, format, verbosity)?;
             drop(reading);
-            solve_reported(&mut problem, &args, &options, None)?;
+            solve_reported(&mut problem, &args, &options, None, Vec::new())?;
             if let Some(dir) = &args.output {
                 convert::write_solved(dir, format, scene, &problem, &mapping)?;
             }
@@ -280,7 +294,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
         }
         let (mut problem, warnings) = terminal::read_bal(path, verbosity)?;
         terminal::warnings(&warnings, verbosity);
-        solve_reported(&mut problem, &args, &options, None)?;
+        solve_reported(&mut problem, &args, &options, None, Vec::new())?;
         if let Some(dir) = &args.output {
             std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
                 path: dir.clone(),
@@ -297,7 +311,7 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     drop(loading);
     terminal::warnings(&seq.warnings, verbosity);
     let init = Some(seq.report.clone());
-    solve_reported(&mut seq.problem, &args, &options, init)?;
+    solve_reported(&mut seq.problem, &args, &options, init, Vec::new())?;
     if let Some(dir) = &args.output {
         lieba::io::write_reconstruction(dir, &seq.problem, &seq.track_rows)?;
         println!("wrote {}", dir.display());
@@ -305,19 +319,65 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     Ok(())
 }
 
+/// A COLMAP model solved the way COLMAP's bundle adjuster sets it up, in
+/// its camera model `M` (lieba::io::ColmapProblem), and written back.
+struct ColmapSolve<'a> {
+    args: &'a SolveArgs,
+    options: &'a Options,
+    scene: lieba::io::Scene,
+    format: lieba::io::Format,
+}
+
+impl lieba::intrinsics::ModelVisitor for ColmapSolve<'_> {
+    type Output = lieba::Result<()>;
+    fn visit<M: lieba::intrinsics::Intrinsics>(self) -> lieba::Result<()> {
+        let verbosity = self.args.verbosity();
+        let mut cp = lieba::io::ColmapProblem::<M>::new(&self.scene, self.options)?;
+        terminal::warnings(&cp.warnings, verbosity);
+        let held = std::mem::take(&mut cp.held);
+        solve_reported(&mut cp.problem, self.args, self.options, None, held)?;
+        if let Some(dir) = &self.args.output {
+            let mut scene = self.scene;
+            cp.write_back(&mut scene)?;
+            convert::write_scene_to(dir, self.format, &scene)?;
+        }
+        Ok(())
+    }
+}
+
+/// --refine, --constant-* and --gauge are COLMAP's options (for now).
+fn refuse_colmap_only_options(options: &Options) -> lieba::Result<()> {
+    let set = [
+        ("refine", options.refine.is_some()),
+        ("constant_images", !options.constant_images.is_empty()),
+        ("constant_cameras", !options.constant_cameras.is_empty()),
+        ("constant_points", !options.constant_points.is_empty()),
+        ("gauge", options.gauge != lieba::GaugeMethod::Lieba),
+    ];
+    match set.iter().find(|(_, on)| *on) {
+        Some((name, _)) => Err(lieba::Error::InvalidOption(format!(
+            "{name} applies to COLMAP models (this input's parameters are held with --fix)"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// The constants of --fix, the solve with its table, the summary (printed
-/// and --json) and the --report, for every input.
+/// and --json) and the --report, for every input. `held`: what the input's
+/// setup held and why, for the summary.
 fn solve_reported<C: CameraModel>(
     problem: &mut lieba::Problem<C>,
     args: &SolveArgs,
     options: &Options,
     initialisation: Option<lieba::InitReport>,
+    held: Vec<String>,
 ) -> lieba::Result<Summary> {
     let verbosity = args.verbosity();
     fix_all(problem, &args.fix)?;
     let initial = args.report.is_some().then(|| problem.clone());
     let mut summary = run_solve(problem, options, verbosity)?;
     summary.initialisation = initialisation;
+    summary.held = held;
     finish(args, &summary)?;
     if let (Some(path), Some(initial)) = (&args.report, &initial) {
         write_report(path, initial, problem, &summary, verbosity)?;

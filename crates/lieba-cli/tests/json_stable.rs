@@ -49,7 +49,7 @@ fn run(fixture: &str, args: &[&str]) {
 
 /// Top-level fields added after the fixtures were recorded (issue 15: the
 /// RMS reprojection error users compare with COLMAP and Ceres).
-const ADDED: &[&str] = &["initial_rms_px", "final_rms_px"];
+const ADDED: &[&str] = &["initial_rms_px", "final_rms_px", "held"];
 
 fn compare(at: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
     match (a, b) {

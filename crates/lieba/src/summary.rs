@@ -172,6 +172,11 @@ pub struct Summary {
     pub history: Vec<IterationRecord>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initialisation: Option<InitReport>,
+    /// What the input's setup held constant and why, one line each (a
+    /// COLMAP model's principal points, constant images, …); set by the
+    /// caller that made the problem.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub held: Vec<String>,
 }
 
 /// What the LM iterations produced, for the summary.
@@ -255,6 +260,7 @@ impl Summary {
             seconds: outcome.seconds,
             history: outcome.history,
             initialisation: None,
+            held: Vec::new(),
         }
     }
 
@@ -325,6 +331,10 @@ impl Summary {
                     ""
                 }
             );
+        }
+        for (i, line) in self.held.iter().enumerate() {
+            let label = if i == 0 { "held" } else { "" };
+            let _ = writeln!(out, "  {label:<12} {line}");
         }
         if self.gauge_axis == GaugeAxis::None {
             let _ = writeln!(

@@ -768,8 +768,14 @@ impl Scene {
         for (x, &pi) in problem.points.iter().zip(&mapping.point_of) {
             self.points[pi].xyz = *x;
         }
+        self.update_errors(&mapping.point_of)
+    }
+
+    /// Recomputes the ERROR (mean reprojection error over the track) of
+    /// the points `points` (indices into `Scene::points`).
+    pub(crate) fn update_errors(&mut self, points: &[usize]) -> Result<()> {
         let errors = self.point_errors()?;
-        for &pi in &mapping.point_of {
+        for &pi in points {
             if let Some(e) = errors[pi] {
                 self.points[pi].error = e;
             }
@@ -801,7 +807,8 @@ impl Scene {
             .enumerate()
             .map(|(i, im)| (im.id, i))
             .collect();
-        let mut cache: Vec<Option<(BalCamera, [f64; 2])>> = vec![None; self.images.len()];
+        // Per image: its rotation and its camera (index into `cameras`).
+        let mut cache: Vec<Option<(Mat3, usize)>> = vec![None; self.images.len()];
         for (pi, p) in self.points.iter().enumerate() {
             for el in &p.track {
                 let Some(&ii) = image_of.get(&el.image_id) else {
@@ -827,14 +834,24 @@ impl Scene {
                             image.id, image.camera_id
                         ))
                     })?;
-                    cache[ii] = Some(self.bal_camera(image, &self.cameras[ci])?);
+                    cache[ii] = Some((quaternion_to_matrix(&image.q), ci));
                 }
-                let Some((bal, c)) = &cache[ii] else { continue };
+                let Some((r, ci)) = &cache[ii] else { continue };
                 let xy = kp.xy.ok_or_else(|| unplaced(image, p.id))?;
-                if let Some(x) = bal.project(&p.xyz) {
-                    let dx = x[0] - (xy[0] - c[0]);
-                    let dy = x[1] + (xy[1] - c[1]);
-                    f(pi, dx.hypot(dy));
+                let camera = &self.cameras[*ci];
+                if camera.params.len() < camera.model.num_params() {
+                    return Err(Error::InvalidProblem(format!(
+                        "camera {}: model {} has {} parameters, the camera lists {}",
+                        camera.id,
+                        camera.model,
+                        camera.model.num_params(),
+                        camera.params.len()
+                    )));
+                }
+                let q = crate::so3::mul_vec(r, &p.xyz);
+                let x_cam = [q[0] + image.t[0], q[1] + image.t[1], q[2] + image.t[2]];
+                if let Some(x) = camera.model.img_from_cam(&camera.params, x_cam) {
+                    f(pi, (x[0] - xy[0]).hypot(x[1] - xy[1]));
                 }
             }
         }
@@ -842,7 +859,8 @@ impl Scene {
     }
 
     /// Reprojection errors over every track element in front of its
-    /// camera (cameras must map to the BAL camera; see the module doc).
+    /// camera, by COLMAP's projection of the camera's model (pycolmap's
+    /// `Camera.img_from_cam`).
     pub fn reprojection(&self) -> Result<Reprojection> {
         let (mut n, mut sum, mut sum2, mut max) = (0usize, 0.0, 0.0, 0.0f64);
         self.for_each_residual(|_, d| {
