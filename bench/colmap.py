@@ -66,9 +66,10 @@ parameter_tolerance and max_num_iterations as given. Seconds: the wall
 clock of solve() (Ceres' total_time_in_seconds in brackets); iterations:
 Ceres' successful steps minus its iteration 0.
 
-lieba: `lieba solve DIR --output OUT --json J --threads N --quiet --refine R
---gauge G --max-iterations M --function-tolerance F` (and --constant-*
-when given). Seconds: seconds.total of the JSON (reading excluded);
+lieba: `lieba solve DIR --output OUT --json J --threads N --quiet
+--max-iterations M --function-tolerance F --refine R --gauge G` (and
+--constant-* when given; --gauge free is passed as `--gauge lieba
+--gauge-axis none`, lieba's free gauge). Seconds: seconds.total of the JSON (reading excluded);
 iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
 are ½Σr² in px², Ceres' convention, and history[].seconds is cumulative
 since the solve began (crates/lieba/src/summary.rs), so the time to reach
@@ -455,7 +456,9 @@ def lieba_command(a, model_dir, out_dir, json_path):
            "--function-tolerance", repr(a.function_tolerance)]
     if a.lieba_plain:
         return [str(c) for c in cmd]
-    cmd += ["--refine", ",".join(a.refine), "--gauge", a.gauge]
+    # free: lieba's own gauge with no axis held (--gauge-axis none: "none = free gauge")
+    cmd += ["--refine", ",".join(a.refine) or "none"]
+    cmd += ["--gauge", "lieba", "--gauge-axis", "none"] if a.gauge == "free" else ["--gauge", a.gauge]
     for flag, values in (("--constant-images", a.constant_images), ("--constant-cameras", a.constant_cameras),
                          ("--constant-points", a.constant_points)):
         if values:
