@@ -69,8 +69,8 @@ Ceres' successful steps minus its iteration 0.
 lieba: `lieba solve DIR --output OUT --json J --threads N --quiet
 --max-iterations M --function-tolerance F --refine R --gauge G` (and
 --constant-* when given; --gauge free is passed as `--gauge lieba
---gauge-axis none`, lieba's free gauge). Seconds: seconds.total of the JSON (reading excluded);
-iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
+--gauge-axis none`, lieba's free gauge). Seconds: seconds.total of the
+JSON (reading excluded); iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
 are ½Σr² in px², Ceres' convention, and history[].seconds is cumulative
 since the solve began (crates/lieba/src/summary.rs), so the time to reach
 COLMAP's final cost x (1 + 1e-6) is the seconds of the first accepted
