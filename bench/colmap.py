@@ -69,7 +69,11 @@ Ceres' successful steps minus its iteration 0.
 lieba: `lieba solve DIR --output OUT --json J --threads N --quiet
 --max-iterations M --function-tolerance F --refine R --gauge G` (and
 --constant-* when given; --gauge free is passed as `--gauge lieba
---gauge-axis none`, lieba's free gauge). Seconds: seconds.total of the
+--gauge-axis none`, lieba's free gauge; with --gauge three-points lieba also
+gets the three points COLMAP held as --constant-points, because
+THREE_POINTS holds 9 coordinates, 2 more than the gauge's 7, so the
+minimum depends on which three points, and COLMAP picks them in its hash
+map's order). Seconds: seconds.total of the
 JSON (reading excluded); iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
 are ½Σr² in px², Ceres' convention, and history[].seconds is cumulative
 since the solve began (crates/lieba/src/summary.rs), so the time to reach
@@ -393,8 +397,9 @@ class captured_stderr:
         return False
 
 
-def run_colmap(pycolmap, np, model_dir, a):
+def run_colmap(pycolmap, np, model_dir, a, consts):
     rec = pycolmap.Reconstruction(str(model_dir))
+    xyz0 = {pid: p.xyz.copy() for pid, p in rec.points3D.items()}
     sq0, n, bad0 = squared_residuals(np, rec)
     if bad0:
         raise Failed(f"{bad0} observations of the initial model do not project")
@@ -416,15 +421,12 @@ def run_colmap(pycolmap, np, model_dir, a):
     config = pycolmap.BundleAdjustmentConfig()
     for iid in rec.reg_image_ids():
         config.add_image(iid)
-    for iid in a.constant_images:
-        if rec.exists_image(iid):
-            config.set_constant_rig_from_world_pose(rec.images[iid].frame_id)
-    for cid in a.constant_cameras:
-        if rec.exists_camera(cid):
-            config.set_constant_cam_intrinsics(cid)
-    for pid in a.constant_points:
-        if rec.exists_point3D(pid):
-            config.add_constant_point(pid)
+    for iid in consts["images"]:
+        config.set_constant_rig_from_world_pose(rec.images[iid].frame_id)
+    for cid in consts["cameras"]:
+        config.set_constant_cam_intrinsics(cid)
+    for pid in consts["points"]:
+        config.add_constant_point(pid)
     config.fix_gauge({"two-cams-from-world": pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD,
                       "three-points": pycolmap.BundleAdjustmentGauge.THREE_POINTS,
                       "free": pycolmap.BundleAdjustmentGauge.UNSPECIFIED}[a.gauge])
@@ -438,7 +440,10 @@ def run_colmap(pycolmap, np, model_dir, a):
     if not math.isclose(cs.initial_cost, 0.5 * sq0, rel_tol=1e-9):
         raise Failed(f"Ceres' initial cost {cs.initial_cost:.10e} is not ½Σr² = {0.5 * sq0:.10e}")
     sq, n1, bad = squared_residuals(np, rec)
-    return dict(initial_cost=cs.initial_cost, final_cost=cs.final_cost, own_final_cost=0.5 * sq,
+    # The points the solve left bit-identical, other than those asked for: THREE_POINTS' choice.
+    held = sorted(pid for pid, p in rec.points3D.items()
+                  if pid not in consts["points"] and np.array_equal(p.xyz, xyz0[pid]))
+    return dict(held_points=held, initial_cost=cs.initial_cost, final_cost=cs.final_cost, own_final_cost=0.5 * sq,
                 rms=math.sqrt(sq / n1), initial_rms=math.sqrt(sq0 / n), observations=n, unprojected=bad,
                 iterations=cs.num_successful_steps - 1, unsuccessful=cs.num_unsuccessful_steps,
                 seconds=wall, ceres_seconds=cs.total_time_in_seconds,
@@ -450,7 +455,7 @@ def run_colmap(pycolmap, np, model_dir, a):
 
 
 # ---------------------------------------------------------------- lieba
-def lieba_command(a, model_dir, out_dir, json_path):
+def lieba_command(a, model_dir, out_dir, json_path, consts):
     cmd = [a.lieba_path, "solve", model_dir, "--output", out_dir, "--json", json_path,
            "--threads", a.threads, "--quiet", "--max-iterations", a.max_iterations,
            "--function-tolerance", repr(a.function_tolerance)]
@@ -459,16 +464,16 @@ def lieba_command(a, model_dir, out_dir, json_path):
     # free: lieba's own gauge with no axis held (--gauge-axis none: "none = free gauge")
     cmd += ["--refine", ",".join(a.refine) or "none"]
     cmd += ["--gauge", "lieba", "--gauge-axis", "none"] if a.gauge == "free" else ["--gauge", a.gauge]
-    for flag, values in (("--constant-images", a.constant_images), ("--constant-cameras", a.constant_cameras),
-                         ("--constant-points", a.constant_points)):
+    for flag, values in (("--constant-images", consts["images"]), ("--constant-cameras", consts["cameras"]),
+                         ("--constant-points", consts["points"])):
         if values:
             cmd += [flag, ",".join(str(v) for v in values)]
     return [str(c) for c in cmd]
 
 
-def run_lieba(pycolmap, np, model_dir, work, a, colmap_final):
+def run_lieba(pycolmap, np, model_dir, work, a, colmap_final, consts):
     out_dir, json_path = work / "lieba-out", work / "lieba.json"
-    cmd = lieba_command(a, model_dir, out_dir, json_path)
+    cmd = lieba_command(a, model_dir, out_dir, json_path, consts)
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout)
     except subprocess.TimeoutExpired:
@@ -542,8 +547,26 @@ def main():
             row = dict(case=name, size=size, model=model, layout=layout, images=rec.num_reg_images(),
                        points=rec.num_points3D(), cameras=rec.num_cameras(), seed=seed)
             colmap = lieba = None
+            # The --constant-* ids this case's model has (lieba refuses ids a model lacks).
+            consts = dict(images=[i for i in a.constant_images if rec.exists_image(i)],
+                          cameras=[i for i in a.constant_cameras if rec.exists_camera(i)],
+                          points=[i for i in a.constant_points if rec.exists_point3D(i)])
+            missing = [f"{k} {i}" for k, given in (("image", a.constant_images), ("camera", a.constant_cameras),
+                                                   ("point", a.constant_points))
+                       for i in given if i not in consts[k + "s"]]
+            if missing:
+                notes.append((name, "both", "not in this model, left out: " + ", ".join(missing)))
+            lieba_consts = consts
             try:
-                colmap = run_colmap(pycolmap, np, model_dir, a)
+                colmap = run_colmap(pycolmap, np, model_dir, a, consts)
+                if a.gauge == "three-points":
+                    # THREE_POINTS holds 9 coordinates, 2 more than the 7 of the gauge, so the
+                    # minimum depends on which three points; COLMAP picks them in hash-map order.
+                    # lieba gets COLMAP's three as constant points (its three-points gauge then
+                    # finds three independent constant points and holds nothing more).
+                    lieba_consts = dict(consts, points=sorted(consts["points"] + colmap["held_points"]))
+                    notes.append((name, "both", f"three-points: COLMAP held points {colmap['held_points']}; "
+                                                "lieba gets them as --constant-points"))
                 if colmap["linear_solver_failures"]:
                     notes.append((name, "COLMAP", f"{colmap['linear_solver_failures']} linear solver failures "
                                                   f"(rejected steps), e.g. {colmap['log'][-1][-90:]!r}"))
@@ -560,7 +583,8 @@ def main():
                 failures.append((name, "COLMAP", str(e)))
             if a.lieba_path:
                 try:
-                    lieba = run_lieba(pycolmap, np, model_dir, work, a, colmap and colmap["final_cost"])
+                    lieba = run_lieba(pycolmap, np, model_dir, work, a, colmap and colmap["final_cost"],
+                                      lieba_consts)
                     notes += [(name, "lieba", note) for note in lieba["notes"]]
                     reason = (lieba["termination"] or {}).get("reason")
                     if reason not in (None, "function_tolerance", "converged"):
