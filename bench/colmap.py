@@ -73,8 +73,8 @@ lieba: `lieba solve DIR --output OUT --json J --threads N --quiet
 gets the three points COLMAP held as --constant-points, because
 THREE_POINTS holds 9 coordinates, 2 more than the gauge's 7, so the
 minimum depends on which three points, and COLMAP picks them in its hash
-map's order). Seconds: seconds.total of the
-JSON (reading excluded); iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
+map's order). Seconds: seconds.total of the JSON (reading excluded);
+iterations: accepted steps. lieba's cost_px2 (history) and final_cost_px2
 are ½Σr² in px², Ceres' convention, and history[].seconds is cumulative
 since the solve began (crates/lieba/src/summary.rs), so the time to reach
 COLMAP's final cost x (1 + 1e-6) is the seconds of the first accepted
