@@ -273,13 +273,16 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             let (scene, warnings) = lieba::io::read_scene(path, format)?;
             drop(reading);
             terminal::warnings(&warnings, verbosity);
-            let model = lieba::io::scene_model(&scene)?;
-            return model.visit(ColmapSolve {
+            let mut scene = scene;
+            let solver = ColmapSolve {
                 args: &args,
                 options: &options,
-                scene,
-                format,
-            });
+            };
+            lieba::io::refine_scene(&mut scene, &options, solver)?;
+            if let Some(dir) = &args.output {
+                convert::write_scene_to(dir, format, &scene)?;
+            }
+            return Ok(());
         }
         refuse_colmap_only_options(&options)?;
         if format != lieba::io::Format::Bal {
@@ -319,29 +322,22 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     Ok(())
 }
 
-/// A COLMAP model solved the way COLMAP's bundle adjuster sets it up, in
-/// its camera model `M` (lieba::io::ColmapProblem), and written back.
+/// The CLI's solve of a COLMAP model's problem (lieba::io::refine_scene):
+/// the table, the summary and the report, with what was held.
 struct ColmapSolve<'a> {
     args: &'a SolveArgs,
     options: &'a Options,
-    scene: lieba::io::Scene,
-    format: lieba::io::Format,
 }
 
-impl lieba::intrinsics::ModelVisitor for ColmapSolve<'_> {
-    type Output = lieba::Result<()>;
-    fn visit<M: lieba::intrinsics::Intrinsics>(self) -> lieba::Result<()> {
-        let verbosity = self.args.verbosity();
-        let mut cp = lieba::io::ColmapProblem::<M>::new(&self.scene, self.options)?;
-        terminal::warnings(&cp.warnings, verbosity);
-        let held = std::mem::take(&mut cp.held);
-        solve_reported(&mut cp.problem, self.args, self.options, None, held)?;
-        if let Some(dir) = &self.args.output {
-            let mut scene = self.scene;
-            cp.write_back(&mut scene)?;
-            convert::write_scene_to(dir, self.format, &scene)?;
-        }
-        Ok(())
+impl lieba::io::SolveColmap for ColmapSolve<'_> {
+    fn solve<M: lieba::intrinsics::Intrinsics>(
+        &mut self,
+        problem: &mut lieba::Problem<lieba::camera::ColmapCamera<M>>,
+        held: &[String],
+        warnings: &[String],
+    ) -> lieba::Result<Summary> {
+        terminal::warnings(warnings, self.args.verbosity());
+        solve_reported(problem, self.args, self.options, None, held.to_vec())
     }
 }
 

@@ -140,8 +140,13 @@ fn solve_writes_colmap_models_back_in_their_format() {
             p("--output"),
             &out,
         ]));
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("camera 1 (4 images)"), "{err}");
+        // The camera shared by the 4 images is refined (its focal length),
+        // its principal point held as COLMAP holds it, and the summary says so.
+        let summary = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            summary.contains("held         principal point (cx, cy)"),
+            "{summary}"
+        );
         let after = if check_txt {
             lieba::io::read_colmap_text(&out).unwrap()
         } else {
@@ -154,6 +159,8 @@ fn solve_writes_colmap_models_back_in_their_format() {
             assert_eq!((a.id, &a.name, &a.keypoints), (b.id, &b.name, &b.keypoints));
         }
         assert_ne!(after.images[0].t, before.images[0].t);
+        assert_ne!(after.cameras[0].params[0], before.cameras[0].params[0]);
+        assert_eq!(after.cameras[0].params[1..], before.cameras[0].params[1..]);
         let e = |s: &lieba::io::Scene| {
             let (pr, _, _) = s.to_bal_problem().unwrap();
             pr.sum_squared_residuals().unwrap()
@@ -229,15 +236,15 @@ fn bad_files_exit_non_zero_naming_file_and_place() {
         err.contains("cameras.txt: line 1: unknown camera model 'KANNALA'"),
         "{err}"
     );
-    // A supported file with a model lieba cannot solve.
+    // A parameter count that does not match the model.
     std::fs::write(
         txt.join("cameras.txt"),
-        "1 OPENCV 1919 1079 1 1 1 1 0 0 0 0\n",
+        "1 OPENCV 1919 1079 1847 1847 959.5 539.5 0 0 0\n",
     )
     .unwrap();
     let err = fails(lieba(&[p("solve"), &txt]));
     assert!(
-        err.contains("camera 1: model OPENCV has no BAL equivalent"),
+        err.contains("cameras.txt: line 1: the line ends where parameter 8 of the 8 of OPENCV"),
         "{err}"
     );
     // Binary: truncated points3D.bin.

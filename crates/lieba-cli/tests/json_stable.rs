@@ -7,6 +7,12 @@
 //! 1e-9 relative, which allows for another CPU's rounding but not for a
 //! changed iteration. The only fields allowed to be new are listed in
 //! `ADDED`.
+//!
+//! One fixture was rewritten since, on purpose: `colmap.before.json`
+//! (issue 10). The Maupertuis model's one camera is shared by its 4 images;
+//! f51504b held its focal length (one BAL camera per image), lieba now
+//! refines it once from all four, as COLMAP does: one unknown more, a lower
+//! final cost (403.128330 against 403.128350 px²).
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

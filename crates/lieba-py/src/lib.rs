@@ -299,45 +299,25 @@ fn write_reconstruction(problem: &PyProblem, directory: PathBuf) -> PyResult<()>
     }
 }
 
-fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("iteration", r.iteration)?;
-    d.set_item("e_px", r.e_px)?;
-    d.set_item("cost", r.cost)?;
-    d.set_item("cost_px2", r.cost_px2)?;
-    d.set_item("damping", r.damping)?;
-    d.set_item("step_norm", r.step_norm)?;
-    d.set_item("linear_iterations", r.linear_iterations)?;
-    d.set_item("accepted", r.accepted)?;
-    d.set_item("seconds", r.seconds)?;
-    Ok(d)
-}
-
-/// Solves a copy of `problem`; returns (refined problem, summary JSON,
-/// stop reason or None). The GIL is released while solving and taken back
-/// for a moment after every LM trial to look for Ctrl-C and to call
-/// `callback(record: dict)`; a callback returning False stops the solve.
-#[pyfunction]
-#[pyo3(signature = (problem, options, callback=None, report=None))]
-fn solve(
+/// Runs `solve` on its own thread (the solver's LM loop lives in its thread
+/// pool) while this thread, the caller's, waits with the GIL released and
+/// looks for Ctrl-C every 20 ms — only the main thread can see signals. A
+/// KeyboardInterrupt sets a flag that the per-trial callback handed to
+/// `solve` reads, and the solve returns the best state reached. The
+/// callback also calls `callback(record: dict)`; an explicit False stops.
+/// Returns the solve's result and why it was stopped early, if it was.
+fn with_signals<S, T: Send>(
     py: Python<'_>,
-    problem: &PyProblem,
-    options: &Bound<'_, PyDict>,
     callback: Option<Py<PyAny>>,
-    report: Option<std::path::PathBuf>,
-) -> PyResult<(PyProblem, String, Option<&'static str>, Vec<String>)> {
-    let options = options_from(options)?;
-    let warnings: Vec<String> = options.threads_warning().into_iter().collect();
-    let mut out = problem.clone();
-    // The solver runs on its own thread (its LM loop lives in its thread
-    // pool); this thread, the caller's, waits with the GIL released and
-    // looks for Ctrl-C every 20 ms — only the main thread can see signals.
-    // A KeyboardInterrupt sets `interrupt`, which the per-trial callback
-    // reads, and the solve returns the best state reached.
+    solve: S,
+) -> PyResult<(lieba::Result<T>, Option<&'static str>)>
+where
+    S: FnOnce(&mut (dyn FnMut(&IterationRecord) -> bool + Send)) -> lieba::Result<T> + Send,
+{
     let interrupt = AtomicBool::new(false);
     let stop: Mutex<Option<&'static str>> = Mutex::new(None);
     let failure: Mutex<Option<PyErr>> = Mutex::new(None);
-    let on_trial = |r: &IterationRecord| -> bool {
+    let mut on_trial = |r: &IterationRecord| -> bool {
         if interrupt.load(Ordering::Relaxed) {
             return false;
         }
@@ -364,12 +344,9 @@ fn solve(
     let result = py.detach(|| {
         std::thread::scope(|scope| {
             let (done_tx, done_rx) = mpsc::channel::<()>();
-            let inner = &mut out.inner;
+            let on_trial = &mut on_trial;
             let worker = scope.spawn(move || {
-                let r = match inner {
-                    Inner::Kanatani(p) => lieba::solve_with_callback(p, &options, on_trial),
-                    Inner::Bal(p) => lieba::solve_with_callback(p, &options, on_trial),
-                };
+                let r = solve(on_trial);
                 let _ = done_tx.send(());
                 r
             });
@@ -401,6 +378,115 @@ fn solve(
     if let Some(e) = failure {
         return Err(e);
     }
+    Ok((result, stop))
+}
+
+/// Refines the COLMAP model in `input` (text or binary, `format` "colmap"
+/// or "colmap-bin", or None to guess) the way COLMAP's bundle adjuster
+/// would (lieba::io::refine_scene) and writes it to `output` in the same
+/// format. Returns (summary JSON, stop reason or None, warnings).
+#[pyfunction]
+#[pyo3(signature = (input, output, options, format=None, callback=None))]
+fn solve_colmap(
+    py: Python<'_>,
+    input: PathBuf,
+    output: PathBuf,
+    options: &Bound<'_, PyDict>,
+    format: Option<String>,
+    callback: Option<Py<PyAny>>,
+) -> PyResult<(String, Option<&'static str>, Vec<String>)> {
+    let options = options_from(options)?;
+    let format = match format {
+        Some(f) => f.parse::<lieba::io::Format>().map_err(to_py)?,
+        None => lieba::io::Format::guess_input(&input).map_err(to_py)?,
+    };
+    if !format.is_directory() {
+        return Err(PyValueError::new_err(format!(
+            "{}: not a COLMAP model (format {format})",
+            input.display()
+        )));
+    }
+    lieba::io::probe_output(&output, true).map_err(to_py)?;
+    let (mut scene, mut warnings) = py
+        .detach(|| lieba::io::read_scene(&input, format))
+        .map_err(to_py)?;
+    warnings.extend(options.threads_warning());
+    struct Solve<'a, 'b> {
+        options: &'a Options,
+        on_trial: &'a mut (dyn FnMut(&IterationRecord) -> bool + Send + 'b),
+    }
+    impl lieba::io::SolveColmap for Solve<'_, '_> {
+        fn solve<M: lieba::intrinsics::Intrinsics>(
+            &mut self,
+            problem: &mut lieba::Problem<lieba::camera::ColmapCamera<M>>,
+            _held: &[String],
+            _warnings: &[String],
+        ) -> lieba::Result<lieba::Summary> {
+            lieba::solve_with_callback(problem, self.options, &mut *self.on_trial)
+        }
+    }
+    let scene_ref = &mut scene;
+    let opts = &options;
+    let (result, stop) = with_signals(py, callback, move |on_trial| {
+        lieba::io::refine_scene(
+            scene_ref,
+            opts,
+            Solve {
+                options: opts,
+                on_trial,
+            },
+        )
+    })?;
+    let (summary, setup) = result.map_err(to_py)?;
+    warnings.extend(setup);
+    py.detach(|| {
+        std::fs::create_dir_all(&output).map_err(|e| lieba::Error::Io {
+            path: output.clone(),
+            source: e,
+        })?;
+        lieba::io::write_scene(&output, format, &scene).map(|w| warnings.extend(w))
+    })
+    .map_err(to_py)?;
+    warnings.extend(summary.warnings());
+    let json = serde_json::to_string(&summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok((json, stop, warnings))
+}
+
+fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("iteration", r.iteration)?;
+    d.set_item("e_px", r.e_px)?;
+    d.set_item("cost", r.cost)?;
+    d.set_item("cost_px2", r.cost_px2)?;
+    d.set_item("damping", r.damping)?;
+    d.set_item("step_norm", r.step_norm)?;
+    d.set_item("linear_iterations", r.linear_iterations)?;
+    d.set_item("accepted", r.accepted)?;
+    d.set_item("seconds", r.seconds)?;
+    Ok(d)
+}
+
+/// Solves a copy of `problem`; returns (refined problem, summary JSON,
+/// stop reason or None). The GIL is released while solving and taken back
+/// for a moment after every LM trial to look for Ctrl-C and to call
+/// `callback(record: dict)`; a callback returning False stops the solve.
+#[pyfunction]
+#[pyo3(signature = (problem, options, callback=None, report=None))]
+fn solve(
+    py: Python<'_>,
+    problem: &PyProblem,
+    options: &Bound<'_, PyDict>,
+    callback: Option<Py<PyAny>>,
+    report: Option<std::path::PathBuf>,
+) -> PyResult<(PyProblem, String, Option<&'static str>, Vec<String>)> {
+    let options = options_from(options)?;
+    let warnings: Vec<String> = options.threads_warning().into_iter().collect();
+    let mut out = problem.clone();
+    let inner = &mut out.inner;
+    let (result, stop) = with_signals(py, callback, |on_trial| match inner {
+        Inner::Kanatani(p) => lieba::solve_with_callback(p, &options, on_trial),
+        Inner::Bal(p) => lieba::solve_with_callback(p, &options, on_trial),
+    })?;
     let summary = result.map_err(to_py)?;
     if let Some(path) = &report {
         let title = format!(
@@ -532,6 +618,7 @@ fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(write_bal, m)?)?;
     m.add_function(wrap_pyfunction!(write_reconstruction, m)?)?;
     m.add_function(wrap_pyfunction!(solve, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_colmap, m)?)?;
     m.add_function(wrap_pyfunction!(option_specs, m)?)?;
     m.add_function(wrap_pyfunction!(img_from_cam, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -16,15 +16,16 @@ mod error;
 mod words;
 mod rng;
 pub mod so3;
-pub mod camera;
 pub mod intrinsics;
+pub mod camera;
 mod loss;
 mod problem;
+// What the caller asks for:
+mod options;
 // Reading a problem and its initial values:
 pub mod io;
 pub mod init;
 // Preparing the solve:
-mod options;
 mod gauge;
 mod preprocess;
 // One LM iteration: evaluate, eliminate the points, solve for the cameras:

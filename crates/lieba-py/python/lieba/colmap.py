@@ -1,4 +1,19 @@
-"""Bundle-adjusting a pycolmap reconstruction with lieba, and writing it back.
+"""Bundle-adjusting a pycolmap reconstruction with lieba.
+
+The one-line switch from pycolmap (every COLMAP camera model, cameras shared
+by many images, COLMAP's refine options)::
+
+    import pycolmap, lieba.colmap
+    rec = pycolmap.Reconstruction("sparse/0")
+    # pycolmap.bundle_adjustment(rec, pycolmap.BundleAdjustmentOptions())
+    summary = lieba.colmap.bundle_adjustment(rec, pycolmap.BundleAdjustmentOptions())
+
+``bundle_adjustment`` refines ``rec`` in place, as pycolmap's does, and
+returns lieba's summary. Or from a model on disk: ``lieba.colmap.refine(
+"sparse/0", "refined/")`` (as ``lieba solve sparse/0 --output refined/``).
+
+The older per-image route below maps each image onto lieba's paper camera
+(SIMPLE_PINHOLE and PINHOLE with fx = fy only) and stays for code that uses it.
 
 Example::
 
@@ -49,14 +64,114 @@ written-back reconstruction keeps the world frame and scale of the input.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Tuple
+import json
+import os
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from . import Problem, Result
+from . import Problem, Result, Summary, _lieba
 
-__all__ = ["ColmapMapping", "SUPPORTED_CAMERA_MODELS", "problem_from_reconstruction",
-           "update_reconstruction"]
+#: pycolmap's loss function names → lieba's (loss_function_scale is the A).
+_LOSSES = {"TRIVIAL": None, "HUBER": "huber", "CAUCHY": "cauchy", "SOFT_L1": "soft_l1"}
+
+
+def options_from_pycolmap(options: Any) -> Dict[str, Any]:
+    """lieba's options for a pycolmap ``BundleAdjustmentOptions``: what is
+    refined (refine_focal_length, refine_principal_point,
+    refine_extra_params, refine_rig_from_world, refine_sensor_from_rig,
+    refine_points3D), the loss (ceres.loss_function_type and _scale), and
+    from ceres.solver_options max_num_iterations and num_threads (-1: all
+    cores). lieba stops on its own rule (function_tolerance, relative
+    decrease of the cost), not Ceres' gradient tolerance."""
+    words = []
+    for attr, word in [("refine_focal_length", "focal"),
+                       ("refine_principal_point", "principal-point"),
+                       ("refine_extra_params", "extra"),
+                       ("refine_rig_from_world", "poses"),
+                       ("refine_sensor_from_rig", "sensor-from-rig"),
+                       ("refine_points3D", "points")]:
+        if getattr(options, attr, False):
+            words.append(word)
+    out: Dict[str, Any] = {"refine": ",".join(words) if words else "none"}
+    ceres = getattr(options, "ceres", None)
+    if ceres is not None:
+        loss = str(getattr(ceres.loss_function_type, "name", ceres.loss_function_type)).split(".")[-1]
+        if loss not in _LOSSES:
+            raise ValueError(f"loss_function_type {loss}: lieba has {', '.join(_LOSSES)}")
+        if _LOSSES[loss] is not None:
+            out["loss"] = f"{_LOSSES[loss]}:{float(ceres.loss_function_scale)!r}"
+        solver = ceres.solver_options
+        out["max_iterations"] = int(solver.max_num_iterations)
+        if int(solver.num_threads) > 0:
+            out["threads"] = int(solver.num_threads)
+    return out
+
+
+def refine(input: Union[str, "os.PathLike[str]"], output: Union[str, "os.PathLike[str]"], *,
+           format: Optional[str] = None,
+           callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
+           **options: Any) -> Summary:
+    """Refines the COLMAP model in ``input`` (text or binary) the way COLMAP's
+    bundle adjuster would and writes it to ``output`` in the same format, as
+    ``lieba solve input --output output``. ``options`` as for
+    :func:`lieba.solve`, plus refine (e.g. "focal,extra" or
+    ["focal", "extra"]; default COLMAP's: all but the principal point),
+    constant_images, constant_cameras, constant_points (lists of ids) and
+    gauge ("lieba", "two-cams-from-world", "three-points"). Warnings (merged
+    duplicate keypoints, points left out) are issued as UserWarning."""
+    import warnings as _warnings
+    summary_json, _stop, notes = _lieba.solve_colmap(
+        os.fspath(input), os.fspath(output), options, format, callback)
+    for note in notes:
+        _warnings.warn(note, UserWarning, stacklevel=2)
+    return Summary(json.loads(summary_json))
+
+
+def bundle_adjustment(reconstruction: Any, options: Any = None, **overrides: Any) -> Summary:
+    """Refines a pycolmap ``Reconstruction`` in place, like
+    ``pycolmap.bundle_adjustment(reconstruction, options)``: every camera
+    model, one intrinsics block per camera shared by its images, what
+    ``options`` (a ``pycolmap.BundleAdjustmentOptions``, or None for its
+    defaults) says is refined. ``overrides`` are lieba's options by name
+    (they win over ``options``), e.g. threads=2 or constant_images=[1].
+
+    Returns lieba's summary (``final_rms_px``, ``iterations``, ``history``,
+    ``held``, …). The reconstruction's cameras, image poses and 3-D points
+    (position and error) are updated; everything else is left as it was.
+    """
+    import tempfile
+
+    settings = {} if options is None else options_from_pycolmap(options)
+    settings.update(overrides)
+    with tempfile.TemporaryDirectory(prefix="lieba-") as tmp:
+        src, dst = os.path.join(tmp, "in"), os.path.join(tmp, "out")
+        os.makedirs(src)
+        reconstruction.write_binary(src)
+        summary = refine(src, dst, format="colmap-bin", **settings)
+        import pycolmap
+        solved = pycolmap.Reconstruction(dst)
+    _copy_solution(solved, reconstruction)
+    return summary
+
+
+def _copy_solution(solved: Any, rec: Any) -> None:
+    """Copies the intrinsics, poses and 3-D points of ``solved`` into ``rec``
+    (the same model refined: same ids)."""
+    for camera_id, camera in solved.cameras.items():
+        rec.cameras[camera_id].params = camera.params
+    for image_id, image in solved.images.items():
+        if not image.has_pose:
+            continue
+        target = rec.images[image_id]
+        frame = rec.frames[target.frame_id]
+        frame.set_cam_from_world(target.camera_id, image.cam_from_world())
+    for point_id, point in solved.points3D.items():
+        rec.points3D[point_id].xyz = point.xyz
+        rec.points3D[point_id].error = point.error
+
+__all__ = ["ColmapMapping", "SUPPORTED_CAMERA_MODELS", "bundle_adjustment", "options_from_pycolmap",
+           "problem_from_reconstruction", "refine", "update_reconstruction"]
 
 #: COLMAP camera models that map onto lieba's "kanatani" camera.
 SUPPORTED_CAMERA_MODELS = ("SIMPLE_PINHOLE", "PINHOLE")

@@ -15,7 +15,9 @@
 //! tolerance, and a 10⁻⁵ relative error in one Jacobian entry fails it.
 //!
 //! A new model joins the suite by implementing [`TestCamera`] and adding a
-//! `camera_suite!` line at the end of this file.
+//! `camera_suite!` line at the end of this file. (COLMAP's division models
+//! also image points behind the camera, so the behind-the-camera check does
+//! not apply to them; their Jacobians are checked in intrinsics/tests.rs.)
 
 use super::{BalCamera, CameraModel, ColmapCamera, KanataniCamera};
 use crate::intrinsics::{self, Intrinsics};
@@ -625,6 +627,6 @@ camera_suite!(
     ColmapCamera<intrinsics::RadTanThinPrismFisheye>
 );
 camera_suite!(
-    colmap_simple_division,
-    ColmapCamera<intrinsics::SimpleDivision>
+    colmap_radial_fisheye,
+    ColmapCamera<intrinsics::RadialFisheye>
 );

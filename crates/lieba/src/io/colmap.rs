@@ -133,6 +133,7 @@ fn checked(
         images,
         points,
         invented: Default::default(),
+        rigs: None,
     };
     check(
         &scene,
@@ -237,7 +238,11 @@ pub fn write_colmap_text(dir: &Path, scene: &Scene) -> Result<()> {
     }
     atomic::write(&dir.join("cameras.txt"), cams.as_bytes())?;
     atomic::write(&dir.join("images.txt"), images.as_bytes())?;
-    atomic::write(&dir.join("points3D.txt"), points.as_bytes())
+    atomic::write(&dir.join("points3D.txt"), points.as_bytes())?;
+    match &scene.rigs {
+        Some(rigs) => super::rigs::write(dir, rigs, false, num),
+        None => Ok(()),
+    }
 }
 
 /// Writes a binary model to `dir` (created if needed), each file atomically.
@@ -297,7 +302,11 @@ pub fn write_colmap_binary(dir: &Path, scene: &Scene) -> Result<()> {
     }
     atomic::write(&dir.join("cameras.bin"), &cams)?;
     atomic::write(&dir.join("images.bin"), &images)?;
-    atomic::write(&dir.join("points3D.bin"), &points)
+    atomic::write(&dir.join("points3D.bin"), &points)?;
+    match &scene.rigs {
+        Some(rigs) => super::rigs::write(dir, rigs, true, num),
+        None => Ok(()),
+    }
 }
 
 fn put_u64(out: &mut Vec<u8>, v: u64) {
@@ -478,10 +487,10 @@ fn read_records<T: Record>(r: &mut impl Reader) -> Result<(Vec<T>, Vec<Location>
 }
 
 impl Record for SceneCamera {
-    // id, model, width, height and at least 3 parameters.
+    // id, model, width, height and at least 2 parameters.
     const KIND: &'static Kind = &Kind {
         name: "camera",
-        min_bytes: 4 + 4 + 8 + 8 + 3 * 8,
+        min_bytes: 4 + 4 + 8 + 8 + 2 * 8, // EQUIRECTANGULAR has 2 parameters
     };
 
     fn read(r: &mut impl Reader) -> Result<Self> {
@@ -1276,11 +1285,11 @@ mod tests {
         let (at, m) = binary_err(0, &c);
         assert_eq!(at, Location::Byte(12), "{m}");
         assert!(m.contains("unknown camera model id 42"), "{m}");
-        // Too short for the 2 cameras it declares (48 bytes each at least).
-        let (at, m) = binary_err(0, &cams[..60]);
+        // Too short for the 2 cameras it declares (40 bytes each at least).
+        let (at, m) = binary_err(0, &cams[..52]);
         assert_eq!(at, Location::Byte(0), "{m}");
         assert!(
-            m.contains("declares 2 cameras, but the 52 bytes left hold at most 1"),
+            m.contains("declares 2 cameras, but the 44 bytes left hold at most 1"),
             "{m}"
         );
         // Truncated inside camera 1's 3rd parameter (at 8 + 56 + 24 + 16).

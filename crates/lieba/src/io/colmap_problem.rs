@@ -396,3 +396,47 @@ fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     let d = sub(a, b);
     crate::so3::dot(&d, &d).sqrt()
 }
+
+/// Runs the solve of a COLMAP model's problem, whatever its camera model:
+/// what [`refine_scene`] calls with the problem in the scene's model, what
+/// it holds and why, and the warnings of its setup.
+pub trait SolveColmap {
+    fn solve<M: Intrinsics>(
+        &mut self,
+        problem: &mut Problem<ColmapCamera<M>>,
+        held: &[String],
+        warnings: &[String],
+    ) -> Result<crate::Summary>;
+}
+
+/// Refines `scene` in place the way COLMAP's bundle adjuster would
+/// ([`ColmapProblem`] in the scene's camera model, solved by `solver`,
+/// written back). Returns the summary, with what was held
+/// (`Summary::held`), and the setup's warnings.
+pub fn refine_scene(
+    scene: &mut Scene,
+    options: &Options,
+    solver: impl SolveColmap,
+) -> Result<(crate::Summary, Vec<String>)> {
+    struct Visit<'a, S> {
+        scene: &'a mut Scene,
+        options: &'a Options,
+        solver: S,
+    }
+    impl<S: SolveColmap> crate::intrinsics::ModelVisitor for Visit<'_, S> {
+        type Output = Result<(crate::Summary, Vec<String>)>;
+        fn visit<M: Intrinsics>(mut self) -> Self::Output {
+            let mut cp = ColmapProblem::<M>::new(self.scene, self.options)?;
+            let mut summary = self.solver.solve(&mut cp.problem, &cp.held, &cp.warnings)?;
+            summary.held = std::mem::take(&mut cp.held);
+            cp.write_back(self.scene)?;
+            Ok((summary, std::mem::take(&mut cp.warnings)))
+        }
+    }
+    let model = scene_model(scene)?;
+    model.visit(Visit {
+        scene,
+        options,
+        solver,
+    })
+}

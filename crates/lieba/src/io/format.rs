@@ -108,15 +108,14 @@ pub fn read_scene(path: &Path, format: Format) -> Result<(Scene, Vec<String>)> {
             Ok((Scene::from_bal(&problem), warnings))
         }
         Format::Colmap => {
-            let rigs = rigs::check(path, "txt")?;
-            Ok((colmap::read_colmap_text(path)?, rigs.into_iter().collect()))
+            let mut scene = colmap::read_colmap_text(path)?;
+            scene.rigs = rigs::read(path, "txt", &scene)?;
+            Ok((scene, Vec::new()))
         }
         Format::ColmapBin => {
-            let rigs = rigs::check(path, "bin")?;
-            Ok((
-                colmap::read_colmap_binary(path)?,
-                rigs.into_iter().collect(),
-            ))
+            let mut scene = colmap::read_colmap_binary(path)?;
+            scene.rigs = rigs::read(path, "bin", &scene)?;
+            Ok((scene, Vec::new()))
         }
         Format::Bundler => bundler::read_bundler(path),
         Format::Ply => Err(Error::InvalidOption(format!(

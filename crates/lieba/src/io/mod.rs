@@ -11,7 +11,7 @@ pub mod fuzzing;
 pub(crate) mod mat;
 pub(crate) mod matches;
 pub(crate) mod output;
-pub(crate) mod rigs;
+pub mod rigs;
 pub(crate) mod scene;
 pub(crate) mod text;
 pub(crate) mod vgg;
@@ -23,7 +23,7 @@ pub use bundler::{looks_like_bundler, parse_bundler, read_bundler, write_bundler
 pub use colmap::{
     is_colmap_dir, read_colmap_binary, read_colmap_text, write_colmap_binary, write_colmap_text,
 };
-pub use colmap_problem::{scene_model, ColmapProblem};
+pub use colmap_problem::{refine_scene, scene_model, ColmapProblem, SolveColmap};
 pub use format::{conversion_warnings, read_scene, write_ply, write_scene, Format};
 pub use matches::{parse_matches, read_matches};
 pub use output::write_reconstruction;

@@ -128,6 +128,8 @@ pub struct Scene {
     pub points: Vec<ScenePoint>,
     /// What the reader made up because its format does not carry it.
     pub invented: Invented,
+    /// COLMAP 4's rigs and frames, when the model has them.
+    pub rigs: Option<super::rigs::Rigs>,
 }
 
 /// What a reader made up for a [`Scene`] because its format does not
@@ -1210,7 +1212,7 @@ mod tests {
     #[test]
     fn unsupported_models_are_named() {
         let mut cam = radial_camera();
-        cam.model = ColmapModel::Opencv;
+        cam.model = ColmapModel::OpenCv;
         cam.params = vec![1.0; 8];
         let err = bal_intrinsics(&cam).unwrap_err().to_string();
         assert!(err.contains("camera 7: model OPENCV"), "{err}");
@@ -1226,10 +1228,11 @@ mod tests {
         assert_eq!(ColmapModel::Pinhole.id(), 1);
         assert_eq!(ColmapModel::SimpleRadial.id(), 2);
         assert_eq!(ColmapModel::Radial.id(), 3);
-        assert_eq!(ColmapModel::Opencv.id(), 4);
+        assert_eq!(ColmapModel::OpenCv.id(), 4);
         assert_eq!(ColmapModel::ThinPrismFisheye.id(), 10);
-        assert_eq!(ColmapModel::from_id(11), None);
-        assert_eq!(ColmapModel::from_name("FOV"), Some(ColmapModel::Fov));
+        assert_eq!(ColmapModel::Equirectangular.id(), 17);
+        assert_eq!(ColmapModel::from_id(18), None);
+        assert_eq!(ColmapModel::from_name("FOV").ok(), Some(ColmapModel::Fov));
     }
 
     /// Two images on their own SIMPLE_RADIAL cameras and one shared
