@@ -29,7 +29,7 @@
 
 use super::scene::{quaternion_to_matrix, BalMapping, Pixels, Scene};
 use crate::camera::colmap::INTRINSICS;
-use crate::camera::ColmapCamera;
+use crate::camera::{CameraModel, ColmapCamera};
 use crate::error::{Error, Result};
 use crate::intrinsics::{AnyModel, Intrinsics};
 use crate::options::{GaugeMethod, Options, Refine};
@@ -75,6 +75,19 @@ impl<M: Intrinsics> ColmapProblem<M> {
     /// ([`scene_model`]), with what `options` says is refined.
     pub fn new(scene: &Scene, options: &Options) -> Result<Self> {
         let refine = options.refine.unwrap_or(Refine::COLMAP);
+        if let Some(rig) = scene
+            .rigs
+            .as_ref()
+            .and_then(|r| r.rigs.iter().find(|r| !r.sensors.is_empty()))
+        {
+            return Err(Error::InvalidProblem(format!(
+                "rig {} has {} sensors: lieba does not solve rigs of several sensors yet (their \
+                 sensor_from_rig constraint), and solving its images one by one would drop \
+                 the constraint; refused rather than changed",
+                rig.id,
+                rig.sensors.len() + 1
+            )));
+        }
         for cam in &scene.cameras {
             if cam.params.len() != M::NUM_PARAMS {
                 return Err(Error::InvalidProblem(format!(
@@ -267,63 +280,111 @@ impl<M: Intrinsics> ColmapProblem<M> {
         }
     }
 
-    /// TWO_CAMS_FROM_WORLD: the pose of the first image (in the problem's
-    /// order, that of the model's images) is held, and of the second the
-    /// component of its translation largest in magnitude, which fixes the
-    /// scale.
+    /// TWO_CAMS_FROM_WORLD, as COLMAP 4.2's `FixGaugeWithTwoCamsFromWorld`
+    /// (bench/COLMAP_BA_NOTES.md §3): images in ascending id; when two poses
+    /// are already constant nothing more is held; when one is, it is the
+    /// first camera, otherwise the first image's pose is held whole. Of the
+    /// next image with a variable pose whose centre is not the first's, one
+    /// translation component is held: the one of largest magnitude of its
+    /// centre in the first camera's frame (COLMAP's index), in its own
+    /// translation vector. Without such a pair, THREE_POINTS.
     fn two_cams_from_world(&mut self, scene: &Scene) -> Result<()> {
-        let p = &mut self.problem;
-        if p.num_cameras() < 2 {
-            return Err(Error::Gauge(crate::error::GaugeFailure::TooFewCameras));
-        }
-        for b in 0..INTRINSICS {
-            p.fix(0, b)?;
-        }
-        let t = p.cameras[1].t;
-        let j = (0..3)
-            .max_by(|&a, &b| t[a].abs().total_cmp(&t[b].abs()))
-            .unwrap_or(0);
-        p.fix(1, 3 + j)?;
         let id = |k: usize| scene.images[self.mapping.image_of_camera[k]].id;
+        let mut order: Vec<usize> = (0..self.problem.num_cameras()).collect();
+        order.sort_by_key(|&k| id(k));
+        let held: Vec<usize> = order
+            .iter()
+            .copied()
+            .filter(|&k| self.pose_held[k])
+            .collect();
+        if held.len() >= 2 {
+            self.held.push(
+                "no gauge constants: two-cams-from-world finds two constant poses already".into(),
+            );
+            return Ok(());
+        }
+        let Some(&first) = held.first().or(order.first()) else {
+            return Ok(());
+        };
+        let c1 = self.problem.cameras[first].centre();
+        let second = order.iter().copied().find(|&k| {
+            let c = self.problem.cameras[k].centre();
+            k != first && !self.pose_held[k] && distance(&c, &c1) > 1e-9
+        });
+        let Some(second) = second else {
+            return self.three_points(scene);
+        };
+        let p = &mut self.problem;
+        if !self.pose_held[first] {
+            for b in 0..INTRINSICS {
+                p.fix(first, b)?;
+            }
+        }
+        // Camera 2's centre in camera 1's frame: R₁ c₂ + t₁.
+        let cam1 = &p.cameras[first];
+        let c2 = p.cameras[second].centre();
+        let q = crate::so3::mul_vec(&cam1.r, &c2);
+        let v = [q[0] + cam1.t[0], q[1] + cam1.t[1], q[2] + cam1.t[2]];
+        let j = (0..3)
+            .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()))
+            .unwrap_or(0);
+        p.fix(second, 3 + j)?;
         self.held.push(format!(
             "pose of image {} and translation {} of image {}: the gauge two-cams-from-world",
-            id(0),
+            id(first),
             ["x", "y", "z"][j],
-            id(1)
+            id(second)
         ));
         Ok(())
     }
 
-    /// THREE_POINTS: three 3-D points are held, the first three of the
-    /// problem (in the model's order) that are not collinear.
+    /// THREE_POINTS, as COLMAP's `FixGaugeWithThreePoints`: points already
+    /// constant count first; then points are held, in id order, while each
+    /// raises the rank of the matrix of the held points' positions, until
+    /// three are held. (COLMAP takes them in hash-map order; it holds 9
+    /// coordinates for a 7-dof gauge, so the minimum depends on which.)
     fn three_points(&mut self, scene: &Scene) -> Result<()> {
         let p = &mut self.problem;
-        let mut chosen: Vec<usize> = Vec::new();
+        let mut basis: Vec<[f64; 3]> = Vec::new();
+        let add = |x: &[f64; 3], basis: &mut Vec<[f64; 3]>| -> bool {
+            // Gram–Schmidt: does x raise the rank of the span?
+            let mut r = *x;
+            for b in basis.iter() {
+                let d = crate::so3::dot(&r, b);
+                r = [r[0] - d * b[0], r[1] - d * b[1], r[2] - d * b[2]];
+            }
+            let n = crate::so3::dot(&r, &r).sqrt();
+            let scale = crate::so3::dot(x, x).sqrt();
+            if n > 1e-9 * scale.max(f64::MIN_POSITIVE) && basis.len() < 3 {
+                basis.push([r[0] / n, r[1] / n, r[2] / n]);
+                true
+            } else {
+                false
+            }
+        };
+        let mut constant = 0;
         for a in 0..p.num_points() {
-            let x = p.points[a];
-            let ok = match chosen.len() {
-                0 => true,
-                1 => distance(&x, &p.points[chosen[0]]) > 0.0,
-                _ => {
-                    let (u, v) = (
-                        sub(&p.points[chosen[1]], &p.points[chosen[0]]),
-                        sub(&x, &p.points[chosen[0]]),
-                    );
-                    let c = crate::so3::cross(&u, &v);
-                    crate::so3::dot(&c, &c).sqrt()
-                        > 1e-9 * crate::so3::dot(&u, &u).sqrt() * crate::so3::dot(&v, &v).sqrt()
-                }
-            };
-            if ok {
-                chosen.push(a);
-                if chosen.len() == 3 {
-                    break;
-                }
+            if p.fixed_points()[a] {
+                constant += 1;
+                add(&p.points[a].clone(), &mut basis);
             }
         }
-        if chosen.len() < 3 {
+        let mut order: Vec<usize> = (0..p.num_points()).collect();
+        order.sort_by_key(|&a| scene.points[self.mapping.point_of[a]].id);
+        let mut chosen = Vec::new();
+        for a in order {
+            if constant + chosen.len() >= 3 {
+                break;
+            }
+            if !p.fixed_points()[a] && add(&p.points[a].clone(), &mut basis) {
+                chosen.push(a);
+            }
+        }
+        if constant + chosen.len() < 3 {
             return Err(Error::InvalidProblem(
-                "the gauge three-points needs three 3-D points that are not collinear".into(),
+                "the gauge three-points needs three 3-D points whose positions are linearly \
+                 independent"
+                    .into(),
             ));
         }
         for &a in &chosen {
@@ -333,10 +394,12 @@ impl<M: Intrinsics> ColmapProblem<M> {
             .iter()
             .map(|&a| scene.points[self.mapping.point_of[a]].id.to_string())
             .collect();
-        self.held.push(format!(
-            "3-D points {}: the gauge three-points",
-            ids.join(", ")
-        ));
+        if !ids.is_empty() {
+            self.held.push(format!(
+                "3-D points {}: the gauge three-points",
+                ids.join(", ")
+            ));
+        }
         Ok(())
     }
 
@@ -349,15 +412,38 @@ impl<M: Intrinsics> ColmapProblem<M> {
             .enumerate()
             .map(|(i, c)| (c.id, i))
             .collect();
+        let mut moved = std::collections::HashSet::new();
         for (k, cam) in self.problem.cameras.iter().enumerate() {
             let image = &mut scene.images[self.mapping.image_of_camera[k]];
             if !self.pose_held[k] {
                 image.q = super::scene::matrix_to_quaternion(&cam.r);
                 image.t = cam.t;
+                moved.insert(image.id as u64);
             }
             let ci = cam_of[&image.camera_id];
             if self.intrinsics_refined[ci] {
                 scene.cameras[ci].params = cam.intrinsics().to_vec();
+            }
+        }
+        // Rigs of one sensor: a frame's rig_from_world is its image's pose
+        // (sensor_from_rig is the identity for the reference sensor).
+        if let Some(rigs) = &mut scene.rigs {
+            let pose_of: HashMap<u64, ([f64; 4], [f64; 3])> = scene
+                .images
+                .iter()
+                .map(|im| (im.id as u64, (im.q, im.t)))
+                .collect();
+            let reference: HashMap<u32, super::rigs::Sensor> =
+                rigs.rigs.iter().map(|r| (r.id, r.reference)).collect();
+            for frame in &mut rigs.frames {
+                let Some(&ref_sensor) = reference.get(&frame.rig_id) else {
+                    continue;
+                };
+                if let Some((_, image)) = frame.data.iter().find(|(s, _)| *s == ref_sensor) {
+                    if let (true, Some(&(q, t))) = (moved.contains(image), pose_of.get(image)) {
+                        frame.rig_from_world = super::rigs::Pose { q, t };
+                    }
+                }
             }
         }
         let fixed = self.problem.fixed_points();
@@ -388,12 +474,8 @@ fn lookup(
     Ok(wanted.iter().copied().collect())
 }
 
-fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
 fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    let d = sub(a, b);
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
     crate::so3::dot(&d, &d).sqrt()
 }
 
