@@ -43,8 +43,10 @@ words! {
     /// Which solver of the reduced camera system.
     #[derive(Default)]
     pub enum LinearSolver as "linear_solver" {
-        /// Dense up to 1500 unknowns (≈ 166 cameras of 9 parameters) or when
-        /// more than half of the camera pairs are co-visible, sparse beyond.
+        /// Dense up to 1500 unknowns (≈ 166 cameras of 9 parameters), or up
+        /// to 2500 when more than half of the camera pairs are co-visible;
+        /// beyond, sparse, or iterative when most pairs are co-visible.
+        /// Cameras that share intrinsics: dense up to 6000 unknowns.
         #[default]
         Auto = "auto",
         Dense = "dense",

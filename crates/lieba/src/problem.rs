@@ -51,6 +51,9 @@ pub struct Layout {
     /// `unknown[κ·DIM + k]`: the unknown that parameter k of camera κ is.
     unknown: Vec<u32>,
     num_unknowns: usize,
+    /// The blocks' unknowns are contiguous: block b is
+    /// `block_start[b]..block_start[b + 1]`.
+    block_start: Vec<u32>,
 }
 
 impl Layout {
@@ -59,8 +62,9 @@ impl Layout {
         &self.unknown
     }
 
-    pub(crate) fn num_unknowns(&self) -> usize {
-        self.num_unknowns
+    /// Where each block's unknowns start (one more entry: the end).
+    pub(crate) fn block_starts(&self) -> &[u32] {
+        &self.block_start
     }
 
     /// Makes the constant parameters agree between copies: an unknown is
@@ -178,11 +182,13 @@ impl<C: CameraModel> Problem<C> {
         let mut start: std::collections::HashMap<u32, (usize, u32)> = Default::default();
         let mut unknown = Vec::with_capacity(nc * C::DIM);
         let mut next = 0u32;
+        let mut block_start = vec![0u32];
         for k in 0..nc {
             for (g, &size) in groups.iter().enumerate() {
                 let b = block_of[k * ng + g];
                 let &mut (group, first) = start.entry(b).or_insert_with(|| {
                     next += size as u32;
+                    block_start.push(next);
                     (g, next - size as u32)
                 });
                 if group != g {
@@ -197,6 +203,7 @@ impl<C: CameraModel> Problem<C> {
         self.layout = Some(Layout {
             unknown,
             num_unknowns: next as usize,
+            block_start,
         });
         Ok(())
     }

@@ -131,7 +131,16 @@ impl<M: Intrinsics> ColmapProblem<M> {
         let block_of: Vec<u32> = (0..nc)
             .flat_map(|k| [k as u32, (nc + camera_of[k]) as u32])
             .collect();
-        problem.share_blocks(&[INTRINSICS, M::NUM_PARAMS], &block_of)?;
+        // Only cameras used by several images are shared blocks; when every
+        // camera has one image, each image's parameters are its own and the
+        // solver's unshared path (no folding) applies.
+        let mut users = vec![0usize; scene.cameras.len()];
+        for &ci in &camera_of {
+            users[ci] += 1;
+        }
+        if users.iter().any(|&n| n > 1) {
+            problem.share_blocks(&[INTRINSICS, M::NUM_PARAMS], &block_of)?;
+        }
 
         let mut held = Vec::new();
         // Intrinsics: by parameter group, then whole cameras.

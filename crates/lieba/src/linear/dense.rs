@@ -80,19 +80,18 @@ impl DenseSystem {
         }
     }
 
-    /// Fills S from its lower triangle in compressed columns (the folded
-    /// system of shared parameters, linear/folded.rs) and b.
-    pub fn set_lower(&mut self, col_ptr: &[usize], row_idx: &[usize], values: &[f64], rhs: &[f64]) {
-        let n = rhs.len();
+    /// Clears the lower triangle of S (the factorisation overwrote it) and
+    /// hands it out with the right-hand side, for a caller that adds the
+    /// elements itself (the folded system of shared parameters).
+    pub fn clear_lower(&mut self) -> (&mut Mat<f64>, &mut Mat<f64>) {
+        let n = self.mat.nrows();
         for c in 0..n {
             for r in c..n {
                 self.mat[(r, c)] = 0.0;
             }
-            for i in col_ptr[c]..col_ptr[c + 1] {
-                self.mat[(row_idx[i], c)] = values[i];
-            }
-            self.rhs[(c, 0)] = rhs[c];
+            self.rhs[(c, 0)] = 0.0;
         }
+        (&mut self.mat, &mut self.rhs)
     }
 
     /// Solves S x = b again with the factor of the last successful

@@ -68,26 +68,125 @@ pub(crate) struct FoldedSystem {
     dc: Vec<f64>,
     /// Scratch: a right-hand side or solution in the unknowns.
     x: Vec<f64>,
+    /// Scratch: the pair blocks summed over the chunks.
+    pair_sum: Vec<f64>,
 }
 
 impl FoldedSystem {
+    /// `unknown`: per camera parameter its unknown; `block_start`: the
+    /// unknowns of block b are `block_start[b]..block_start[b + 1]`.
     pub fn new(
         choice: LinearSolver,
         unknown: &[u32],
-        num_unknowns: usize,
+        block_start: &[u32],
         dim: usize,
         pattern: &Pattern,
         threads: usize,
     ) -> Result<Self> {
-        let n = num_unknowns;
+        let nb = block_start.len() - 1;
+        let n = block_start[nb] as usize;
         let nc = unknown.len() / dim;
+        // A dense system is filled by the unknowns' indices themselves; the
+        // compressed columns and the plan are for the sparse and iterative
+        // solvers. Dense up to 6000 unknowns (288 MB): shared blocks make S
+        // dense where they couple every image anyway.
+        let choice = match choice {
+            LinearSolver::Auto if n <= 6000 => LinearSolver::Dense,
+            LinearSolver::Auto => LinearSolver::Sparse,
+            other => other,
+        };
+        if choice == LinearSolver::Dense {
+            super::check_dense_size(nc, n)?;
+            return Ok(FoldedSystem {
+                dim,
+                unknown: unknown.to_vec(),
+                values: Vec::new(),
+                col_ptr: Vec::new(),
+                row_idx: Vec::new(),
+                diag_at: Vec::new(),
+                plan: Vec::new(),
+                rhs: vec![0.0; n],
+                backend: Backend::Dense(DenseSystem::new(n, 1, threads)),
+                dc: vec![0.0; unknown.len()],
+                x: vec![0.0; n],
+                pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
+            });
+        }
+        let mut block_of = vec![0u32; n];
+        for b in 0..nb {
+            for u in block_start[b]..block_start[b + 1] {
+                block_of[u as usize] = b as u32;
+            }
+        }
         let u = |c: usize, k: usize| unknown[c * dim + k] as usize;
-        // Every element, in assembly order, as (row, column) in the unknowns.
-        let mut elements: Vec<(usize, usize, bool)> = Vec::new();
+        // The block pattern: per column block, the row blocks below it that
+        // share a camera or a point with it.
+        let mut below: Vec<Vec<u32>> = vec![Vec::new(); nb];
+        let mut link = |r: usize, c: usize| {
+            let (br, bc) = (block_of[r], block_of[c]);
+            if br != bc {
+                below[br.min(bc) as usize].push(br.max(bc));
+            }
+        };
+        // Every camera has the same groups: it is enough to link each
+        // group's first parameter with each other group's.
+        let firsts: Vec<usize> = (0..dim)
+            .filter(|&k| k == 0 || block_of[u(0, k)] != block_of[u(0, k - 1)])
+            .collect();
+        for c in 0..nc {
+            for &k in &firsts {
+                for &l in &firsts {
+                    link(u(c, k), u(c, l));
+                }
+            }
+        }
+        for &(a, b) in &pattern.pairs {
+            for &k in &firsts {
+                for &l in &firsts {
+                    link(u(a as usize, k), u(b as usize, l));
+                }
+            }
+        }
+        for list in &mut below {
+            list.sort_unstable();
+            list.dedup();
+        }
+        // Scalar compressed columns: column j of block B holds B's rows
+        // j.. (its diagonal block's lower part), then every block below B.
+        let size = |b: usize| (block_start[b + 1] - block_start[b]) as usize;
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for (b, list) in below.iter().enumerate() {
+            for c in block_start[b] as usize..block_start[b + 1] as usize {
+                row_idx.extend(c..block_start[b + 1] as usize);
+                for &r in list {
+                    row_idx.extend(
+                        block_start[r as usize] as usize..block_start[r as usize + 1] as usize,
+                    );
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        // Where the element (r, c), r ≥ c, is stored.
+        let position = |r: usize, c: usize| -> usize {
+            let (br, bc) = (block_of[r] as usize, block_of[c] as usize);
+            if br == bc {
+                return col_ptr[c] + (r - c);
+            }
+            let list = &below[bc];
+            let k = list.binary_search(&(br as u32)).expect("linked blocks");
+            let before: usize = list[..k].iter().map(|&x| size(x as usize)).sum();
+            let j = c - block_start[bc] as usize;
+            col_ptr[c] + (size(bc) - j) + before + (r - block_start[br] as usize)
+        };
+        let mut plan =
+            Vec::with_capacity(nc * dim * (dim + 1) / 2 + pattern.pairs.len() * dim * dim);
         for c in 0..nc {
             for k in 0..dim {
                 for l in 0..=k {
-                    elements.push(lower(u(c, k), u(c, l), false));
+                    let (r, q) = (u(c, k).max(u(c, l)), u(c, k).min(u(c, l)));
+                    plan.push(position(r, q) as u32);
                 }
             }
         }
@@ -95,59 +194,21 @@ impl FoldedSystem {
             let (a, b) = (a as usize, b as usize);
             for k in 0..dim {
                 for l in 0..dim {
-                    elements.push(lower(u(a, k), u(b, l), true));
+                    let (x, y) = (u(a, k), u(b, l));
+                    let at = position(x.max(y), x.min(y)) as u32;
+                    plan.push(if x == y { at | TWICE } else { at });
                 }
             }
         }
-        let mut rows: Vec<Vec<usize>> = vec![Vec::new(); n];
-        for &(r, c, _) in &elements {
-            if r != c {
-                rows[c].push(r);
-            }
-        }
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::new();
-        let mut diag_at = Vec::with_capacity(n);
-        col_ptr.push(0);
-        for (c, list) in rows.iter_mut().enumerate() {
-            list.sort_unstable();
-            list.dedup();
-            diag_at.push(row_idx.len());
-            row_idx.push(c);
-            row_idx.extend_from_slice(list);
-            col_ptr.push(row_idx.len());
-        }
-        drop(rows);
-        let plan = elements
-            .iter()
-            .map(|&(r, c, twice)| {
-                let at = if r == c {
-                    diag_at[c]
-                } else {
-                    let col = &row_idx[col_ptr[c] + 1..col_ptr[c + 1]];
-                    col_ptr[c] + 1 + col.binary_search(&r).unwrap_or(0)
-                };
-                at as u32 | if twice && r == c { TWICE } else { 0 }
-            })
-            .collect();
+        let diag_at: Vec<usize> = (0..n).map(|c| col_ptr[c]).collect();
         let nnz = row_idx.len();
-        let density = 2 * (nnz - n) > n * n.saturating_sub(1) / 2;
-        let choice = match choice {
-            LinearSolver::Auto if n <= 1500 || (density && n <= 6000) => LinearSolver::Dense,
-            LinearSolver::Auto => LinearSolver::Sparse,
-            other => other,
-        };
         let backend = match choice {
-            LinearSolver::Dense => {
-                super::check_dense_size(nc, n)?;
-                Backend::Dense(DenseSystem::new(n, 1, threads))
-            }
             LinearSolver::Iterative => Backend::Iterative(IterativeSystem::new(n, 1)),
             _ => Backend::Sparse(SparseSystem::from_structure(
                 1,
                 col_ptr.clone(),
                 row_idx.clone(),
-                (0..n).map(|c| diag_at[c]).collect(),
+                diag_at.clone(),
                 Vec::new(),
                 threads,
             )?),
@@ -164,6 +225,7 @@ impl FoldedSystem {
             backend,
             dc: vec![0.0; unknown.len()],
             x: vec![0.0; n],
+            pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
         })
     }
 
@@ -190,7 +252,51 @@ impl FoldedSystem {
         pattern: &Pattern,
     ) -> std::result::Result<(), NotPositiveDefinite> {
         let dim = self.dim;
+        let dd = dim * dim;
         let nc = self.unknown.len() / dim;
+        self.pair_sum.fill(0.0);
+        for ch in blocks.chunks {
+            for (s, v) in self.pair_sum.iter_mut().zip(&ch.s_pairs) {
+                *s += v;
+            }
+        }
+        if let Backend::Dense(system) = &mut self.backend {
+            let (m, rhs) = system.clear_lower();
+            let unknown = &self.unknown;
+            let u = |c: usize, k: usize| unknown[c * dim + k] as usize;
+            for c in 0..nc {
+                for k in 0..dim {
+                    for l in 0..=k {
+                        let (x, y) = (u(c, k), u(c, l));
+                        m[(x.max(y), x.min(y))] += blocks.diagonal(c, k, l);
+                    }
+                    rhs[(u(c, k), 0)] += blocks.rhs(c, k);
+                }
+            }
+            let fixed = blocks.fixed;
+            for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+                let (a, b) = (a as usize, b as usize);
+                let (ma, mb) = (fixed[a], fixed[b]);
+                let block = &self.pair_sum[p * dd..(p + 1) * dd];
+                for k in 0..dim {
+                    if ma & (1 << k) != 0 {
+                        continue;
+                    }
+                    let x = u(a, k);
+                    for l in 0..dim {
+                        if mb & (1 << l) != 0 {
+                            continue;
+                        }
+                        let y = u(b, l);
+                        let v = block[k * dim + l];
+                        // Both copies of one unknown: the element and its
+                        // mirror land on the diagonal.
+                        m[(x.max(y), x.min(y))] += if x == y { 2.0 * v } else { v };
+                    }
+                }
+            }
+            return Ok(());
+        }
         self.values.fill(0.0);
         self.rhs.fill(0.0);
         let mut plan = self.plan.iter();
@@ -207,11 +313,15 @@ impl FoldedSystem {
                 }
             }
         }
+        let fixed = blocks.fixed;
         for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
-            let (a, b) = (a as usize, b as usize);
+            let (ma, mb) = (fixed[a as usize], fixed[b as usize]);
+            let block = &self.pair_sum[p * dd..(p + 1) * dd];
             for k in 0..dim {
+                let row_fixed = ma & (1 << k) != 0;
                 for l in 0..dim {
-                    add(blocks.pair(p, a, b, k, l));
+                    let held = row_fixed || mb & (1 << l) != 0;
+                    add(if held { 0.0 } else { block[k * dim + l] });
                 }
             }
         }
@@ -226,7 +336,8 @@ impl FoldedSystem {
     /// Hands the assembled matrix to the backend.
     fn load(&mut self) -> std::result::Result<(), NotPositiveDefinite> {
         match &mut self.backend {
-            Backend::Dense(s) => s.set_lower(&self.col_ptr, &self.row_idx, &self.values, &self.rhs),
+            // Filled in place by `assemble`.
+            Backend::Dense(_) => {}
             Backend::Sparse(s) => s.set_values(&self.values, &self.rhs),
             Backend::Iterative(s) => {
                 let diag: Vec<f64> = self.diag_at.iter().map(|&i| self.values[i]).collect();
@@ -285,13 +396,6 @@ impl FoldedSystem {
     pub fn solution(&self) -> &[f64] {
         &self.dc
     }
-}
-
-/// (row, column) of the lower triangle for the element at (r, c), and
-/// whether it comes from a pair block (where both copies of one unknown
-/// put the element and its mirror on the diagonal).
-fn lower(r: usize, c: usize, from_pair: bool) -> (usize, usize, bool) {
-    (r.max(c), r.min(c), from_pair)
 }
 
 /// out = A v for the symmetric A stored as its lower triangle in

@@ -111,7 +111,7 @@ impl ReducedSystem {
     pub fn folded(
         choice: LinearSolver,
         unknown: &[u32],
-        num_unknowns: usize,
+        block_start: &[u32],
         dim: usize,
         pattern: &Pattern,
         threads: usize,
@@ -119,7 +119,7 @@ impl ReducedSystem {
         Ok(ReducedSystem::Folded(Box::new(FoldedSystem::new(
             choice,
             unknown,
-            num_unknowns,
+            block_start,
             dim,
             pattern,
             threads,
@@ -135,10 +135,16 @@ impl ReducedSystem {
     ) -> Result<Self> {
         let n = num_cameras * dim;
         let pairs = num_cameras * num_cameras.saturating_sub(1) / 2;
+        // Most camera pairs co-visible: S is dense, and so is its sparse
+        // factor. Up to 2500 unknowns a dense factorisation is cheap (≈ 5
+        // GFlop); beyond it conjugate gradients win by far: 300 COLMAP
+        // images with their own OPENCV camera (4200 unknowns, every pair
+        // co-visible; bench/colmap.py large/per-image/OPENCV) took 6.0 s
+        // dense, 7.5 s sparse, 1.0 s iterative to the same cost.
+        let dense_pattern = 2 * pattern.pairs.len() > pairs;
         let choice = match choice {
-            LinearSolver::Auto if n <= 1500 || (2 * pattern.pairs.len() > pairs && n <= 6000) => {
-                LinearSolver::Dense
-            }
+            LinearSolver::Auto if n <= 1500 || (dense_pattern && n <= 2500) => LinearSolver::Dense,
+            LinearSolver::Auto if dense_pattern => LinearSolver::Iterative,
             LinearSolver::Auto => LinearSolver::Sparse,
             other => other,
         };

@@ -72,7 +72,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             Some(layout) => ReducedSystem::folded(
                 options.linear_solver,
                 layout.unknowns(),
-                layout.num_unknowns(),
+                layout.block_starts(),
                 dim,
                 &pattern,
                 threads,
