@@ -46,7 +46,8 @@ words! {
         /// Dense up to 1500 unknowns (≈ 166 cameras of 9 parameters), or up
         /// to 2500 when more than half of the camera pairs are co-visible;
         /// beyond, sparse, or iterative when most pairs are co-visible.
-        /// Cameras that share intrinsics: dense up to 6000 unknowns.
+        /// Cameras that share intrinsics: dense up to 1000 unknowns,
+        /// iterative beyond.
         #[default]
         Auto = "auto",
         Dense = "dense",

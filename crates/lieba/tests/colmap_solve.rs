@@ -389,3 +389,27 @@ fn write_the_synthetic_scene() {
     std::fs::create_dir_all(&dir).unwrap();
     lieba::io::write_colmap_text(&dir, &scene(model, 12, cams, 3)).unwrap();
 }
+
+#[test]
+fn the_three_solvers_of_the_folded_system_reach_one_minimum() {
+    let s = scene(AnyModel::OpenCv, 12, 2, 13);
+    let cost = |solver: &str| {
+        let mut o = options();
+        o.set(
+            "linear_solver",
+            lieba::option_specs::Value::Text(solver.into()),
+        )
+        .unwrap();
+        let (summary, _, _) = solve::<intrinsics::OpenCv>(&s, &o);
+        assert_eq!(summary.linear_solver.word(), solver);
+        summary.final_cost_px2
+    };
+    let dense = cost("dense");
+    for solver in ["sparse", "iterative"] {
+        let c = cost(solver);
+        assert!(
+            ((c - dense) / dense).abs() < 1e-8,
+            "{solver}: {c} vs dense {dense}"
+        );
+    }
+}

@@ -86,9 +86,7 @@ impl DenseSystem {
     pub fn clear_lower(&mut self) -> (&mut Mat<f64>, &mut Mat<f64>) {
         let n = self.mat.nrows();
         for c in 0..n {
-            for r in c..n {
-                self.mat[(r, c)] = 0.0;
-            }
+            self.mat.col_as_slice_mut(c)[c..].fill(0.0);
             self.rhs[(c, 0)] = 0.0;
         }
         (&mut self.mat, &mut self.rhs)

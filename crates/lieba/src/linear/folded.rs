@@ -20,14 +20,17 @@
 //! λ·diag(Pᵀ G P) because G is block diagonal per camera, so it is the
 //! paper's λ·diag(H) in the unknowns too.
 //!
-//! The folded system is stored as a scalar lower-triangular compressed-column
-//! matrix whose pattern (the unknowns that share a camera or a point) is
-//! built once, with for every element of the cameras' blocks the position it
-//! is added to. It is solved by dense Cholesky, by faer's sparse Cholesky
-//! (symbolic analysis once), or by conjugate gradients on the assembled
-//! matrix with the Jacobi preconditioner: the shared blocks couple many
-//! cameras, so S is formed in every case (the matrix-free product of the
-//! unshared solver would have to unfold and fold every vector anyway).
+//! Three solvers, as for unshared cameras:
+//!
+//! * dense Cholesky: the elements are added at their unknowns' indices;
+//! * faer's sparse Cholesky on a scalar lower-triangular compressed-column
+//!   matrix whose pattern (the unknowns that share a camera or a point) is
+//!   built once from the blocks, with for every element of the cameras'
+//!   blocks the position it is added to (symbolic analysis once);
+//! * conjugate gradients on Pᵀ S P applied matrix-free (P x, then the
+//!   cameras' S, then Pᵀ: no pair blocks are formed), preconditioned by the
+//!   diagonal of Pᵀ S P from the cameras' diagonal blocks.
+//!
 //! A constant unknown has zero off-diagonal elements and right-hand side
 //! and a positive diagonal (one per copy), so its step is exactly 0.
 
@@ -53,8 +56,6 @@ pub(crate) struct FoldedSystem {
     dim: usize,
     /// Per camera parameter, its unknown.
     unknown: Vec<u32>,
-    col_ptr: Vec<usize>,
-    row_idx: Vec<usize>,
     values: Vec<f64>,
     /// Per unknown, the position of its diagonal element in `values`.
     diag_at: Vec<usize>,
@@ -70,6 +71,10 @@ pub(crate) struct FoldedSystem {
     x: Vec<f64>,
     /// Scratch: the pair blocks summed over the chunks.
     pair_sum: Vec<f64>,
+    /// Scratch of the matrix-free product: a vector in the cameras'
+    /// parameters and its product.
+    v: Vec<f64>,
+    out: Vec<f64>,
 }
 
 impl FoldedSystem {
@@ -86,30 +91,39 @@ impl FoldedSystem {
         let nb = block_start.len() - 1;
         let n = block_start[nb] as usize;
         let nc = unknown.len() / dim;
-        // A dense system is filled by the unknowns' indices themselves; the
-        // compressed columns and the plan are for the sparse and iterative
-        // solvers. Dense up to 6000 unknowns (288 MB): shared blocks make S
-        // dense where they couple every image anyway.
+        // Dense up to 1000 unknowns, conjugate gradients beyond: forming
+        // the pair blocks is what costs with shared intrinsics (every pair
+        // block carries them), and CG needs none. 300 COLMAP images sharing
+        // one OPENCV camera (1806 unknowns; bench/colmap.py large/shared/
+        // OPENCV, 2 threads): COLMAP's final cost after 0.93 s dense, 0.50 s
+        // iterative. A dense system is filled by the unknowns' indices
+        // themselves; the compressed columns and the plan are for the
+        // sparse solver.
         let choice = match choice {
-            LinearSolver::Auto if n <= 6000 => LinearSolver::Dense,
-            LinearSolver::Auto => LinearSolver::Sparse,
+            LinearSolver::Auto if n <= 1000 => LinearSolver::Dense,
+            LinearSolver::Auto => LinearSolver::Iterative,
             other => other,
         };
-        if choice == LinearSolver::Dense {
-            super::check_dense_size(nc, n)?;
+        if matches!(choice, LinearSolver::Dense | LinearSolver::Iterative) {
+            let backend = if choice == LinearSolver::Dense {
+                super::check_dense_size(nc, n)?;
+                Backend::Dense(DenseSystem::new(n, 1, threads))
+            } else {
+                Backend::Iterative(IterativeSystem::new(n, 1))
+            };
             return Ok(FoldedSystem {
                 dim,
                 unknown: unknown.to_vec(),
                 values: Vec::new(),
-                col_ptr: Vec::new(),
-                row_idx: Vec::new(),
                 diag_at: Vec::new(),
                 plan: Vec::new(),
                 rhs: vec![0.0; n],
-                backend: Backend::Dense(DenseSystem::new(n, 1, threads)),
+                backend,
                 dc: vec![0.0; unknown.len()],
                 x: vec![0.0; n],
                 pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
+                v: vec![0.0; unknown.len()],
+                out: vec![0.0; unknown.len()],
             });
         }
         let mut block_of = vec![0u32; n];
@@ -202,23 +216,18 @@ impl FoldedSystem {
         }
         let diag_at: Vec<usize> = (0..n).map(|c| col_ptr[c]).collect();
         let nnz = row_idx.len();
-        let backend = match choice {
-            LinearSolver::Iterative => Backend::Iterative(IterativeSystem::new(n, 1)),
-            _ => Backend::Sparse(SparseSystem::from_structure(
-                1,
-                col_ptr.clone(),
-                row_idx.clone(),
-                diag_at.clone(),
-                Vec::new(),
-                threads,
-            )?),
-        };
+        let backend = Backend::Sparse(SparseSystem::from_structure(
+            1,
+            col_ptr,
+            row_idx,
+            diag_at.clone(),
+            Vec::new(),
+            threads,
+        )?);
         Ok(FoldedSystem {
             dim,
             unknown: unknown.to_vec(),
             values: vec![0.0; nnz],
-            col_ptr,
-            row_idx,
             diag_at,
             plan,
             rhs: vec![0.0; n],
@@ -226,7 +235,15 @@ impl FoldedSystem {
             dc: vec![0.0; unknown.len()],
             x: vec![0.0; n],
             pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
+            v: Vec::new(),
+            out: Vec::new(),
         })
+    }
+
+    /// Whether point elimination must form the camera-pair blocks: not for
+    /// conjugate gradients, which apply Pᵀ S P matrix-free.
+    pub fn needs_pairs(&self) -> bool {
+        !matches!(self.backend, Backend::Iterative(_))
     }
 
     pub fn kind(&self) -> LinearSolver {
@@ -254,6 +271,21 @@ impl FoldedSystem {
         let dim = self.dim;
         let dd = dim * dim;
         let nc = self.unknown.len() / dim;
+        if let Backend::Iterative(system) = &mut self.backend {
+            // Jacobi: the diagonal of Pᵀ S P from the cameras' diagonal
+            // blocks (the pair blocks' share of a shared parameter's
+            // diagonal is left out: a preconditioner needs no exactness).
+            self.x.fill(0.0);
+            self.rhs.fill(0.0);
+            for c in 0..nc {
+                for k in 0..dim {
+                    let u = self.unknown[c * dim + k] as usize;
+                    self.x[u] += blocks.diagonal(c, k, k);
+                    self.rhs[u] += blocks.rhs(c, k);
+                }
+            }
+            return system.assemble_diagonal(&self.x, &self.rhs);
+        }
         self.pair_sum.fill(0.0);
         for ch in blocks.chunks {
             for (s, v) in self.pair_sum.iter_mut().zip(&ch.s_pairs) {
@@ -349,8 +381,11 @@ impl FoldedSystem {
 
     /// Solves the assembled system and unfolds the solution into the
     /// cameras' parameters ([`FoldedSystem::solution`]).
-    pub fn solve(&mut self) -> std::result::Result<(), NotPositiveDefinite> {
-        let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
+    pub fn solve(
+        &mut self,
+        apply: &mut dyn FnMut(&[f64], &mut [f64]),
+    ) -> std::result::Result<(), NotPositiveDefinite> {
+        let (unknown, v, out) = (&self.unknown, &mut self.v, &mut self.out);
         let x = match &mut self.backend {
             Backend::Dense(s) => {
                 s.solve()?;
@@ -361,7 +396,7 @@ impl FoldedSystem {
                 s.solution()
             }
             Backend::Iterative(s) => {
-                s.solve(&mut |v, out| symmetric_product(col_ptr, row_idx, values, v, out))?;
+                s.solve(&mut |x, y| folded_product(unknown, apply, v, out, x, y))?;
                 s.solution()
             }
         };
@@ -374,17 +409,17 @@ impl FoldedSystem {
     /// Solves again for the cameras' right-hand side `b` (geodesic
     /// acceleration): folds it, solves with the last factor, unfolds the
     /// solution into `b`.
-    pub fn solve_again(&mut self, b: &mut [f64]) {
+    pub fn solve_again(&mut self, b: &mut [f64], apply: &mut dyn FnMut(&[f64], &mut [f64])) {
         self.x.fill(0.0);
         for (v, &u) in b.iter().zip(&self.unknown) {
             self.x[u as usize] += v;
         }
-        let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
+        let (unknown, v, out) = (&self.unknown, &mut self.v, &mut self.out);
         match &mut self.backend {
             Backend::Dense(s) => s.solve_again(&mut self.x),
             Backend::Sparse(s) => s.solve_again(&mut self.x),
-            Backend::Iterative(s) => s.solve_again(&mut self.x, &mut |v, out| {
-                symmetric_product(col_ptr, row_idx, values, v, out)
+            Backend::Iterative(s) => s.solve_again(&mut self.x, &mut |x, y| {
+                folded_product(unknown, apply, v, out, x, y)
             }),
         }
         for (v, &u) in b.iter_mut().zip(&self.unknown) {
@@ -398,25 +433,22 @@ impl FoldedSystem {
     }
 }
 
-/// out = A v for the symmetric A stored as its lower triangle in
-/// compressed columns (diagonal first in each column).
-fn symmetric_product(
-    col_ptr: &[usize],
-    row_idx: &[usize],
-    values: &[f64],
-    v: &[f64],
+/// y = Pᵀ S P x with S applied by `apply` in the cameras' parameters
+/// (`v`, `out`: scratch of that length).
+fn folded_product(
+    unknown: &[u32],
+    apply: &mut dyn FnMut(&[f64], &mut [f64]),
+    v: &mut [f64],
     out: &mut [f64],
+    x: &[f64],
+    y: &mut [f64],
 ) {
-    out.fill(0.0);
-    for c in 0..col_ptr.len() - 1 {
-        let (start, end) = (col_ptr[c], col_ptr[c + 1]);
-        out[c] += values[start] * v[c];
-        let mut s = 0.0;
-        for i in start + 1..end {
-            let r = row_idx[i];
-            out[r] += values[i] * v[c];
-            s += values[i] * v[r];
-        }
-        out[c] += s;
+    for (vi, &u) in v.iter_mut().zip(unknown) {
+        *vi = x[u as usize];
+    }
+    apply(v, out);
+    y.fill(0.0);
+    for (o, &u) in out.iter().zip(unknown) {
+        y[u as usize] += o;
     }
 }

@@ -189,7 +189,11 @@ impl ReducedSystem {
 
     /// Whether point elimination must form the camera-pair blocks.
     pub fn needs_pairs(&self) -> bool {
-        !matches!(self, ReducedSystem::Iterative(_))
+        match self {
+            ReducedSystem::Iterative(_) => false,
+            ReducedSystem::Folded(s) => s.needs_pairs(),
+            _ => true,
+        }
     }
 
     /// Solves S x = b; `apply(v, out)` computes S v for the iterative solver.
@@ -201,7 +205,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve(),
             ReducedSystem::Sparse(s) => s.solve(),
             ReducedSystem::Iterative(s) => s.solve(apply),
-            ReducedSystem::Folded(s) => s.solve(),
+            ReducedSystem::Folded(s) => s.solve(apply),
         }?;
         // A factor that passed but left the solution non-finite (a pivot at
         // the edge of rounding) is treated like a failed factorisation.
@@ -216,7 +220,7 @@ impl ReducedSystem {
             ReducedSystem::Dense(s) => s.solve_again(b),
             ReducedSystem::Sparse(s) => s.solve_again(b),
             ReducedSystem::Iterative(s) => s.solve_again(b, apply),
-            ReducedSystem::Folded(s) => s.solve_again(b),
+            ReducedSystem::Folded(s) => s.solve_again(b, apply),
         }
     }
 
