@@ -161,6 +161,29 @@ pub fn mul_t_vec(a: &Mat3, v: &[f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// The optical centre −Rᵀt of the world-to-camera pose x_cam = R X + t.
+pub fn pose_centre(r: &Mat3, t: &[f64; 3]) -> [f64; 3] {
+    let c = mul_t_vec(r, t);
+    [-c[0], -c[1], -c[2]]
+}
+
+/// The pose x_cam = R X + t in the world frame X′ = r0ᵀ(X − t0)/s: with
+/// X = s r0 X′ + t0, x_cam = s (R r0 X′ + (R t0 + t)/s), and a pixel does
+/// not see the factor s > 0, so the pose is (R r0, (R t0 + t)/s).
+pub fn pose_in_frame(r: &Mat3, t: &[f64; 3], r0: &Mat3, t0: &[f64; 3], s: f64) -> (Mat3, [f64; 3]) {
+    let rt = mul_vec(r, t0);
+    (
+        mul(r, r0),
+        [(rt[0] + t[0]) / s, (rt[1] + t[1]) / s, (rt[2] + t[2]) / s],
+    )
+}
+
+/// The pose corrected by (ω, Δt): R ← exp([ω]×) R, t ← t + Δt.
+#[inline(always)]
+pub fn retract_pose(r: &Mat3, t: &[f64; 3], w: [f64; 3], dt: [f64; 3]) -> (Mat3, [f64; 3]) {
+    (mul(&exp(&w), r), [t[0] + dt[0], t[1] + dt[1], t[2] + dt[2]])
+}
+
 pub fn det(a: &Mat3) -> f64 {
     dot(&a[0], &cross(&a[1], &a[2]))
 }

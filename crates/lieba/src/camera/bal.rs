@@ -166,8 +166,7 @@ impl CameraModel for BalCamera {
     }
 
     fn centre(&self) -> [f64; 3] {
-        let c = so3::mul_t_vec(&self.r, &self.t);
-        [-c[0], -c[1], -c[2]]
+        so3::pose_centre(&self.r, &self.t)
     }
 
     /// Rᵀ: its columns are the camera axes in the world frame.
@@ -177,28 +176,17 @@ impl CameraModel for BalCamera {
 
     /// R′ = R r, t′ = (R t0 + t)/s (see the module doc).
     fn in_frame(&self, r: &Mat3, t: &[f64; 3], s: f64) -> Self {
-        let rt = so3::mul_vec(&self.r, t);
-        BalCamera {
-            r: so3::mul(&self.r, r),
-            t: [
-                (rt[0] + self.t[0]) / s,
-                (rt[1] + self.t[1]) / s,
-                (rt[2] + self.t[2]) / s,
-            ],
-            ..*self
-        }
+        let (r, t) = so3::pose_in_frame(&self.r, &self.t, r, t, s);
+        BalCamera { r, t, ..*self }
     }
 
     #[inline(always)]
     fn retract(&self, delta: &[f64]) -> Self {
         let w = [delta[OMEGA], delta[OMEGA + 1], delta[OMEGA + 2]];
+        let (r, t) = so3::retract_pose(&self.r, &self.t, w, [delta[T], delta[T + 1], delta[T + 2]]);
         BalCamera {
-            r: so3::mul(&so3::exp(&w), &self.r),
-            t: [
-                self.t[0] + delta[T],
-                self.t[1] + delta[T + 1],
-                self.t[2] + delta[T + 2],
-            ],
+            r,
+            t,
             f: self.f + delta[F],
             k1: self.k1 + delta[K1],
             k2: self.k2 + delta[K2],

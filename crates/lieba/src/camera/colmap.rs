@@ -117,13 +117,10 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
         for k in 0..M::NUM_PARAMS {
             params[k] += delta[INTRINSICS + k];
         }
+        let (r, t) = so3::retract_pose(&self.r, &self.t, w, [delta[T], delta[T + 1], delta[T + 2]]);
         ColmapCamera {
-            r: so3::mul(&so3::exp(&w), &self.r),
-            t: [
-                self.t[0] + delta[T],
-                self.t[1] + delta[T + 1],
-                self.t[2] + delta[T + 2],
-            ],
+            r,
+            t,
             params,
             model: PhantomData,
         }
@@ -137,8 +134,7 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
     const AUTO_GAUGE: bool = false;
 
     fn centre(&self) -> [f64; 3] {
-        let c = so3::mul_t_vec(&self.r, &self.t);
-        [-c[0], -c[1], -c[2]]
+        so3::pose_centre(&self.r, &self.t)
     }
 
     fn gauge_translation(&self) -> [f64; 3] {
@@ -152,15 +148,7 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
     }
 
     fn in_frame(&self, r: &Mat3, t: &[f64; 3], s: f64) -> Self {
-        let rt = so3::mul_vec(&self.r, t);
-        ColmapCamera {
-            r: so3::mul(&self.r, r),
-            t: [
-                (rt[0] + self.t[0]) / s,
-                (rt[1] + self.t[1]) / s,
-                (rt[2] + self.t[2]) / s,
-            ],
-            ..*self
-        }
+        let (r, t) = so3::pose_in_frame(&self.r, &self.t, r, t, s);
+        ColmapCamera { r, t, ..*self }
     }
 }

@@ -114,12 +114,7 @@ impl<M: Intrinsics> ColmapProblem<M> {
                 Pixels::COLMAP,
             ))
         })?;
-        let cam_of: HashMap<u32, usize> = scene
-            .cameras
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (c.id, i))
-            .collect();
+        let cam_of = scene.camera_index();
         let nc = problem.num_cameras();
         // Per problem camera, its COLMAP camera (index into scene.cameras).
         let camera_of: Vec<usize> = mapping
@@ -415,12 +410,7 @@ impl<M: Intrinsics> ColmapProblem<M> {
     /// Writes the solved values back into `scene` (see the module
     /// documentation for what is written and what is left alone).
     pub fn write_back(&self, scene: &mut Scene) -> Result<()> {
-        let cam_of: HashMap<u32, usize> = scene
-            .cameras
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (c.id, i))
-            .collect();
+        let cam_of = scene.camera_index();
         let mut moved = std::collections::HashSet::new();
         for (k, cam) in self.problem.cameras.iter().enumerate() {
             let image = &mut scene.images[self.mapping.image_of_camera[k]];

@@ -417,7 +417,7 @@ fn examples<T: std::fmt::Display>(items: &[T]) -> String {
 }
 
 impl Scene {
-    fn camera_index(&self) -> HashMap<u32, usize> {
+    pub(crate) fn camera_index(&self) -> HashMap<u32, usize> {
         self.cameras
             .iter()
             .enumerate()
