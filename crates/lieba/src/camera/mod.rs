@@ -9,12 +9,14 @@
 pub(crate) mod bal;
 pub(crate) mod colmap;
 pub(crate) mod kanatani;
+pub(crate) mod rig;
 #[cfg(test)]
 mod tests;
 
 pub use bal::BalCamera;
 pub use colmap::ColmapCamera;
 pub use kanatani::KanataniCamera;
+pub use rig::RigCamera;
 
 /// A camera model with analytic derivatives.
 ///

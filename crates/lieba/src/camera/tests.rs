@@ -19,7 +19,7 @@
 //! also image points behind the camera, so the behind-the-camera check does
 //! not apply to them; their Jacobians are checked in intrinsics/tests.rs.)
 
-use super::{BalCamera, CameraModel, ColmapCamera, KanataniCamera};
+use super::{BalCamera, CameraModel, ColmapCamera, KanataniCamera, RigCamera};
 use crate::intrinsics::{self, Intrinsics};
 use crate::rng::Rng;
 use crate::so3::{self, Mat3};
@@ -100,6 +100,25 @@ impl<M: Intrinsics> TestCamera for ColmapCamera<M> {
             params[i] = 0.1 * (rng.uniform() - 0.5);
         }
         ColmapCamera::new(random_rotation(rng), random_vec(rng, 3.0), &params)
+    }
+    const AXIS: f64 = 1.0;
+    fn focal(&self) -> f64 {
+        self.params[M::FOCAL_LENGTH_IDXS[0]]
+    }
+    fn principal_point(&self) -> [f64; 2] {
+        let c = M::PRINCIPAL_POINT_IDXS;
+        [self.params[c[0]], self.params[c[1]]]
+    }
+}
+
+/// An image of a rig's sensor: any frame pose, a sensor up to 1 away in
+/// any orientation, the intrinsics as for [`ColmapCamera`] (fx = fy).
+impl<M: Intrinsics> TestCamera for RigCamera<M> {
+    fn random(rng: &mut Rng) -> Self {
+        let c = ColmapCamera::<M>::random(rng);
+        let frame = (random_rotation(rng), random_vec(rng, 3.0));
+        let sensor = (random_rotation(rng), random_vec(rng, 0.5));
+        RigCamera::new(frame, sensor, c.intrinsics())
     }
     const AXIS: f64 = 1.0;
     fn focal(&self) -> f64 {
@@ -630,3 +649,6 @@ camera_suite!(
     colmap_radial_fisheye,
     ColmapCamera<intrinsics::RadialFisheye>
 );
+camera_suite!(rig_simple_radial, RigCamera<intrinsics::SimpleRadial>);
+camera_suite!(rig_pinhole, RigCamera<intrinsics::Pinhole>);
+camera_suite!(rig_opencv, RigCamera<intrinsics::OpenCv>);
