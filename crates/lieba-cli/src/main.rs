@@ -330,9 +330,9 @@ struct ColmapSolve<'a> {
 }
 
 impl lieba::io::SolveColmap for ColmapSolve<'_> {
-    fn solve<M: lieba::intrinsics::Intrinsics>(
+    fn solve<C: CameraModel>(
         &mut self,
-        problem: &mut lieba::Problem<lieba::camera::ColmapCamera<M>>,
+        problem: &mut lieba::Problem<C>,
         held: &[String],
         warnings: &[String],
     ) -> lieba::Result<Summary> {

@@ -416,9 +416,9 @@ fn solve_colmap(
         on_trial: &'a mut (dyn FnMut(&IterationRecord) -> bool + Send + 'b),
     }
     impl lieba::io::SolveColmap for Solve<'_, '_> {
-        fn solve<M: lieba::intrinsics::Intrinsics>(
+        fn solve<C: lieba::CameraModel>(
             &mut self,
-            problem: &mut lieba::Problem<lieba::camera::ColmapCamera<M>>,
+            problem: &mut lieba::Problem<C>,
             _held: &[String],
             _warnings: &[String],
         ) -> lieba::Result<lieba::Summary> {

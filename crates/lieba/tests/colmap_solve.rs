@@ -6,7 +6,7 @@
 //! keypoints the true projections plus 0.5 px of noise, the start 2 % off
 //! in focal length with perturbed poses and points.
 
-use lieba::camera::CameraModel;
+use lieba::camera::{CameraModel, ColmapCamera};
 use lieba::intrinsics::{self, AnyModel, Intrinsics};
 use lieba::io::{
     matrix_to_quaternion, ColmapProblem, Keypoint, Scene, SceneCamera, SceneImage, ScenePoint,
@@ -164,8 +164,8 @@ fn scene(model: AnyModel, images: usize, cameras: usize, seed: u64) -> Scene {
 fn solve<M: Intrinsics>(
     scene: &Scene,
     options: &Options,
-) -> (lieba::Summary, ColmapProblem<M>, Scene) {
-    let mut cp = ColmapProblem::<M>::new(scene, options).unwrap();
+) -> (lieba::Summary, ColmapProblem<ColmapCamera<M>>, Scene) {
+    let mut cp = ColmapProblem::<ColmapCamera<M>>::new(scene, options).unwrap();
     let summary = lieba::solve(&mut cp.problem, options).unwrap();
     let mut out = scene.clone();
     cp.write_back(&mut out).unwrap();
@@ -328,7 +328,7 @@ fn constant_images_cameras_and_points_come_back_bit_for_bit() {
         constant_images: vec![99],
         ..Options::default()
     };
-    let e = ColmapProblem::<intrinsics::Radial>::new(&s, &bad)
+    let e = ColmapProblem::<ColmapCamera<intrinsics::Radial>>::new(&s, &bad)
         .err()
         .unwrap();
     assert!(e.to_string().contains("constant_images '99'"), "{e}");
@@ -361,7 +361,7 @@ fn mixed_models_and_bad_parameter_counts_are_refused_by_name() {
     );
     let mut s = scene(AnyModel::SimpleRadial, 4, 1, 1);
     s.cameras[0].params.pop();
-    let e = ColmapProblem::<intrinsics::SimpleRadial>::new(&s, &Options::default())
+    let e = ColmapProblem::<ColmapCamera<intrinsics::SimpleRadial>>::new(&s, &Options::default())
         .err()
         .unwrap()
         .to_string();
