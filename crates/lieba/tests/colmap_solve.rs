@@ -6,8 +6,9 @@
 //! keypoints the true projections plus 0.5 px of noise, the start 2 % off
 //! in focal length with perturbed poses and points.
 
-use lieba::camera::{CameraModel, ColmapCamera};
+use lieba::camera::{CameraModel, ColmapCamera, RigCamera};
 use lieba::intrinsics::{self, AnyModel, Intrinsics};
+use lieba::io::rigs::{Frame, Pose, Rig, Rigs, Sensor};
 use lieba::io::{
     matrix_to_quaternion, ColmapProblem, Keypoint, Scene, SceneCamera, SceneImage, ScenePoint,
     TrackElement,
@@ -47,9 +48,81 @@ fn true_params(model: AnyModel) -> Vec<f64> {
     p
 }
 
+/// The pose (R, t) of image i of n on a circle of radius 5 around the
+/// points, up and down by ±1, looking at the origin: strong perspective,
+/// so that focal length and distance are told apart.
+fn on_circle(i: usize, n: usize) -> (so3::Mat3, [f64; 3]) {
+    let a = std::f64::consts::TAU * i as f64 / n as f64;
+    let centre = [
+        5.0 * a.sin(),
+        (2 * (i % 2) as i32 - 1) as f64,
+        -5.0 * a.cos(),
+    ];
+    let d = so3::dot(&centre, &centre).sqrt();
+    let z = [-centre[0] / d, -centre[1] / d, -centre[2] / d];
+    let x = so3::cross(&[0.0, 1.0, 0.0], &z);
+    let nx = so3::dot(&x, &x).sqrt();
+    let x = [x[0] / nx, x[1] / nx, x[2] / nx];
+    let y = so3::cross(&z, &x);
+    let r = [x, y, z]; // rows: the camera axes in the world frame
+    let rc = so3::mul_vec(&r, &centre);
+    (r, [-rc[0], -rc[1], -rc[2]])
+}
+
+/// The keypoints of image `id` at pose (r, t): the true projections of the
+/// points in the 1000 × 800 image plus 0.5 px of noise, and now and then
+/// one without a 3-D point; the tracks get their elements.
+fn observe(
+    model: AnyModel,
+    truth: &[f64],
+    (r, t): (&so3::Mat3, &[f64; 3]),
+    points: &[[f64; 3]],
+    id: u32,
+    tracks: &mut [Vec<TrackElement>],
+    rng: &mut Rng,
+) -> Vec<Keypoint> {
+    let mut keypoints = Vec::new();
+    for (j, x) in points.iter().enumerate() {
+        let q = so3::mul_vec(r, x);
+        let p = [q[0] + t[0], q[1] + t[1], q[2] + t[2]];
+        let Some(px) = model.img_from_cam(truth, p) else {
+            continue;
+        };
+        if !(0.0..1000.0).contains(&px[0]) || !(0.0..800.0).contains(&px[1]) {
+            continue;
+        }
+        tracks[j].push(TrackElement {
+            image_id: id,
+            keypoint: keypoints.len() as u32,
+        });
+        keypoints.push(Keypoint {
+            xy: Some([px[0] + 0.5 * rng.normal(), px[1] + 0.5 * rng.normal()]),
+            point3d: Some(j as u64 + 1),
+        });
+        if j % 7 == 0 {
+            keypoints.push(Keypoint {
+                xy: Some([rng.uniform() * 1000.0, rng.uniform() * 800.0]),
+                point3d: None,
+            });
+        }
+    }
+    keypoints
+}
+
 /// `images` images of `cameras` COLMAP cameras (image i uses camera
 /// i mod cameras), all of `model`.
 fn scene(model: AnyModel, images: usize, cameras: usize, seed: u64) -> Scene {
+    scene_posed(model, images, cameras, seed, |i| on_circle(i, images))
+}
+
+/// As [`scene`], image i at the true pose `pose(i)`.
+fn scene_posed(
+    model: AnyModel,
+    images: usize,
+    cameras: usize,
+    seed: u64,
+    pose: impl Fn(usize) -> (so3::Mat3, [f64; 3]),
+) -> Scene {
     let mut rng = Rng(seed);
     let mut s = Scene::default();
     let truth = true_params(model);
@@ -73,50 +146,16 @@ fn scene(model: AnyModel, images: usize, cameras: usize, seed: u64) -> Scene {
         .collect();
     let mut tracks: Vec<Vec<TrackElement>> = vec![Vec::new(); points.len()];
     for i in 0..images {
-        // On a circle of radius 5 around the points, up and down by ±1,
-        // looking at the origin: strong perspective, so that focal length
-        // and distance are told apart.
-        let a = std::f64::consts::TAU * i as f64 / images as f64;
-        let centre = [
-            5.0 * a.sin(),
-            (2 * (i % 2) as i32 - 1) as f64,
-            -5.0 * a.cos(),
-        ];
-        let n = so3::dot(&centre, &centre).sqrt();
-        let z = [-centre[0] / n, -centre[1] / n, -centre[2] / n];
-        let x = so3::cross(&[0.0, 1.0, 0.0], &z);
-        let nx = so3::dot(&x, &x).sqrt();
-        let x = [x[0] / nx, x[1] / nx, x[2] / nx];
-        let y = so3::cross(&z, &x);
-        let r = [x, y, z]; // rows: the camera axes in the world frame
-        let rc = so3::mul_vec(&r, &centre);
-        let t = [-rc[0], -rc[1], -rc[2]];
-        let mut keypoints = Vec::new();
-        for (j, x) in points.iter().enumerate() {
-            let q = so3::mul_vec(&r, x);
-            let p = [q[0] + t[0], q[1] + t[1], q[2] + t[2]];
-            let Some(px) = model.img_from_cam(&truth, p) else {
-                continue;
-            };
-            if !(0.0..1000.0).contains(&px[0]) || !(0.0..800.0).contains(&px[1]) {
-                continue;
-            }
-            tracks[j].push(TrackElement {
-                image_id: i as u32 + 1,
-                keypoint: keypoints.len() as u32,
-            });
-            keypoints.push(Keypoint {
-                xy: Some([px[0] + 0.5 * rng.normal(), px[1] + 0.5 * rng.normal()]),
-                point3d: Some(j as u64 + 1),
-            });
-            // A keypoint without a 3-D point now and then.
-            if j % 7 == 0 {
-                keypoints.push(Keypoint {
-                    xy: Some([rng.uniform() * 1000.0, rng.uniform() * 800.0]),
-                    point3d: None,
-                });
-            }
-        }
+        let (r, t) = pose(i);
+        let keypoints = observe(
+            model,
+            &truth,
+            (&r, &t),
+            &points,
+            i as u32 + 1,
+            &mut tracks,
+            &mut rng,
+        );
         // The start: pose perturbed.
         let w = [
             0.01 * rng.normal(),
@@ -388,4 +427,272 @@ fn write_the_synthetic_scene() {
         .unwrap();
     std::fs::create_dir_all(&dir).unwrap();
     lieba::io::write_colmap_text(&dir, &scene(model, 12, cams, 3)).unwrap();
+}
+
+/// b ∘ a: the pose x ↦ R_b (R_a x + t_a) + t_b.
+fn compose(b: &(so3::Mat3, [f64; 3]), a: &(so3::Mat3, [f64; 3])) -> (so3::Mat3, [f64; 3]) {
+    let t = so3::mul_vec(&b.0, &a.1);
+    (
+        so3::mul(&b.0, &a.0),
+        [t[0] + b.1[0], t[1] + b.1[1], t[2] + b.1[2]],
+    )
+}
+
+fn perturbed(p: &(so3::Mat3, [f64; 3]), rng: &mut Rng) -> (so3::Mat3, [f64; 3]) {
+    let w = [
+        0.01 * rng.normal(),
+        0.01 * rng.normal(),
+        0.01 * rng.normal(),
+    ];
+    let t = p.1.map(|v| v + 0.02 * rng.normal());
+    (so3::mul(&so3::exp(&w), &p.0), t)
+}
+
+fn pose_of(p: &Pose) -> (so3::Mat3, [f64; 3]) {
+    (lieba::io::quaternion_to_matrix(&p.q), p.t)
+}
+
+/// The true sensor_from_rig of the rig scene's second camera.
+fn true_sensor() -> (so3::Mat3, [f64; 3]) {
+    (so3::exp(&[0.02, 0.15, -0.03]), [0.3, 0.02, 0.05])
+}
+
+/// A rig of two sensors (cameras 1, the reference, and 2) in `frames`
+/// frames on the circle: image 2f + 1 is camera 1 in frame f + 1, image
+/// 2f + 2 camera 2. The keypoints are the true projections plus noise; the
+/// start has the frames' poses and sensor_from_rig perturbed, and the
+/// images' poses composed from them.
+fn rig_scene(model: AnyModel, frames: usize, seed: u64) -> Scene {
+    let sensor = true_sensor();
+    let mut s = scene_posed(model, 2 * frames, 2, seed, |i| {
+        let f = on_circle(i / 2, frames);
+        if i % 2 == 0 {
+            f
+        } else {
+            compose(&sensor, &f)
+        }
+    });
+    let mut rng = Rng(seed ^ 0x5eed);
+    let sensor0 = perturbed(&sensor, &mut rng);
+    let pose = |p: &(so3::Mat3, [f64; 3])| Pose {
+        q: matrix_to_quaternion(&p.0),
+        t: p.1,
+    };
+    let camera = |id| Sensor { kind: 0, id };
+    let mut rigs = Rigs {
+        rigs: vec![Rig {
+            id: 1,
+            reference: camera(1),
+            sensors: vec![(camera(2), Some(pose(&sensor0)))],
+        }],
+        frames: Vec::new(),
+    };
+    for f in 0..frames {
+        let start = perturbed(&on_circle(f, frames), &mut rng);
+        for (k, p) in [start, compose(&sensor0, &start)].iter().enumerate() {
+            let im = &mut s.images[2 * f + k];
+            (im.q, im.t) = (matrix_to_quaternion(&p.0), p.1);
+        }
+        rigs.frames.push(Frame {
+            id: f as u32 + 1,
+            rig_id: 1,
+            rig_from_world: pose(&start),
+            data: vec![(camera(1), 2 * f as u64 + 1), (camera(2), 2 * f as u64 + 2)],
+        });
+    }
+    s.rigs = Some(rigs);
+    s
+}
+
+/// Solves a rig scene as rig cameras; returns the summary and the scene
+/// written back.
+fn solve_rig(scene: &Scene, options: &Options) -> (lieba::Summary, Scene) {
+    let mut cp = ColmapProblem::<RigCamera<intrinsics::SimpleRadial>>::new(scene, options).unwrap();
+    let summary = lieba::solve(&mut cp.problem, options).unwrap();
+    let mut out = scene.clone();
+    cp.write_back(&mut out).unwrap();
+    (summary, out)
+}
+
+/// Every image's pose is sensor_from_rig ∘ rig_from_world of what was
+/// written (to the rounding of the quaternions).
+fn assert_rig_constraint(s: &Scene) {
+    let rigs = s.rigs.as_ref().unwrap();
+    let sensor = pose_of(&rigs.rigs[0].sensors[0].1.unwrap());
+    for f in &rigs.frames {
+        let frame = pose_of(&f.rig_from_world);
+        for &(sn, image) in &f.data {
+            let want = if sn.id == 1 {
+                frame
+            } else {
+                compose(&sensor, &frame)
+            };
+            let im = &s.images[image as usize - 1];
+            let r = lieba::io::quaternion_to_matrix(&im.q);
+            for i in 0..3 {
+                assert!(
+                    (im.t[i] - want.1[i]).abs() < 1e-12,
+                    "image {image}: t {:?} vs {:?}",
+                    im.t,
+                    want.1
+                );
+                for j in 0..3 {
+                    assert!((r[i][j] - want.0[i][j]).abs() < 1e-12, "image {image}: R");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_rig_of_two_sensors_is_solved_to_the_noise_and_keeps_its_constraint() {
+    let s = rig_scene(AnyModel::SimpleRadial, 8, 13);
+    let (summary, out) = solve_rig(&s, &options());
+    // 0.5 px of noise in x and y: a little below 0.707 px at the minimum.
+    assert!(
+        summary.final_rms_px < 0.71 && summary.final_rms_px > 0.6,
+        "{}",
+        summary.final_rms_px
+    );
+    // sensor_from_rig was refined, its rotation (free of the gauge) back
+    // to the truth within 1e-3 rad.
+    let rigs = out.rigs.as_ref().unwrap();
+    let got = rigs.rigs[0].sensors[0].1.unwrap();
+    assert_ne!(Some(got), s.rigs.as_ref().unwrap().rigs[0].sensors[0].1);
+    let rel = so3::mul(&so3::transpose(&true_sensor().0), &pose_of(&got).0);
+    let angle = so3::dot(&so3::log(&rel), &so3::log(&rel)).sqrt();
+    assert!(angle < 1e-3, "sensor_from_rig off by {angle} rad");
+    assert_rig_constraint(&out);
+    let rms = out.reprojection().unwrap().rms;
+    assert!(((rms - summary.final_rms_px) / rms).abs() < 1e-9, "{rms}");
+    // The same through refine_scene's dispatch.
+    struct Solve;
+    impl lieba::io::SolveColmap for Solve {
+        fn solve<C: CameraModel>(
+            &mut self,
+            problem: &mut lieba::Problem<C>,
+            _: &[String],
+            _: &[String],
+        ) -> lieba::Result<lieba::Summary> {
+            lieba::solve(problem, &options())
+        }
+    }
+    let mut again = s.clone();
+    let (summary2, _) = lieba::io::refine_scene(&mut again, &options(), Solve).unwrap();
+    assert_eq!(summary2.final_rms_px, summary.final_rms_px);
+    assert_eq!(again.rigs, out.rigs);
+}
+
+#[test]
+fn a_rig_without_sensor_from_rig_refined_holds_it_bit_for_bit() {
+    let s = rig_scene(AnyModel::SimpleRadial, 8, 17);
+    let options = Options {
+        refine: Some(Refine {
+            sensor_from_rig: false,
+            ..Refine::COLMAP
+        }),
+        ..options()
+    };
+    let (summary, out) = solve_rig(&s, &options);
+    // The held sensor_from_rig is the perturbed start (0.01 rad off, some
+    // 8 px at f = 800): the minimum is above the noise, but it is one.
+    assert!(
+        matches!(
+            summary.termination,
+            lieba::Termination::FunctionTolerance { .. }
+        ) && summary.final_rms_px < summary.initial_rms_px,
+        "{:?} {} -> {}",
+        summary.termination,
+        summary.initial_rms_px,
+        summary.final_rms_px
+    );
+    let (a, b) = (s.rigs.as_ref().unwrap(), out.rigs.as_ref().unwrap());
+    assert_eq!(a.rigs, b.rigs);
+    assert_ne!(a.frames[0].rig_from_world, b.frames[0].rig_from_world);
+    assert_rig_constraint(&out);
+    // A constant image holds its frame, and with it the frame's other
+    // image, bit for bit.
+    let options = Options {
+        constant_images: vec![4],
+        ..options
+    };
+    let (_, out) = solve_rig(&s, &options);
+    let b = out.rigs.as_ref().unwrap();
+    assert_eq!(a.frames[1], b.frames[1]);
+    for i in [2, 3] {
+        assert_eq!(
+            (s.images[i].q, s.images[i].t),
+            (out.images[i].q, out.images[i].t)
+        );
+    }
+}
+
+#[test]
+fn a_solved_rig_is_written_and_read_again_in_text_and_binary() {
+    let s = rig_scene(AnyModel::SimpleRadial, 6, 19);
+    let (_, out) = solve_rig(&s, &options());
+    for format in [lieba::io::Format::Colmap, lieba::io::Format::ColmapBin] {
+        let dir = std::env::temp_dir().join(format!("lieba-rig-{}-{format}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        lieba::io::write_scene(&dir, format, &out).unwrap();
+        let (back, _) = lieba::io::read_scene(&dir, format).unwrap();
+        assert_eq!(back.rigs, out.rigs, "{format}");
+        for (a, b) in back.images.iter().zip(&out.images) {
+            assert_eq!((a.q, a.t), (b.q, b.t), "{format}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn rigs_that_cannot_be_solved_are_refused_by_name() {
+    let s = rig_scene(AnyModel::SimpleRadial, 4, 23);
+    let err = |s: &Scene, o: &Options| {
+        ColmapProblem::<RigCamera<intrinsics::SimpleRadial>>::new(s, o)
+            .err()
+            .unwrap()
+            .to_string()
+    };
+    let e = ColmapProblem::<ColmapCamera<intrinsics::SimpleRadial>>::new(&s, &options())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("rig 1 has 2 sensors"), "{e}");
+    let mut unknown = s.clone();
+    unknown.rigs.as_mut().unwrap().rigs[0].sensors[0].1 = None;
+    let e = err(&unknown, &options());
+    assert!(e.contains("HAS_POSE 0") && e.contains("camera 2"), "{e}");
+    let mut lonely = s.clone();
+    lonely.rigs.as_mut().unwrap().frames[3].data.pop();
+    let e = err(&lonely, &options());
+    assert!(e.contains("image 8") && e.contains("no frame"), "{e}");
+    let axis = Options {
+        gauge_axis: lieba::GaugeAxis::X,
+        ..options()
+    };
+    let e = err(&s, &axis);
+    assert!(e.contains("gauge_axis"), "{e}");
+}
+
+#[test]
+fn two_cams_from_world_holds_frames_of_a_rig() {
+    let s = rig_scene(AnyModel::SimpleRadial, 6, 29);
+    let options = Options {
+        gauge: lieba::GaugeMethod::TwoCamsFromWorld,
+        ..options()
+    };
+    let cp = ColmapProblem::<RigCamera<intrinsics::SimpleRadial>>::new(&s, &options).unwrap();
+    let line = cp
+        .held
+        .iter()
+        .find(|l| l.contains("two-cams-from-world"))
+        .unwrap();
+    assert!(
+        line.starts_with("pose of frame 1 (image 1) and translation"),
+        "{line}"
+    );
+    assert!(line.contains("of frame 2 (image 3)"), "{line}");
+    let (summary, out) = solve_rig(&s, &options);
+    assert!(summary.final_rms_px < 0.71, "{}", summary.final_rms_px);
+    assert_rig_constraint(&out);
 }
