@@ -137,10 +137,38 @@ def test_options_follow_pycolmap_and_constants_hold():
         "focal,extra,poses,sensor-from-rig,points"
 
 
-def test_a_rig_of_two_sensors_is_refused_by_name():
-    pycolmap.set_random_seed(1)
+def test_a_rig_of_two_sensors_reaches_colmaps_cost_and_keeps_the_rig():
+    """A rig of two sensors (COLMAP's synthetic dataset: sensor_from_rig a
+    few degrees about z and 5 cm), 12 frames; both refine frames, the
+    second sensor's sensor_from_rig, intrinsics and points."""
+    pycolmap.set_random_seed(5)
     o = pycolmap.SyntheticDatasetOptions()
-    o.num_rigs, o.num_cameras_per_rig, o.num_frames_per_rig, o.num_points3D = 1, 2, 4, 50
-    rec = pycolmap.synthesize_dataset(o)
-    with pytest.raises(ValueError, match="rig 1 has 2 sensors"):
-        lieba.colmap.bundle_adjustment(rec)
+    o.num_rigs, o.num_cameras_per_rig, o.num_frames_per_rig, o.num_points3D = 1, 2, 12, 400
+    o.camera_model_id = pycolmap.CameraModelId.SIMPLE_RADIAL
+    o.camera_params = [1280, 512, 384, 0.05]
+    rec = noisy_keypoints(pycolmap.synthesize_dataset(o), np.random.default_rng(5))
+    rng = np.random.default_rng(6)
+    for fid, frame in rec.frames.items():
+        t = frame.rig_from_world
+        frame.rig_from_world = pycolmap.Rigid3d(t.rotation, t.translation + rng.normal(0.0, 0.02, 3))
+    for pid, point in rec.points3D.items():
+        point.xyz = point.xyz + rng.normal(0.0, 0.01, 3)
+    theirs, ours = pycolmap.Reconstruction(rec), pycolmap.Reconstruction(rec)
+    options = pycolmap.BundleAdjustmentOptions()
+    options.print_summary = False
+    pycolmap.bundle_adjustment(theirs, options)
+    summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
+    colmap_cost, lieba_cost = cost(theirs), cost(ours)
+    assert lieba_cost <= colmap_cost * (1 + 1e-6), (lieba_cost, colmap_cost)
+    assert lieba_cost < 0.1 * cost(rec)
+    rms = (2 * lieba_cost / count(ours)) ** 0.5
+    assert summary.final_rms_px == pytest.approx(rms, rel=1e-9)
+    # Every image's pose is its sensor's sensor_from_rig ∘ its frame's
+    # rig_from_world, as pycolmap composes them.
+    for iid, image in ours.images.items():
+        frame = ours.frames[image.frame_id]
+        rig = ours.rigs[frame.rig_id]
+        composed = frame.rig_from_world
+        if not rig.is_ref_sensor(image.camera.sensor_id):
+            composed = rig.sensor_from_rig(image.camera.sensor_id) * composed
+        np.testing.assert_allclose(image.cam_from_world().matrix(), composed.matrix(), atol=1e-12)

@@ -54,8 +54,9 @@ rig/frame API: ``Image.cam_from_world()`` a method, ``Frame.set_cam_from_world``
   become one observation at their mean (``duplicates="mean"``, with a
   warning), or the first, or a ValueError.
 * Not supported (ValueError): a frame holding several registered images (a
-  multi-camera rig — lieba would move its cameras independently) and a 3-D
-  point behind a camera that observes it.
+  multi-camera rig — this Problem would move its cameras independently;
+  ``bundle_adjustment`` solves rigs) and a 3-D point behind a camera that
+  observes it.
 
 lieba returns its result in the input's frame (the gauge is undone), so the
 written-back reconstruction keeps the world frame and scale of the input.
@@ -157,15 +158,21 @@ def bundle_adjustment(reconstruction: Any, options: Any = None, **overrides: Any
 
 def _copy_solution(solved: Any, rec: Any) -> None:
     """Copies the intrinsics, poses and 3-D points of ``solved`` into ``rec``
-    (the same model refined: same ids)."""
+    (the same model refined: same ids). Poses are the rigs' sensor_from_rig
+    and the frames' rig_from_world, which lieba wrote consistent with the
+    images' poses (copying an image's pose into its frame would go through
+    ``rec``'s old sensor_from_rig)."""
     for camera_id, camera in solved.cameras.items():
         rec.cameras[camera_id].params = camera.params
+    for rig_id, rig in solved.rigs.items():
+        for sensor_id in rig.non_ref_sensors:
+            if rig.has_sensor_from_rig(sensor_id):
+                rec.rigs[rig_id].set_sensor_from_rig(sensor_id, rig.sensor_from_rig(sensor_id))
     for image_id, image in solved.images.items():
         if not image.has_pose:
             continue
-        target = rec.images[image_id]
-        frame = rec.frames[target.frame_id]
-        frame.set_cam_from_world(target.camera_id, image.cam_from_world())
+        frame_id = rec.images[image_id].frame_id
+        rec.frames[frame_id].rig_from_world = solved.frames[frame_id].rig_from_world
     for point_id, point in solved.points3D.items():
         rec.points3D[point_id].xyz = point.xyz
         rec.points3D[point_id].error = point.error
