@@ -100,6 +100,18 @@ impl Format {
     }
 }
 
+/// The cameras and images of `scene` that its rigs are checked against.
+fn rig_model(scene: &Scene) -> rigs::Model {
+    rigs::Model {
+        cameras: scene.cameras.iter().map(|c| c.id).collect(),
+        image_camera: scene
+            .images
+            .iter()
+            .map(|i| (i.id as u64, i.camera_id))
+            .collect(),
+    }
+}
+
 /// Reads a scene in `format`; returns warnings for the user with it.
 pub fn read_scene(path: &Path, format: Format) -> Result<(Scene, Vec<String>)> {
     match format {
@@ -109,12 +121,12 @@ pub fn read_scene(path: &Path, format: Format) -> Result<(Scene, Vec<String>)> {
         }
         Format::Colmap => {
             let mut scene = colmap::read_colmap_text(path)?;
-            scene.rigs = rigs::read(path, "txt", &scene)?;
+            scene.rigs = rigs::read(path, "txt", &rig_model(&scene))?;
             Ok((scene, Vec::new()))
         }
         Format::ColmapBin => {
             let mut scene = colmap::read_colmap_binary(path)?;
-            scene.rigs = rigs::read(path, "bin", &scene)?;
+            scene.rigs = rigs::read(path, "bin", &rig_model(&scene))?;
             Ok((scene, Vec::new()))
         }
         Format::Bundler => bundler::read_bundler(path),

@@ -29,7 +29,6 @@
 //! model that use that camera.
 
 use super::atomic;
-use super::scene::Scene;
 use super::text::{data_lines, truncate};
 use crate::error::{Error, Location, Result};
 use std::collections::{HashMap, HashSet};
@@ -97,8 +96,9 @@ fn sensor_word(kind: i32) -> String {
 }
 
 /// Reads the rigs and frames of the model in `dir` (`ext` "txt" or "bin"),
-/// `None` when it has neither file; checks them against `scene`.
-pub(crate) fn read(dir: &Path, ext: &str, scene: &Scene) -> Result<Option<Rigs>> {
+/// `None` when it has neither file; checks them against the model's
+/// cameras and images.
+pub(crate) fn read(dir: &Path, ext: &str, model: &Model) -> Result<Option<Rigs>> {
     let rigs_path = dir.join(format!("rigs.{ext}"));
     let frames_path = dir.join(format!("frames.{ext}"));
     match (rigs_path.exists(), frames_path.exists()) {
@@ -135,26 +135,29 @@ pub(crate) fn read(dir: &Path, ext: &str, scene: &Scene) -> Result<Option<Rigs>>
     let out = Rigs { rigs, frames };
     check(
         &out,
-        scene,
+        model,
         (&rigs_path, &rig_at),
         (&frames_path, &frame_at),
     )?;
     Ok(Some(out))
 }
 
+/// What the checks need of the model the rigs belong to.
+pub(crate) struct Model {
+    /// Camera ids.
+    pub cameras: HashSet<u32>,
+    /// Image id → its camera id.
+    pub image_camera: HashMap<u64, u32>,
+}
+
 /// The cross-file checks (see the module documentation).
 fn check(
     r: &Rigs,
-    scene: &Scene,
+    model: &Model,
     (rigs_path, rig_at): (&Path, &[Location]),
     (frames_path, frame_at): (&Path, &[Location]),
 ) -> Result<()> {
-    let cameras: HashSet<u32> = scene.cameras.iter().map(|c| c.id).collect();
-    let image_camera: HashMap<u64, u32> = scene
-        .images
-        .iter()
-        .map(|i| (i.id as u64, i.camera_id))
-        .collect();
+    let (cameras, image_camera) = (&model.cameras, &model.image_camera);
     let mut rig_sensors: HashMap<u32, HashSet<Sensor>> = HashMap::new();
     for (k, rig) in r.rigs.iter().enumerate() {
         let bad = |m: String| Error::parse(rigs_path, rig_at[k].clone(), m);
