@@ -330,7 +330,7 @@ struct ColmapSolve<'a> {
 }
 
 impl lieba::io::SolveColmap for ColmapSolve<'_> {
-    fn solve<C: CameraModel>(
+    fn solve<C: lieba::GaugeParams>(
         &mut self,
         problem: &mut lieba::Problem<C>,
         held: &[String],
@@ -343,15 +343,8 @@ impl lieba::io::SolveColmap for ColmapSolve<'_> {
 
 /// --refine, --constant-* and --gauge are COLMAP's options (for now).
 fn refuse_colmap_only_options(options: &Options) -> lieba::Result<()> {
-    let set = [
-        ("refine", options.refine.is_some()),
-        ("constant_images", !options.constant_images.is_empty()),
-        ("constant_cameras", !options.constant_cameras.is_empty()),
-        ("constant_points", !options.constant_points.is_empty()),
-        ("gauge", options.gauge != lieba::GaugeMethod::Lieba),
-    ];
-    match set.iter().find(|(_, on)| *on) {
-        Some((name, _)) => Err(lieba::Error::InvalidOption(format!(
+    match options.colmap_only_set() {
+        Some(name) => Err(lieba::Error::InvalidOption(format!(
             "{name} applies to COLMAP models (this input's parameters are held with --fix)"
         ))),
         None => Ok(()),
@@ -361,7 +354,7 @@ fn refuse_colmap_only_options(options: &Options) -> lieba::Result<()> {
 /// The constants of --fix, the solve with its table, the summary (printed
 /// and --json) and the --report, for every input. `held`: what the input's
 /// setup held and why, for the summary.
-fn solve_reported<C: CameraModel>(
+fn solve_reported<C: lieba::GaugeParams>(
     problem: &mut lieba::Problem<C>,
     args: &SolveArgs,
     options: &Options,
@@ -400,7 +393,7 @@ fn fix_all<C: CameraModel>(problem: &mut lieba::Problem<C>, names: &[String]) ->
 }
 
 /// Solves with the live iteration table (unless quiet).
-fn run_solve<C: CameraModel>(
+fn run_solve<C: lieba::GaugeParams>(
     problem: &mut lieba::Problem<C>,
     options: &Options,
     verbosity: Verbosity,

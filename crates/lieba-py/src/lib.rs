@@ -416,7 +416,7 @@ fn solve_colmap(
         on_trial: &'a mut (dyn FnMut(&IterationRecord) -> bool + Send + 'b),
     }
     impl lieba::io::SolveColmap for Solve<'_, '_> {
-        fn solve<C: lieba::CameraModel>(
+        fn solve<C: lieba::GaugeParams>(
             &mut self,
             problem: &mut lieba::Problem<C>,
             _held: &[String],
@@ -480,6 +480,12 @@ fn solve(
     report: Option<std::path::PathBuf>,
 ) -> PyResult<(PyProblem, String, Option<&'static str>, Vec<String>)> {
     let options = options_from(options)?;
+    if let Some(name) = options.colmap_only_set() {
+        return Err(PyValueError::new_err(format!(
+            "{name} applies to COLMAP models (lieba.colmap.bundle_adjustment or refine); this \
+             problem's parameters are held with fixed_cameras and fixed_points"
+        )));
+    }
     let warnings: Vec<String> = options.threads_warning().into_iter().collect();
     let mut out = problem.clone();
     let inner = &mut out.inner;
@@ -510,6 +516,11 @@ fn solve(
     Ok((out, json, stop, warnings))
 }
 
+/// Whether option `name` takes a list (ids, or words like `refine`'s).
+fn takes_list(name: &str) -> bool {
+    lieba::option_specs::spec(name).is_some_and(|s| matches!(s.kind, Kind::Ids | Kind::List(_)))
+}
+
 /// `Options` from Python keyword arguments, through the library's one
 /// definition of them (`Options::set`): bools, ints, floats, strings and
 /// None (the default) are passed as they are; anything else is refused.
@@ -527,7 +538,7 @@ fn options_from(kwargs: &Bound<'_, PyDict>) -> PyResult<Options> {
             Value::Float(x)
         } else if let Ok(t) = v.extract::<String>() {
             Value::Text(t)
-        } else if let Ok(items) = v.extract::<Vec<i64>>() {
+        } else if let (true, Ok(items)) = (takes_list(&name), v.extract::<Vec<i64>>()) {
             // constant_images=[1, 2]: the CLI's "1,2".
             Value::Text(
                 items
@@ -536,7 +547,7 @@ fn options_from(kwargs: &Bound<'_, PyDict>) -> PyResult<Options> {
                     .collect::<Vec<_>>()
                     .join(","),
             )
-        } else if let Ok(items) = v.extract::<Vec<String>>() {
+        } else if let (true, Ok(items)) = (takes_list(&name), v.extract::<Vec<String>>()) {
             // refine=["focal", "extra"]: the CLI's "focal,extra".
             Value::Text(items.join(","))
         } else {

@@ -54,6 +54,9 @@ def test_every_option_is_accepted_with_its_default():
     ({"linear_solver": 3}, "linear_solver '3': expected a string"),
     ({"exact_hessian": True, "loss": "huber:1"}, "options exact_hessian and loss"),
     ({"f0": [1]}, "f0 [1]: expected a bool, a number, a string or None"),
+    ({"refine": "focal"}, "refine applies to COLMAP models"),
+    ({"constant_images": [1, 2]}, "constant_images applies to COLMAP models"),
+    ({"refine": "focus"}, "refine 'focus': expected auto, none or a comma-separated list"),
 ])
 def test_bad_options_name_themselves(kwargs, words):
     with pytest.raises(ValueError) as info:

@@ -31,7 +31,7 @@
 //! it.
 //!
 //! `Auto` is the paper's gauge for the paper's camera and no gauge for the
-//! BAL camera (`CameraModel::AUTO_GAUGE`). Holding camera 1 does not move
+//! BAL camera (`GaugeParams::AUTO_GAUGE`). Holding camera 1 does not move
 //! the minimum, but it changes the path LM takes: the damping λ·diag(H)
 //! then acts on coordinates anchored at camera 1, in which a gentle bend of
 //! a long chain or ring of cameras is a large motion of the far cameras,
@@ -48,11 +48,78 @@
 //! statistic: dof of Eq. 33 counts them out (`free_freedoms`), so e does
 //! not depend on the choice.
 
-use crate::camera::CameraModel;
+use crate::camera::{BalCamera, CameraModel, ColmapCamera, KanataniCamera, RigCamera};
 use crate::error::{Error, GaugeFailure, Result};
+use crate::intrinsics::Intrinsics;
 use crate::options::GaugeAxis;
 use crate::problem::Problem;
 use crate::so3::{self, Mat3};
+
+/// What the gauge needs to know of a camera model: which tangent parameters
+/// it holds, and what `GaugeAxis::Auto` means for the model. Gauge policy,
+/// kept here with the gauge rather than in the camera trait.
+pub trait GaugeParams: CameraModel {
+    /// Index in the tangent vector of the three "centre" parameters and of
+    /// the three rotation parameters (the gauge holds camera 1's, and one
+    /// centre component of camera 2).
+    const CENTRE: usize;
+    const ROTATION: usize;
+    /// Whether the `CENTRE` parameters are the optical centre itself (then
+    /// the component held is ±1 along the gauge axis).
+    const CENTRE_IS_OPTICAL_CENTRE: bool;
+    /// Whether `GaugeAxis::Auto` applies the paper's gauge to this model,
+    /// or leaves the frame free for the damping, as Ceres and COLMAP do (see
+    /// the module documentation for why).
+    const AUTO_GAUGE: bool;
+    /// The current values of the three `CENTRE` parameters.
+    fn gauge_translation(&self) -> [f64; 3];
+}
+
+/// The paper's camera: t is the optical centre, and `auto` is the paper's
+/// gauge.
+impl GaugeParams for KanataniCamera {
+    const CENTRE: usize = crate::camera::kanatani::T;
+    const ROTATION: usize = crate::camera::kanatani::OMEGA;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = true;
+    const AUTO_GAUGE: bool = true;
+    fn gauge_translation(&self) -> [f64; 3] {
+        self.t
+    }
+}
+
+/// BAL's camera: t of P = RX + t; `auto` leaves the frame free.
+impl GaugeParams for BalCamera {
+    const CENTRE: usize = crate::camera::bal::T;
+    const ROTATION: usize = crate::camera::bal::OMEGA;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
+    const AUTO_GAUGE: bool = false;
+    fn gauge_translation(&self) -> [f64; 3] {
+        self.t
+    }
+}
+
+/// A COLMAP image: t of x_cam = RX + t; `auto` leaves the frame free.
+impl<M: Intrinsics> GaugeParams for ColmapCamera<M> {
+    const CENTRE: usize = crate::camera::colmap::T;
+    const ROTATION: usize = crate::camera::colmap::OMEGA;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
+    const AUTO_GAUGE: bool = false;
+    fn gauge_translation(&self) -> [f64; 3] {
+        self.t
+    }
+}
+
+/// A rig's image: the frame's rig_from_world (the gauge acts on frames, as
+/// COLMAP's does); `auto` leaves the frame free.
+impl<M: Intrinsics> GaugeParams for RigCamera<M> {
+    const CENTRE: usize = crate::camera::rig::T_F;
+    const ROTATION: usize = crate::camera::rig::OMEGA_F;
+    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
+    const AUTO_GAUGE: bool = false;
+    fn gauge_translation(&self) -> [f64; 3] {
+        self.t_f
+    }
+}
 
 /// The similarity of Eq. 27 and the constant parameters it implies.
 #[derive(Clone, Debug)]
@@ -77,7 +144,7 @@ pub(crate) struct Gauge {
 impl Gauge {
     /// Chooses the gauge for `problem` (needs at least 2 cameras whose
     /// centres differ).
-    pub fn choose<C: CameraModel>(problem: &Problem<C>, axis: GaugeAxis) -> Result<Self> {
+    pub fn choose<C: GaugeParams>(problem: &Problem<C>, axis: GaugeAxis) -> Result<Self> {
         let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
         // Cameras no observation sees take no part (they are held whole).
         let mut seen = vec![false; problem.num_cameras()];

@@ -20,13 +20,13 @@ pub mod intrinsics;
 pub mod camera;
 mod loss;
 mod problem;
-// What the caller asks for:
+// What the caller asks for, and how the frame is fixed:
 mod options;
+mod gauge;
 // Reading a problem and its initial values:
 pub mod io;
 pub mod init;
 // Preparing the solve:
-mod gauge;
 mod preprocess;
 // One LM iteration: evaluate, eliminate the points, solve for the cameras:
 mod blocks;
@@ -45,6 +45,7 @@ pub mod paper;
 
 pub use camera::{BalCamera, CameraModel, KanataniCamera};
 pub use error::{Error, GaugeFailure, Location, ProjectionFailure, Result};
+pub use gauge::GaugeParams;
 pub use init::InitReport;
 pub use lm::{solve, solve_with_callback};
 pub use loss::Loss;

@@ -547,6 +547,22 @@ impl Options {
         Ok(())
     }
 
+    /// The first of the options that only a COLMAP model's setup reads
+    /// (`refine`, `constant_*`, `gauge`) when it is set, for the inputs
+    /// that would ignore it (their parameters are held with `fix`).
+    pub fn colmap_only_set(&self) -> Option<&'static str> {
+        [
+            ("refine", self.refine.is_some()),
+            ("constant_images", !self.constant_images.is_empty()),
+            ("constant_cameras", !self.constant_cameras.is_empty()),
+            ("constant_points", !self.constant_points.is_empty()),
+            ("gauge", self.gauge != GaugeMethod::Lieba),
+        ]
+        .into_iter()
+        .find(|(_, on)| *on)
+        .map(|(name, _)| name)
+    }
+
     /// The worker threads to start: `threads`, one per core for 0, and at
     /// most one per core unless `threads_exact`.
     pub(crate) fn resolved_threads(&self) -> usize {

@@ -18,7 +18,7 @@
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
-use crate::gauge::Gauge;
+use crate::gauge::{Gauge, GaugeParams};
 use crate::options::Options;
 use crate::problem::Problem;
 
@@ -37,7 +37,7 @@ pub(crate) struct Preprocessed {
 
 impl Preprocessed {
     /// Steps 1–3 above; the problem is not moved yet.
-    pub fn new<C: CameraModel>(problem: &Problem<C>, options: &Options) -> Result<Self> {
+    pub fn new<C: GaugeParams>(problem: &Problem<C>, options: &Options) -> Result<Self> {
         let gauge = Gauge::choose(problem, options.gauge_axis)?;
         let mut fixed: Vec<u32> = problem
             .fixed

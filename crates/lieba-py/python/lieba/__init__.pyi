@@ -88,6 +88,11 @@ def solve(
     geodesic_acceleration: Optional[bool] = ...,
     loss: Optional[str] = ...,
     linear_solver: Optional[str] = ...,
+    refine: Optional[Union[str, List[str]]] = ...,
+    constant_images: Optional[Union[str, List[int]]] = ...,
+    constant_cameras: Optional[Union[str, List[int]]] = ...,
+    constant_points: Optional[Union[str, List[int]]] = ...,
+    gauge: Optional[str] = ...,
 ) -> Result: ...
 
 def option_specs() -> List[Tuple[str, str, str, str]]: ...

@@ -155,16 +155,6 @@ impl CameraModel for BalCamera {
         Some([fd * p[0], fd * p[1]])
     }
 
-    const CENTRE: usize = T;
-    const ROTATION: usize = OMEGA;
-    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
-    const AUTO_GAUGE: bool = false;
-
-    /// The optical centre c = −Rᵀ t.
-    fn gauge_translation(&self) -> [f64; 3] {
-        self.t
-    }
-
     fn centre(&self) -> [f64; 3] {
         so3::pose_centre(&self.r, &self.t)
     }

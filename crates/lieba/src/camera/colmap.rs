@@ -26,8 +26,8 @@ use std::marker::PhantomData;
 pub const MAX_INTRINSICS: usize = 16;
 
 /// Index of ω and t in the tangent vector; the intrinsics follow at 6.
-const OMEGA: usize = 0;
-const T: usize = 3;
+pub(crate) const OMEGA: usize = 0;
+pub(crate) const T: usize = 3;
 /// Where the intrinsics start in the tangent vector.
 pub const INTRINSICS: usize = 6;
 
@@ -126,19 +126,8 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
         }
     }
 
-    const CENTRE: usize = T;
-    const ROTATION: usize = OMEGA;
-    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
-    /// As for BAL's camera (and as COLMAP does): no gauge unless asked for;
-    /// the damping handles the free frame.
-    const AUTO_GAUGE: bool = false;
-
     fn centre(&self) -> [f64; 3] {
         so3::pose_centre(&self.r, &self.t)
-    }
-
-    fn gauge_translation(&self) -> [f64; 3] {
-        self.t
     }
 
     /// Rᵀ: its columns are the camera axes (x right, y down, z forward) in

@@ -209,16 +209,7 @@ impl CameraModel for KanataniCamera {
         true
     }
 
-    const CENTRE: usize = T;
-    const ROTATION: usize = OMEGA;
-    const CENTRE_IS_OPTICAL_CENTRE: bool = true;
-    const AUTO_GAUGE: bool = true;
-
     fn centre(&self) -> [f64; 3] {
-        self.t
-    }
-
-    fn gauge_translation(&self) -> [f64; 3] {
         self.t
     }
 

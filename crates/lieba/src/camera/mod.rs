@@ -4,7 +4,9 @@
 //!
 //! The solver is generic over [`CameraModel`] and monomorphised, so a model
 //! pays only for its own parameters: `DIM` is a constant and every loop
-//! over it unrolls.
+//! over it unrolls. The trait is the projection and its derivatives, and
+//! where the camera is; which parameters the gauge holds and what `auto`
+//! means for a model is the gauge stage's (`gauge::GaugeParams`).
 
 pub(crate) mod bal;
 pub(crate) mod colmap;
@@ -55,24 +57,8 @@ pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
     /// The camera moved by the tangent-space correction `delta` (len DIM).
     fn retract(&self, delta: &[f64]) -> Self;
 
-    /// Index in the tangent vector of the three optical-centre parameters
-    /// and of the three rotation parameters (the gauge of method.md §5 holds
-    /// some of them constant).
-    const CENTRE: usize;
-    const ROTATION: usize;
-    /// Whether the `CENTRE` parameters are the optical centre itself.
-    const CENTRE_IS_OPTICAL_CENTRE: bool;
-    /// Whether `GaugeAxis::Auto` applies the paper's gauge (Eq. 27: camera
-    /// 1 held, one component of camera 2) to this model, or leaves the
-    /// gauge free for the damping to handle, as Ceres and COLMAP do. See
-    /// gauge.rs for why the BAL camera leaves it free.
-    const AUTO_GAUGE: bool;
-
     /// Optical centre in the world frame.
     fn centre(&self) -> [f64; 3];
-    /// The current values of the three parameters at `CENTRE` (the optical
-    /// centre for the paper's camera, the translation of P = RX + t for BAL).
-    fn gauge_translation(&self) -> [f64; 3];
     /// Orientation: columns are the camera axes in the world frame.
     fn rotation(&self) -> crate::so3::Mat3;
     /// The same camera in the world frame X′ = Rᵀ(X − t)/s (Eq. 27).

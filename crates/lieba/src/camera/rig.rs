@@ -37,8 +37,8 @@ use std::marker::PhantomData;
 
 /// Index of the frame's ω and t, the sensor's ω and t in the tangent
 /// vector; the intrinsics follow at 12.
-const OMEGA_F: usize = 0;
-const T_F: usize = 3;
+pub(crate) const OMEGA_F: usize = 0;
+pub(crate) const T_F: usize = 3;
 const OMEGA_S: usize = 6;
 const T_S: usize = 9;
 /// Where the intrinsics start in the tangent vector.
@@ -185,23 +185,11 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
         }
     }
 
-    /// The frame's translation and rotation: the gauge acts on frames, as
-    /// COLMAP's does.
-    const CENTRE: usize = T_F;
-    const ROTATION: usize = OMEGA_F;
-    const CENTRE_IS_OPTICAL_CENTRE: bool = false;
-    /// As for [`super::ColmapCamera`]: no gauge unless asked for.
-    const AUTO_GAUGE: bool = false;
-
     /// −(R_s R_f)ᵀ (R_s t_f + t_s).
     fn centre(&self) -> [f64; 3] {
         let (r, t) = self.cam_from_world();
         let c = so3::mul_t_vec(&r, &t);
         [-c[0], -c[1], -c[2]]
-    }
-
-    fn gauge_translation(&self) -> [f64; 3] {
-        self.t_f
     }
 
     /// (R_s R_f)ᵀ: its columns are the camera axes in the world frame.

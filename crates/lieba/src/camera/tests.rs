@@ -20,6 +20,7 @@
 //! not apply to them; their Jacobians are checked in intrinsics/tests.rs.)
 
 use super::{BalCamera, CameraModel, ColmapCamera, KanataniCamera, RigCamera};
+use crate::gauge::GaugeParams;
 use crate::intrinsics::{self, Intrinsics};
 use crate::rng::Rng;
 use crate::so3::{self, Mat3};
@@ -30,7 +31,7 @@ pub(super) const STEP: f64 = 1e-6;
 pub(super) const RTOL: f64 = 1e-6;
 
 /// A camera model the suite can exercise.
-pub(super) trait TestCamera: CameraModel {
+pub(super) trait TestCamera: GaugeParams {
     /// A random camera with plausible intrinsics and any orientation.
     fn random(rng: &mut Rng) -> Self;
     /// +1 when the camera looks along the third column of `rotation()`
@@ -240,7 +241,7 @@ fn assert_mat_close(a: &Mat3, b: &Mat3, tol: f64, what: &dyn Fn() -> String) {
 
 /// The constants describe a tangent space of DIM parameters with disjoint
 /// centre and rotation triples.
-pub(super) fn check_layout<C: CameraModel>() {
+pub(super) fn check_layout<C: GaugeParams>() {
     assert_eq!(C::PARAM_NAMES.len(), C::DIM);
     assert!(C::CENTRE + 3 <= C::DIM && C::ROTATION + 3 <= C::DIM);
     assert!(C::CENTRE + 3 <= C::ROTATION || C::ROTATION + 3 <= C::CENTRE);
@@ -342,7 +343,7 @@ pub(super) fn check_retract<C: CameraModel>(cam: &C, points: &[[f64; 3]], rng: &
 /// optical centre when `CENTRE_IS_OPTICAL_CENTRE`): moving them moves it by
 /// δ and leaves the rotation; moving the ROTATION parameters by ω rotates
 /// the camera by |ω| and leaves `gauge_translation`.
-pub(super) fn check_gauge_parameters<C: CameraModel>(cam: &C, rng: &mut Rng) {
+pub(super) fn check_gauge_parameters<C: GaugeParams>(cam: &C, rng: &mut Rng) {
     if C::CENTRE_IS_OPTICAL_CENTRE {
         assert_eq!(cam.gauge_translation(), cam.centre());
     }

@@ -42,7 +42,7 @@
 
 use super::rigs::{Pose, Rigs, CAMERA};
 use super::scene::{matrix_to_quaternion, quaternion_to_matrix, BalMapping, Pixels, Scene};
-use crate::camera::{CameraModel, ColmapCamera, RigCamera};
+use crate::camera::{ColmapCamera, RigCamera};
 use crate::error::{Error, Result};
 use crate::intrinsics::{AnyModel, Intrinsics};
 use crate::options::{GaugeAxis, GaugeMethod, Options, Refine};
@@ -55,7 +55,7 @@ use std::collections::{HashMap, HashSet};
 /// sensor's sensor_from_rig). Both start their tangent vector with the
 /// pose that the gauges and `constant_images` hold (ω at 0, t at 3): the
 /// image's, or its frame's.
-pub trait ImageCamera: CameraModel {
+pub trait ImageCamera: crate::gauge::GaugeParams {
     type Model: Intrinsics;
     /// Whether the camera has a sensor_from_rig, the group at 6..12.
     const RIG: bool;
@@ -826,7 +826,7 @@ fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// with the problem in the scene's model, what it holds and why, and the
 /// warnings of its setup.
 pub trait SolveColmap {
-    fn solve<C: CameraModel>(
+    fn solve<C: crate::gauge::GaugeParams>(
         &mut self,
         problem: &mut Problem<C>,
         held: &[String],

@@ -23,6 +23,7 @@ mod tests;
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
+use crate::gauge::GaugeParams;
 use crate::options::Options;
 use crate::preprocess::Preprocessed;
 use crate::problem::Problem;
@@ -38,14 +39,14 @@ const MAX_DAMPING: f64 = 1e32;
 
 /// Solves `problem` in place: on return its cameras and points are the
 /// refined ones, in the frame they were given in.
-pub fn solve<C: CameraModel>(problem: &mut Problem<C>, options: &Options) -> Result<Summary> {
+pub fn solve<C: GaugeParams>(problem: &mut Problem<C>, options: &Options) -> Result<Summary> {
     solve_with_callback(problem, options, |_| true)
 }
 
 /// As [`solve`], calling `callback` with the initial state (iteration 0)
 /// and after every LM trial; returning `false` stops the solve at the best
 /// state reached (termination `interrupted`).
-pub fn solve_with_callback<C: CameraModel>(
+pub fn solve_with_callback<C: GaugeParams>(
     problem: &mut Problem<C>,
     options: &Options,
     callback: impl FnMut(&IterationRecord) -> bool + Send,
@@ -69,7 +70,7 @@ pub fn solve_with_callback<C: CameraModel>(
 
 /// Preprocesses, iterates in the normalised frame, restores the caller's
 /// frame whatever happened, and assembles the summary.
-fn run<C: CameraModel>(
+fn run<C: GaugeParams>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
