@@ -470,7 +470,7 @@ pub(super) fn check_residual_hessian<C: CameraModel>(cam: &C, x: &[f64; 3], rho:
 /// A camera and the points moved by a similarity X′ = rᵀ(X − t)/s project
 /// the same; the centre and axes move the same way; and moving back by
 /// the inverse similarity recovers the camera.
-pub(super) fn check_in_frame<C: CameraModel>(cam: &C, points: &[[f64; 3]], rng: &mut Rng) {
+pub(super) fn check_in_frame<C: GaugeParams>(cam: &C, points: &[[f64; 3]], rng: &mut Rng) {
     let r = random_rotation(rng);
     let t = random_vec(rng, 3.0);
     let s = 0.2 + 5.0 * rng.uniform();
