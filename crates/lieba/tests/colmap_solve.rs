@@ -592,7 +592,7 @@ fn a_rig_of_two_sensors_is_solved_to_the_noise_and_keeps_its_constraint() {
     // The same through refine_scene's dispatch.
     struct Solve;
     impl lieba::io::SolveColmap for Solve {
-        fn solve<C: CameraModel>(
+        fn solve<C: lieba::GaugeParams>(
             &mut self,
             problem: &mut lieba::Problem<C>,
             _: &[String],
