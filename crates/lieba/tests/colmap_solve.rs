@@ -720,3 +720,14 @@ fn two_cams_from_world_holds_frames_of_a_rig() {
     assert!(summary.final_rms_px < 0.71, "{}", summary.final_rms_px);
     assert_rig_constraint(&out);
 }
+
+#[test]
+fn converting_a_model_with_rigs_to_bal_says_the_rigs_are_lost() {
+    let mut s = scene(AnyModel::SimpleRadial, 4, 1, 1);
+    s.rigs = Some(lieba::io::rigs::Rigs::default());
+    let w = lieba::io::conversion_warnings(&s, lieba::io::Format::Bal).join("\n");
+    assert!(w.contains("0 rigs and 0 frames"), "{w}");
+    s.rigs = None;
+    let w = lieba::io::conversion_warnings(&s, lieba::io::Format::Bal).join("\n");
+    assert!(!w.contains("rigs"), "{w}");
+}

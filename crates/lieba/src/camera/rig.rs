@@ -120,10 +120,6 @@ impl<M: Intrinsics> RigCamera<M> {
     }
 }
 
-fn add(a: &[f64; 3], d: &[f64]) -> [f64; 3] {
-    [a[0] + d[0], a[1] + d[1], a[2] + d[2]]
-}
-
 impl<M: Intrinsics> CameraModel for RigCamera<M> {
     const DIM: usize = INTRINSICS + M::NUM_PARAMS;
     const PARAM_NAMES: &'static [&'static str] = NAMES.split_at(INTRINSICS + M::NUM_PARAMS).0;
@@ -175,11 +171,14 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
         for k in 0..M::NUM_PARAMS {
             params[k] += delta[INTRINSICS + k];
         }
+        let part = |at: usize| [delta[at], delta[at + 1], delta[at + 2]];
+        let (r_f, t_f) = so3::retract_pose(&self.r_f, &self.t_f, wf, part(T_F));
+        let (r_s, t_s) = so3::retract_pose(&self.r_s, &self.t_s, ws, part(T_S));
         RigCamera {
-            r_f: so3::mul(&so3::exp(&wf), &self.r_f),
-            t_f: add(&self.t_f, &delta[T_F..T_F + 3]),
-            r_s: so3::mul(&so3::exp(&ws), &self.r_s),
-            t_s: add(&self.t_s, &delta[T_S..T_S + 3]),
+            r_f,
+            t_f,
+            r_s,
+            t_s,
             params,
             model: PhantomData,
         }
@@ -188,8 +187,7 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
     /// −(R_s R_f)ᵀ (R_s t_f + t_s).
     fn centre(&self) -> [f64; 3] {
         let (r, t) = self.cam_from_world();
-        let c = so3::mul_t_vec(&r, &t);
-        [-c[0], -c[1], -c[2]]
+        so3::pose_centre(&r, &t)
     }
 
     /// (R_s R_f)ᵀ: its columns are the camera axes in the world frame.
@@ -198,14 +196,10 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
     }
 
     fn in_frame(&self, r: &Mat3, t: &[f64; 3], s: f64) -> Self {
-        let rt = so3::mul_vec(&self.r_f, t);
+        let (r_f, t_f) = so3::pose_in_frame(&self.r_f, &self.t_f, r, t, s);
         RigCamera {
-            r_f: so3::mul(&self.r_f, r),
-            t_f: [
-                (rt[0] + self.t_f[0]) / s,
-                (rt[1] + self.t_f[1]) / s,
-                (rt[2] + self.t_f[2]) / s,
-            ],
+            r_f,
+            t_f,
             t_s: [self.t_s[0] / s, self.t_s[1] / s, self.t_s[2] / s],
             ..*self
         }

@@ -319,6 +319,13 @@ pub fn conversion_warnings(scene: &Scene, format: Format) -> Vec<String> {
 fn lost_by_bal_and_bundler(scene: &Scene) -> Vec<String> {
     let inv = &scene.invented;
     let mut lost = Vec::new();
+    if let Some(rigs) = &scene.rigs {
+        lost.push(format!(
+            "the model's {} and {} (each image's pose is written on its own)",
+            crate::words::counted(rigs.rigs.len(), "rig"),
+            crate::words::counted(rigs.frames.len(), "frame")
+        ));
+    }
     if inv.image_names.is_none() && !scene.images.is_empty() {
         let names: Vec<&str> = scene.images.iter().map(|im| im.name.as_str()).collect();
         lost.push(format!(

@@ -57,8 +57,6 @@ pub(crate) struct FoldedSystem {
     /// Per camera parameter, its unknown.
     unknown: Vec<u32>,
     values: Vec<f64>,
-    /// Per unknown, the position of its diagonal element in `values`.
-    diag_at: Vec<usize>,
     /// For every element the cameras' blocks supply, in the order
     /// [`FoldedSystem::assemble`] visits them, its position in `values`
     /// (with [`TWICE`]).
@@ -115,13 +113,17 @@ impl FoldedSystem {
                 dim,
                 unknown: unknown.to_vec(),
                 values: Vec::new(),
-                diag_at: Vec::new(),
                 plan: Vec::new(),
                 rhs: vec![0.0; n],
                 backend,
                 dc: vec![0.0; unknown.len()],
                 x: vec![0.0; n],
-                pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
+                // The dense fold sums the chunks' pair blocks; CG forms none.
+                pair_sum: if choice == LinearSolver::Dense {
+                    vec![0.0; pattern.pairs.len() * dim * dim]
+                } else {
+                    Vec::new()
+                },
                 v: vec![0.0; unknown.len()],
                 out: vec![0.0; unknown.len()],
             });
@@ -220,7 +222,7 @@ impl FoldedSystem {
             1,
             col_ptr,
             row_idx,
-            diag_at.clone(),
+            diag_at,
             Vec::new(),
             threads,
         )?);
@@ -228,7 +230,6 @@ impl FoldedSystem {
             dim,
             unknown: unknown.to_vec(),
             values: vec![0.0; nnz],
-            diag_at,
             plan,
             rhs: vec![0.0; n],
             backend,
@@ -366,15 +367,11 @@ impl FoldedSystem {
     }
 
     /// Hands the assembled matrix to the backend.
+    /// (Only the sparse backend gets here: the dense one is filled in
+    /// place and CG needs no matrix.)
     fn load(&mut self) -> std::result::Result<(), NotPositiveDefinite> {
-        match &mut self.backend {
-            // Filled in place by `assemble`.
-            Backend::Dense(_) => {}
-            Backend::Sparse(s) => s.set_values(&self.values, &self.rhs),
-            Backend::Iterative(s) => {
-                let diag: Vec<f64> = self.diag_at.iter().map(|&i| self.values[i]).collect();
-                return s.assemble_diagonal(&diag, &self.rhs);
-            }
+        if let Backend::Sparse(s) = &mut self.backend {
+            s.set_values(&self.values, &self.rhs);
         }
         Ok(())
     }
