@@ -26,6 +26,92 @@ use crate::problem::Problem;
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
+use std::sync::Arc;
+
+/// The parameter blocks that several cameras share (a COLMAP camera's
+/// intrinsics, a rig's frame or sensor), for the folded conjugate-gradient
+/// solver's block-Jacobi preconditioner: its diagonal block of Pᵀ S P is
+///
+/// ```text
+///     Σ_copies (G_κ + λD_κ) − Σ_α Σ_bᵀ E_α⁻¹ Σ_b,    Σ_b = Σ_κ∈α W_ακ[b]
+/// ```
+///
+/// (the copies' own elimination terms and those of their pairs together are
+/// the second sum, with W_ακ[b] the columns of W_ακ that are copies of b). It
+/// needs per point only the sum of its views' W columns per shared block.
+#[derive(Debug)]
+pub(crate) struct SharedPlan {
+    /// Per camera parameter (κ·D + k): its shared block, or [`SharedPlan::NONE`].
+    pub block: Vec<u32>,
+    /// Per camera parameter: its index within the block.
+    pub local: Vec<u16>,
+    /// Per shared block: its size n_b, the offset of its n_b² matrix in
+    /// [`Chunk::s_shared`], of its 3·n_b column sum in the scratch, and its
+    /// first unknown.
+    pub size: Vec<usize>,
+    pub matrix_at: Vec<usize>,
+    pub sum_at: Vec<usize>,
+    pub first_unknown: Vec<u32>,
+}
+
+impl SharedPlan {
+    pub const NONE: u32 = u32::MAX;
+
+    /// From the layout: block b's unknowns are `block_start[b]..block_start[b + 1]`,
+    /// and a block is shared when more than one camera has a copy of it.
+    pub fn new(unknown: &[u32], block_start: &[u32], dim: usize) -> Option<Self> {
+        let nb = block_start.len() - 1;
+        let block_of = |u: u32| block_start.partition_point(|&s| s <= u) - 1;
+        let mut copies = vec![0usize; nb];
+        for cam in unknown.chunks(dim) {
+            let mut last = usize::MAX;
+            for &u in cam {
+                let b = block_of(u);
+                if b != last {
+                    copies[b] += 1;
+                    last = b;
+                }
+            }
+        }
+        let mut index = vec![Self::NONE; nb];
+        let mut plan = SharedPlan {
+            block: Vec::with_capacity(unknown.len()),
+            local: Vec::with_capacity(unknown.len()),
+            size: Vec::new(),
+            matrix_at: Vec::new(),
+            sum_at: Vec::new(),
+            first_unknown: Vec::new(),
+        };
+        let (mut matrix_at, mut sum_at) = (0, 0);
+        for b in 0..nb {
+            if copies[b] > 1 {
+                let n = (block_start[b + 1] - block_start[b]) as usize;
+                index[b] = plan.size.len() as u32;
+                plan.size.push(n);
+                plan.matrix_at.push(matrix_at);
+                plan.sum_at.push(sum_at);
+                plan.first_unknown.push(block_start[b]);
+                matrix_at += n * n;
+                sum_at += 3 * n;
+            }
+        }
+        if plan.size.is_empty() {
+            return None;
+        }
+        for &u in unknown {
+            let b = block_of(u);
+            plan.block.push(index[b]);
+            plan.local.push((u - block_start[b]) as u16);
+        }
+        plan.matrix_at.push(matrix_at);
+        plan.sum_at.push(sum_at);
+        Some(plan)
+    }
+
+    pub fn num_blocks(&self) -> usize {
+        self.size.len()
+    }
+}
 
 /// A damped block was not positive definite: the trial fails and the
 /// damping grows. Which block, and where.
@@ -120,9 +206,14 @@ pub(crate) struct Chunk {
     pub s_diag: Vec<f64>,    // D×D per camera: −Σ Wᵀ E⁻¹ W
     pub s_pairs: Vec<f64>,   // D×D per pair
     pub rhs: Vec<f64>,       // D per camera: Σ Wᵀ E⁻¹ g_α
-    pub prod: Vec<f64>,      // D per camera: Σ Wᵀ E⁻¹ W v of the last product
-    pub y: Vec<f64>,         // scratch: E⁻¹ W of one point's observations
-    pub h_local: Vec<f64>,   // scratch: (D+3)² residual Hessian of one observation
+    /// Per shared block (with a [`SharedPlan`]): −Σ_α Σ_bᵀ E_α⁻¹ Σ_b, n_b×n_b.
+    pub s_shared: Vec<f64>,
+    pub shared: Option<Arc<SharedPlan>>,
+    pub shared_sum: Vec<f64>, // scratch: one point's Σ_b, 3×n_b per shared block
+    pub shared_touched: Vec<u32>, // scratch: the shared blocks one point's views have
+    pub prod: Vec<f64>,       // D per camera: Σ Wᵀ E⁻¹ W v of the last product
+    pub y: Vec<f64>,          // scratch: E⁻¹ W of one point's observations
+    pub h_local: Vec<f64>,    // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
     pub dp: Vec<f64>,         // 3 per point
     pub x_new: Vec<[f64; 3]>, // per point
@@ -153,6 +244,7 @@ impl Chunk {
         problem_cameras: usize,
         pattern: &Pattern,
         with_pairs: bool,
+        shared: Option<Arc<SharedPlan>>,
         cameras_of_obs: impl Iterator<Item = u32>,
     ) -> Self {
         let (np, no) = (points.len(), obs.len());
@@ -192,6 +284,10 @@ impl Chunk {
                 }
             ],
             rhs: vec![0.0; dim * problem_cameras],
+            s_shared: vec![0.0; shared.as_ref().map_or(0, |p| p.matrix_at[p.num_blocks()])],
+            shared_sum: vec![0.0; shared.as_ref().map_or(0, |p| p.sum_at[p.num_blocks()])],
+            shared_touched: Vec::new(),
+            shared,
             prod: vec![0.0; dim * problem_cameras],
             y: vec![0.0; 3 * dim * pattern.max_track],
             h_local: vec![0.0; (dim + 3) * (dim + 3)],
@@ -216,14 +312,15 @@ impl Chunk {
     /// Splits the problem's points into `n` contiguous chunks of about equal
     /// work: a point costs its observations plus its camera pairs (the
     /// Schur complement's work grows with the square of the track length).
-    /// Splits the points into `n` chunks of similar work; `with_pairs`:
-    /// whether elimination will form camera-pair blocks (not for the
-    /// iterative solver).
+    /// `with_pairs`: whether elimination will form camera-pair blocks (not for the
+    /// iterative solver); `shared`: the shared blocks whose exact diagonal
+    /// blocks elimination sums (the folded iterative solver).
     pub fn split<C: CameraModel>(
         problem: &Problem<C>,
         pattern: &Pattern,
         n: usize,
         with_pairs: bool,
+        shared: Option<Arc<SharedPlan>>,
     ) -> Vec<Chunk> {
         let ranges = problem.point_ranges();
         let np = problem.num_points();
@@ -249,6 +346,7 @@ impl Chunk {
                 problem.num_cameras(),
                 pattern,
                 with_pairs,
+                shared.clone(),
                 cams,
             ));
             start = end;

@@ -25,7 +25,7 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{for_each_chunk, Chunk, NotPositiveDefinite, Pattern};
+use crate::blocks::{for_each_chunk, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
 use crate::camera::CameraModel;
 use crate::problem::Problem;
 
@@ -97,6 +97,8 @@ impl Chunk {
             let p = p as usize;
             self.s_pairs[p * dd..(p + 1) * dd].fill(0.0);
         }
+        self.s_shared.fill(0.0);
+        let shared = self.shared.clone();
         let ranges = problem.point_ranges();
         for a in self.points.clone() {
             let la = a - self.points.start;
@@ -156,6 +158,25 @@ impl Chunk {
                 }
                 let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
                 sub_wt_y_lower::<C>(s, w, y);
+                if let Some(plan) = &shared {
+                    add_shared_columns(
+                        plan,
+                        cam,
+                        dim,
+                        w,
+                        &mut self.shared_sum,
+                        &mut self.shared_touched,
+                    );
+                }
+            }
+            if let Some(plan) = &shared {
+                sub_shared_blocks(
+                    plan,
+                    &inv,
+                    &mut self.s_shared,
+                    &mut self.shared_sum,
+                    &mut self.shared_touched,
+                );
             }
             // Off-diagonal blocks for every pair i < j of this point's views
             // (not needed when S is applied matrix-free).
@@ -378,6 +399,62 @@ impl Chunk {
 /// The lower triangle (l ≤ k) of S −= Wᵀ Y: diagonal blocks are symmetric
 /// and only their lower triangle is assembled.
 #[inline(always)]
+/// Adds camera `cam`'s W columns of its shared blocks to their column sums
+/// Σ_b (3×n_b, row-major), noting the blocks touched.
+fn add_shared_columns(
+    plan: &SharedPlan,
+    cam: usize,
+    dim: usize,
+    w: &[f64],
+    sums: &mut [f64],
+    touched: &mut Vec<u32>,
+) {
+    for k in 0..dim {
+        let b = plan.block[cam * dim + k];
+        if b == SharedPlan::NONE {
+            continue;
+        }
+        let b = b as usize;
+        let (n, at) = (plan.size[b], plan.sum_at[b]);
+        let j = plan.local[cam * dim + k] as usize;
+        if !touched.contains(&(b as u32)) {
+            touched.push(b as u32);
+        }
+        for r in 0..3 {
+            sums[at + r * n + j] += w[r * dim + k];
+        }
+    }
+}
+
+/// s_b −= Σ_bᵀ E⁻¹ Σ_b for the blocks one point touched (lower triangle), and
+/// clears their sums.
+fn sub_shared_blocks(
+    plan: &SharedPlan,
+    inv: &[f64; 9],
+    s_shared: &mut [f64],
+    sums: &mut [f64],
+    touched: &mut Vec<u32>,
+) {
+    for &b in touched.iter() {
+        let b = b as usize;
+        let (n, at, m) = (plan.size[b], plan.sum_at[b], plan.matrix_at[b]);
+        let sum = &mut sums[at..at + 3 * n];
+        for k in 0..n {
+            let y = [
+                inv[0] * sum[k] + inv[1] * sum[n + k] + inv[2] * sum[2 * n + k],
+                inv[3] * sum[k] + inv[4] * sum[n + k] + inv[5] * sum[2 * n + k],
+                inv[6] * sum[k] + inv[7] * sum[n + k] + inv[8] * sum[2 * n + k],
+            ];
+            for l in 0..=k {
+                s_shared[m + k * n + l] -=
+                    y[0] * sum[l] + y[1] * sum[n + l] + y[2] * sum[2 * n + l];
+            }
+        }
+        sum.fill(0.0);
+    }
+    touched.clear();
+}
+
 fn sub_wt_y_lower<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
     let dim = C::DIM;
     // Exact lengths up front, so that the loops run without bounds checks.
@@ -469,7 +546,7 @@ mod tests {
 }
 
 #[cfg(test)]
-mod schur_equals_dense {
+pub(crate) mod schur_equals_dense {
     use crate::blocks::{Chunk, Pattern};
     use crate::camera::{CameraModel, KanataniCamera};
     use crate::linear::dense::DenseSystem;
@@ -477,7 +554,7 @@ mod schur_equals_dense {
     use crate::so3;
 
     /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
-    fn problem() -> Problem<KanataniCamera> {
+    pub(crate) fn problem() -> Problem<KanataniCamera> {
         let cams: Vec<KanataniCamera> = (0..4)
             .map(|k| KanataniCamera {
                 f: 500.0 + 20.0 * k as f64,
@@ -523,7 +600,7 @@ mod schur_equals_dense {
         fixed[1] = 1 << 4;
         let lambda = 1e-3;
         let pattern = Pattern::new(&problem);
-        let mut chunks = Chunk::split(&problem, &pattern, 3, true);
+        let mut chunks = Chunk::split(&problem, &pattern, 3, true, None);
         let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
         for ch in &mut chunks {
             ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, false)

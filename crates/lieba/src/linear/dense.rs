@@ -47,6 +47,12 @@ impl DenseSystem {
         }
     }
 
+    /// The assembled matrix (lower triangle), before factorisation.
+    #[cfg(test)]
+    pub fn matrix(&self) -> &Mat<f64> {
+        &self.mat
+    }
+
     /// Fills S (lower triangle) and b = −g_c + Σ Wᵀ E⁻¹ g_α.
     pub fn assemble(&mut self, blocks: &CameraBlocks, pattern: &Pattern) {
         let dim = self.dim;

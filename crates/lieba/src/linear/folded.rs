@@ -38,8 +38,9 @@ use super::dense::DenseSystem;
 use super::iterative::IterativeSystem;
 use super::sparse::SparseSystem;
 use super::{CameraBlocks, LinearSolver};
-use crate::blocks::{NotPositiveDefinite, Pattern};
+use crate::blocks::{NotPositiveDefinite, Pattern, SharedPlan};
 use crate::error::Result;
+use std::sync::Arc;
 
 /// The high bit of a plan entry: the element lands on the diagonal twice
 /// (both copies of a shared parameter in a pair block).
@@ -73,6 +74,27 @@ pub(crate) struct FoldedSystem {
     /// parameters and its product.
     v: Vec<f64>,
     out: Vec<f64>,
+    /// Conjugate gradients' preconditioner (empty for the other solvers).
+    jacobi: Jacobi,
+}
+
+/// The block-Jacobi preconditioner of the folded system: the inverses of
+/// its diagonal blocks, one per parameter block. A block that one camera
+/// owns is that camera's diagonal block of S restricted to it; a shared
+/// block is exact too, from the sums that elimination forms with
+/// [`SharedPlan`] (without them, the pair blocks' share would be missing,
+/// and it is what the flat directions of shared intrinsics are made of).
+#[derive(Default)]
+struct Jacobi {
+    shared: Option<Arc<SharedPlan>>,
+    /// Per camera parameter, its block.
+    block_of: Vec<u32>,
+    block_start: Vec<u32>,
+    /// Per block, where its matrix is gathered in `values` (n_b² each).
+    block_at: Vec<usize>,
+    values: Vec<f64>,
+    /// Per unknown, whether it is constant.
+    constant: Vec<bool>,
 }
 
 impl FoldedSystem {
@@ -102,12 +124,35 @@ impl FoldedSystem {
             LinearSolver::Auto => LinearSolver::Iterative,
             other => other,
         };
+        let mut block_of = vec![0u32; n];
+        for b in 0..nb {
+            for u in block_start[b]..block_start[b + 1] {
+                block_of[u as usize] = b as u32;
+            }
+        }
         if matches!(choice, LinearSolver::Dense | LinearSolver::Iterative) {
+            let mut jacobi = Jacobi::default();
             let backend = if choice == LinearSolver::Dense {
                 super::check_dense_size(nc, n)?;
                 Backend::Dense(DenseSystem::new(n, 1, threads))
             } else {
-                Backend::Iterative(IterativeSystem::new(n, 1))
+                let starts: Vec<usize> = block_start.iter().map(|&s| s as usize).collect();
+                let mut at = Vec::with_capacity(nb + 1);
+                let mut total = 0;
+                for b in 0..nb {
+                    at.push(total);
+                    total += (starts[b + 1] - starts[b]).pow(2);
+                }
+                at.push(total);
+                jacobi = Jacobi {
+                    shared: SharedPlan::new(unknown, block_start, dim).map(Arc::new),
+                    block_of: unknown.iter().map(|&u| block_of[u as usize]).collect(),
+                    block_start: block_start.to_vec(),
+                    block_at: at,
+                    values: vec![0.0; total],
+                    constant: vec![false; n],
+                };
+                Backend::Iterative(IterativeSystem::with_blocks(&starts))
             };
             return Ok(FoldedSystem {
                 dim,
@@ -126,13 +171,8 @@ impl FoldedSystem {
                 },
                 v: vec![0.0; unknown.len()],
                 out: vec![0.0; unknown.len()],
+                jacobi,
             });
-        }
-        let mut block_of = vec![0u32; n];
-        for b in 0..nb {
-            for u in block_start[b]..block_start[b + 1] {
-                block_of[u as usize] = b as u32;
-            }
         }
         let u = |c: usize, k: usize| unknown[c * dim + k] as usize;
         // The block pattern: per column block, the row blocks below it that
@@ -238,6 +278,7 @@ impl FoldedSystem {
             pair_sum: vec![0.0; pattern.pairs.len() * dim * dim],
             v: Vec::new(),
             out: Vec::new(),
+            jacobi: Jacobi::default(),
         })
     }
 
@@ -245,6 +286,12 @@ impl FoldedSystem {
     /// conjugate gradients, which apply Pᵀ S P matrix-free.
     pub fn needs_pairs(&self) -> bool {
         !matches!(self.backend, Backend::Iterative(_))
+    }
+
+    /// The shared blocks whose diagonal blocks elimination must sum (for
+    /// conjugate gradients' preconditioner).
+    pub fn shared_plan(&self) -> Option<Arc<SharedPlan>> {
+        self.jacobi.shared.clone()
     }
 
     pub fn kind(&self) -> LinearSolver {
@@ -273,19 +320,20 @@ impl FoldedSystem {
         let dd = dim * dim;
         let nc = self.unknown.len() / dim;
         if let Backend::Iterative(system) = &mut self.backend {
-            // Jacobi: the diagonal of Pᵀ S P from the cameras' diagonal
-            // blocks (the pair blocks' share of a shared parameter's
-            // diagonal is left out: a preconditioner needs no exactness).
-            self.x.fill(0.0);
             self.rhs.fill(0.0);
             for c in 0..nc {
                 for k in 0..dim {
-                    let u = self.unknown[c * dim + k] as usize;
-                    self.x[u] += blocks.diagonal(c, k, k);
-                    self.rhs[u] += blocks.rhs(c, k);
+                    self.rhs[self.unknown[c * dim + k] as usize] += blocks.rhs(c, k);
                 }
             }
-            return system.assemble_diagonal(&self.x, &self.rhs);
+            self.jacobi.gather(&self.unknown, blocks);
+            let jacobi = &self.jacobi;
+            return system.assemble_blocks(
+                |b, m| {
+                    m.copy_from_slice(&jacobi.values[jacobi.block_at[b]..jacobi.block_at[b + 1]])
+                },
+                &self.rhs,
+            );
         }
         self.pair_sum.fill(0.0);
         for ch in blocks.chunks {
@@ -430,6 +478,74 @@ impl FoldedSystem {
     }
 }
 
+impl Jacobi {
+    /// Gathers every block's lower triangle into `values`: the copies'
+    /// elements of their cameras' diagonal blocks of S, but for a shared
+    /// block the copies' G + λD plus the chunks' −Σ Σ_bᵀ E⁻¹ Σ_b, which
+    /// hold every elimination term of its copies and of their pairs. A
+    /// constant unknown's row and column are those of the identity.
+    fn gather(&mut self, unknown: &[u32], blocks: &CameraBlocks) {
+        let dim = blocks.dim;
+        self.values.fill(0.0);
+        self.constant.fill(false);
+        for (i, &u) in unknown.iter().enumerate() {
+            if blocks.fixed[i / dim] & (1 << (i % dim)) != 0 {
+                self.constant[u as usize] = true;
+            }
+        }
+        let none = SharedPlan::NONE;
+        let shared_block = |i: usize| self.shared.as_ref().map_or(none, |p| p.block[i]);
+        for c in 0..unknown.len() / dim {
+            for k in 0..dim {
+                let b = self.block_of[c * dim + k] as usize;
+                let start = self.block_start[b];
+                let n = (self.block_start[b + 1] - start) as usize;
+                let shared = shared_block(c * dim + k) != none;
+                for l in 0..=k {
+                    if self.block_of[c * dim + l] as usize != b {
+                        continue;
+                    }
+                    let (x, y) = (unknown[c * dim + k], unknown[c * dim + l]);
+                    let (r, q) = ((x.max(y) - start) as usize, (x.min(y) - start) as usize);
+                    self.values[self.block_at[b] + r * n + q] += if shared {
+                        blocks.damped_gauss_newton(c, k, l)
+                    } else {
+                        blocks.diagonal(c, k, l)
+                    };
+                }
+            }
+        }
+        if let Some(plan) = &self.shared {
+            for s in 0..plan.num_blocks() {
+                let (n, m, first) = (plan.size[s], plan.matrix_at[s], plan.first_unknown[s]);
+                let b = self.block_of_unknown(first);
+                let at = self.block_at[b];
+                for k in 0..n {
+                    for l in 0..=k {
+                        let (ck, cl) = (
+                            self.constant[first as usize + k],
+                            self.constant[first as usize + l],
+                        );
+                        if ck || cl {
+                            continue;
+                        }
+                        let v: f64 = blocks
+                            .chunks
+                            .iter()
+                            .map(|ch| ch.s_shared[m + k * n + l])
+                            .sum();
+                        self.values[at + k * n + l] += v;
+                    }
+                }
+            }
+        }
+    }
+
+    fn block_of_unknown(&self, u: u32) -> usize {
+        self.block_start.partition_point(|&s| s <= u) - 1
+    }
+}
+
 /// y = Pᵀ S P x with S applied by `apply` in the cameras' parameters
 /// (`v`, `out`: scratch of that length).
 fn folded_product(
@@ -447,5 +563,89 @@ fn folded_product(
     y.fill(0.0);
     for (o, &u) in out.iter().zip(unknown) {
         y[u as usize] += o;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::blocks::Chunk;
+    use crate::camera::{CameraModel, KanataniCamera};
+
+    /// The block-Jacobi preconditioner's blocks, shared ones included, are
+    /// the diagonal blocks of the dense folded Pᵀ S P, constants and all.
+    #[test]
+    fn the_preconditioner_blocks_are_the_folded_systems_diagonal_blocks() {
+        let mut problem = crate::schur::schur_equals_dense::problem();
+        let d = KanataniCamera::DIM;
+        // f, u0, v0 shared by cameras 0, 1 and by 2, 3 (equal values, as
+        // share_blocks asks); every camera has its own pose.
+        for k in [1, 3] {
+            let (f, u0, v0) = (
+                problem.cameras[k - 1].f,
+                problem.cameras[k - 1].u0,
+                problem.cameras[k - 1].v0,
+            );
+            let cam = &mut problem.cameras[k];
+            (cam.f, cam.u0, cam.v0) = (f, u0, v0);
+        }
+        problem
+            .share_blocks(&[3, 6], &[0, 10, 0, 11, 1, 12, 1, 13])
+            .unwrap();
+        let layout = problem.layout().unwrap();
+        let (unknown, starts) = (layout.unknowns().to_vec(), layout.block_starts().to_vec());
+        // Camera 0's pose held (the gauge), and u0 of the second shared block.
+        let fixed = [0b111_111_000, 0, 1 << 1, 1 << 1];
+        let pattern = Pattern::new(&problem);
+        let mut dense =
+            FoldedSystem::new(LinearSolver::Dense, &unknown, &starts, d, &pattern, 1).unwrap();
+        let mut cg =
+            FoldedSystem::new(LinearSolver::Iterative, &unknown, &starts, d, &pattern, 1).unwrap();
+        let plan = cg.shared_plan();
+        assert_eq!(plan.as_ref().map(|p| p.num_blocks()), Some(2));
+        let mut chunks = Chunk::split(&problem, &pattern, 3, true, plan);
+        let nc = problem.num_cameras();
+        let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
+        let lambda = 1e-3;
+        for ch in &mut chunks {
+            ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, false)
+                .unwrap();
+            ch.eliminate(&problem, &pattern, lambda, false, true)
+                .unwrap();
+            g.iter_mut().zip(&ch.g).for_each(|(a, b)| *a += b);
+            gd.iter_mut().zip(&ch.g_diag_gn).for_each(|(a, b)| *a += b);
+            gc.iter_mut().zip(&ch.gc).for_each(|(a, b)| *a += b);
+        }
+        let blocks = CameraBlocks {
+            dim: d,
+            g: &g,
+            g_diag_gn: &gd,
+            gc: &gc,
+            lambda,
+            fixed: &fixed,
+            chunks: &chunks,
+        };
+        dense.assemble(&blocks, &pattern).unwrap();
+        cg.jacobi.gather(&unknown, &blocks);
+        let Backend::Dense(system) = &dense.backend else {
+            panic!("dense backend")
+        };
+        let m = system.matrix();
+        let mut largest = 0.0f64;
+        for b in 0..starts.len() - 1 {
+            let (s, n) = (starts[b] as usize, (starts[b + 1] - starts[b]) as usize);
+            for r in 0..n {
+                for q in 0..=r {
+                    let want = m[(s + r, s + q)];
+                    let got = cg.jacobi.values[cg.jacobi.block_at[b] + r * n + q];
+                    assert!(
+                        (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+                        "block {b} ({r}, {q}): {got} against {want}"
+                    );
+                    largest = largest.max(want.abs());
+                }
+            }
+        }
+        assert!(largest > 1.0, "the blocks are not trivial");
     }
 }

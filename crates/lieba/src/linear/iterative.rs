@@ -20,7 +20,11 @@ const MAX_ITERATIONS: usize = 500;
 
 pub(crate) struct IterativeSystem {
     dim: usize,
-    /// Per camera, the inverse of its diagonal block of S (D×D).
+    /// The preconditioner's blocks: block i is unknowns
+    /// `block_start[i]..block_start[i + 1]`, its inverse (full storage) at
+    /// `precond[precond_at[i]..]`. One block per camera without sharing.
+    block_start: Vec<usize>,
+    precond_at: Vec<usize>,
     precond: Vec<f64>,
     b: Vec<f64>,
     x: Vec<f64>,
@@ -36,17 +40,40 @@ pub(crate) struct IterativeSystem {
 
 impl IterativeSystem {
     pub fn new(num_cameras: usize, dim: usize) -> Self {
-        let n = num_cameras * dim;
+        let starts: Vec<usize> = (0..=num_cameras).map(|c| c * dim).collect();
+        let mut s = Self::with_blocks(&starts);
+        s.dim = dim;
+        s
+    }
+
+    /// A system whose preconditioner has the blocks `block_start[i]..block_start[i + 1]`
+    /// (the folded system's parameter blocks). Only
+    /// [`IterativeSystem::assemble_blocks`] fills it.
+    pub fn with_blocks(block_start: &[usize]) -> Self {
+        let nb = block_start.len() - 1;
+        let n = block_start[nb];
+        let mut precond_at = Vec::with_capacity(nb + 1);
+        let mut at = 0;
+        let mut largest = 0;
+        for i in 0..nb {
+            precond_at.push(at);
+            let len = block_start[i + 1] - block_start[i];
+            at += len * len;
+            largest = largest.max(len);
+        }
+        precond_at.push(at);
         IterativeSystem {
-            dim,
-            precond: vec![0.0; n * dim],
+            dim: 0,
+            block_start: block_start.to_vec(),
+            precond_at,
+            precond: vec![0.0; at],
             b: vec![0.0; n],
             x: vec![0.0; n],
             r: vec![0.0; n],
             z: vec![0.0; n],
             p: vec![0.0; n],
             q: vec![0.0; n],
-            scratch: vec![0.0; dim * dim],
+            scratch: vec![0.0; largest * largest],
             last_iterations: 0,
         }
     }
@@ -72,19 +99,27 @@ impl IterativeSystem {
         Ok(())
     }
 
-    /// For a system of 1×1 blocks (dim 1): the Jacobi preconditioner from
-    /// the diagonal, and b.
-    pub fn assemble_diagonal(
+    /// The preconditioner from blocks that `fill(i, m)` writes (block i's
+    /// lower triangle, row-major, into the zeroed n_i×n_i `m`), and b. A
+    /// block that is not positive definite is reported as `camera: i`.
+    pub fn assemble_blocks(
         &mut self,
-        diag: &[f64],
+        mut fill: impl FnMut(usize, &mut [f64]),
         b: &[f64],
     ) -> Result<(), NotPositiveDefinite> {
-        debug_assert_eq!(self.dim, 1);
-        for (i, &d) in diag.iter().enumerate() {
-            if !(d > 0.0) || !d.is_finite() {
-                return Err(NotPositiveDefinite::CameraBlock { camera: i });
+        for i in 0..self.block_start.len() - 1 {
+            let n = self.block_start[i + 1] - self.block_start[i];
+            let m = &mut self.scratch[..n * n];
+            m.fill(0.0);
+            fill(i, m);
+            for k in 0..n {
+                for l in 0..k {
+                    m[l * n + k] = m[k * n + l];
+                }
             }
-            self.precond[i] = 1.0 / d;
+            let at = self.precond_at[i];
+            spd_inverse(m, &mut self.precond[at..at + n * n], n)
+                .map_err(|()| NotPositiveDefinite::CameraBlock { camera: i })?;
         }
         self.b.copy_from_slice(b);
         Ok(())
@@ -151,15 +186,19 @@ impl IterativeSystem {
 
     /// z = M⁻¹ r, block by block.
     fn precondition(&mut self) {
-        let dim = self.dim;
-        for c in 0..self.r.len() / dim {
-            let m = &self.precond[c * dim * dim..(c + 1) * dim * dim];
-            for k in 0..dim {
-                let mut s = 0.0;
-                for l in 0..dim {
-                    s += m[k * dim + l] * self.r[c * dim + l];
-                }
-                self.z[c * dim + k] = s;
+        for i in 0..self.block_start.len() - 1 {
+            let (start, n) = (
+                self.block_start[i],
+                self.block_start[i + 1] - self.block_start[i],
+            );
+            let m = &self.precond[self.precond_at[i]..self.precond_at[i] + n * n];
+            let r = &self.r[start..start + n];
+            for (k, z) in self.z[start..start + n].iter_mut().enumerate() {
+                *z = m[k * n..(k + 1) * n]
+                    .iter()
+                    .zip(r)
+                    .map(|(a, b)| a * b)
+                    .sum();
             }
         }
     }
@@ -172,6 +211,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// The inverse of a symmetric positive definite D×D matrix `m` (full
 /// storage), by Cholesky, into `out`.
 fn spd_inverse(m: &mut [f64], out: &mut [f64], dim: usize) -> Result<(), ()> {
+    assert!(dim <= 32, "blocks of at most 32 parameters");
     // In-place Cholesky: lower triangle of m becomes L.
     for j in 0..dim {
         let mut d = m[j * dim + j];

@@ -54,6 +54,21 @@ impl CameraBlocks<'_> {
         v
     }
 
+    /// Element (k, l), k ≥ l, of camera c's G + λ·diag, without the
+    /// elimination's terms.
+    #[inline]
+    pub fn damped_gauss_newton(&self, c: usize, k: usize, l: usize) -> f64 {
+        if self.is_fixed(c, k) || self.is_fixed(c, l) {
+            return if k == l { 1.0 } else { 0.0 };
+        }
+        let (dim, dd) = (self.dim, self.dim * self.dim);
+        let mut v = self.g[c * dd + k * dim + l];
+        if k == l {
+            v += self.lambda * self.g_diag_gn[c * dim + k];
+        }
+        v
+    }
+
     /// Element (k, l) of the block of pair p = (a, b): rows of camera a's
     /// parameter k, columns of camera b's parameter l.
     #[inline]
@@ -185,6 +200,15 @@ impl ReducedSystem {
             ReducedSystem::Folded(s) => return s.assemble(blocks, pattern),
         }
         Ok(())
+    }
+
+    /// The shared parameter blocks whose diagonal blocks point elimination
+    /// must sum (the folded system's conjugate gradients).
+    pub fn shared_plan(&self) -> Option<std::sync::Arc<crate::blocks::SharedPlan>> {
+        match self {
+            ReducedSystem::Folded(s) => s.shared_plan(),
+            _ => None,
+        }
     }
 
     /// Whether point elimination must form the camera-pair blocks.

@@ -79,7 +79,13 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             )?,
             None => ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
         };
-        let chunks = Chunk::split(problem, &pattern, threads, rcs.needs_pairs());
+        let chunks = Chunk::split(
+            problem,
+            &pattern,
+            threads,
+            rcs.needs_pairs(),
+            rcs.shared_plan(),
+        );
         Ok(Solver {
             pool,
             chunks,
