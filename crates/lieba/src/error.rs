@@ -214,6 +214,9 @@ pub enum Error {
         gib: f64,
         max_gib: f64,
     },
+    /// The covariance cannot be computed (which parameters, and why).
+    #[error("covariance: {0}")]
+    Covariance(String),
     /// The worker threads could not be started.
     #[error("cannot start {threads} threads: {message}")]
     Threads { threads: usize, message: String },

@@ -5,7 +5,7 @@
 //!
 //! The modules below are listed in the order data flows through a solve:
 //! read → initial values → options, gauge and preprocessing → evaluate →
-//! Schur → linear solve → strategy and LM → summary → report. The paper's
+//! Schur → linear solve → strategy and LM → summary → covariance → report. The paper's
 //! reproductions (the two-view pipeline, its experiment and the synthetic
 //! generator) are in [`paper`], built on that core.
 
@@ -37,6 +37,8 @@ mod linear;
 mod summary;
 mod strategy;
 mod lm;
+// How sure the solution is:
+pub mod covariance;
 // The HTML report: the `report` feature (lieba-cli and lieba-py turn it on).
 #[cfg(feature = "report")]
 pub mod report;
@@ -44,6 +46,7 @@ pub mod report;
 pub mod paper;
 
 pub use camera::{BalCamera, CameraModel, KanataniCamera};
+pub use covariance::{covariance, Covariance, CovarianceGauge, CovarianceOptions};
 pub use error::{Error, GaugeFailure, Location, ProjectionFailure, Result};
 pub use gauge::GaugeParams;
 pub use init::InitReport;

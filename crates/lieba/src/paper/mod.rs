@@ -7,8 +7,11 @@
 //!   (Bougnoux), the relative pose, triangulation and bundle adjustment,
 //!   compared with the optimal F;
 //! - [`experiment`]: the paper's two-view experiment (Sec. 7.1), simulated;
-//! - [`synthetic`]: seeded synthetic BAL problems of any size.
+//! - [`synthetic`]: seeded synthetic BAL problems of any size;
+//! - [`accuracy`]: the predicted covariance checked against simulated
+//!   scatter (NEES, trace ratios, the KCR lower bound).
 
+pub mod accuracy;
 pub mod experiment;
 pub mod synthetic;
 pub mod two_view;

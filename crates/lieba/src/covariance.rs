@@ -1,0 +1,1203 @@
+//! How sure the solution is: the covariance of the cameras' and points'
+//! parameters at the solution (docs/method.md §10).
+//!
+//! With J the Jacobian of the pixel residuals and σ the pixel noise, the
+//! covariance of the estimate is σ² H⁻¹, H = JᵀJ (the Gauss–Newton Hessian
+//! at the solution, λ = 0). H is singular by the 7 freedoms of the frame
+//! (method.md §5), so the covariance exists only in a gauge:
+//!
+//! * `lieba`: camera 1's pose held, and the centre component of camera 2
+//!   that the scale moves most (the paper's gauge, in the frame the result
+//!   is written in);
+//! * `two-cams-from-world`: COLMAP's: camera 1's pose held, and the
+//!   component of camera 2's centre parameters along which camera 2 lies
+//!   farthest from camera 1 in camera 1's axes;
+//! * `minimum-trace`: no parameter held; the Moore–Penrose inverse H⁺, whose
+//!   trace is the least of all gauges (photogrammetry's inner constraints).
+//!   With N the 7 similarity generators (H N = 0) and P = I − N(NᵀN)⁻¹Nᵀ,
+//!   H⁺ = P G P for any gauge's generalised inverse G, so it is the `lieba`
+//!   gauge's covariance with the similarity projected out;
+//! * `constants`: the caller's constants (held points or poses) already fix
+//!   the frame; H restricted to the free parameters is regular and the
+//!   covariance is unique.
+//!
+//! Everything goes through the Schur complement, never through H⁻¹ whole.
+//! With S = A − Σ Wᵀ E⁻¹ W the reduced camera matrix at λ = 0 (in the
+//! unknowns when cameras share parameters) and Y_i = E_α⁻¹ W_αi:
+//!
+//! ```text
+//!     Σ_cc′ = S⁻¹[c, c′]
+//!     Σ_cα  = −Σ_j S⁻¹[c, c_j] Y_jᵀ
+//!     Σ_αβ  = δ_αβ E_α⁻¹ + Σ_i Σ_j Y_αi S⁻¹[c_i, c_j] Y_βjᵀ
+//! ```
+//!
+//! S⁻¹ is formed dense (its size is the camera unknowns'), so the points
+//! need only the blocks of camera pairs that see a common point. The scale
+//! is σ̂² = e² of Eq. 33 (with its dof), or a σ the caller gives.
+
+use crate::blocks::{for_each_chunk, Chunk, Pattern};
+use crate::camera::CameraModel;
+use crate::error::{Error, Result};
+use crate::gauge::GaugeParams;
+use crate::linear::{check_dense_size, CameraBlocks};
+use crate::loss::Loss;
+use crate::problem::Problem;
+use crate::so3;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::linalg::cholesky::llt::factor::LltError;
+use faer::{Conj, Mat, Par};
+use rayon::prelude::*;
+
+/// The gauge a covariance is expressed in (see the module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CovarianceGauge {
+    /// Camera 1's pose and one centre component of camera 2 held.
+    Lieba,
+    /// COLMAP's two-camera gauge.
+    TwoCamsFromWorld,
+    /// The Moore–Penrose inverse: nothing held, the similarity projected out.
+    #[default]
+    MinimumTrace,
+}
+
+impl CovarianceGauge {
+    pub const WORDS: [&'static str; 3] = ["lieba", "two-cams-from-world", "minimum-trace"];
+
+    pub fn word(self) -> &'static str {
+        match self {
+            CovarianceGauge::Lieba => "lieba",
+            CovarianceGauge::TwoCamsFromWorld => "two-cams-from-world",
+            CovarianceGauge::MinimumTrace => "minimum-trace",
+        }
+    }
+
+    pub fn parse(word: &str) -> Option<Self> {
+        match word {
+            "lieba" => Some(CovarianceGauge::Lieba),
+            "two-cams-from-world" => Some(CovarianceGauge::TwoCamsFromWorld),
+            "minimum-trace" => Some(CovarianceGauge::MinimumTrace),
+            _ => None,
+        }
+    }
+}
+
+/// A camera's or a point's parameter block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Block {
+    Camera(usize),
+    Point(usize),
+}
+
+/// What to compute.
+#[derive(Clone, Debug)]
+pub struct CovarianceOptions {
+    pub gauge: CovarianceGauge,
+    /// The pixel noise σ; `None`: σ̂ = e of Eq. 33.
+    pub sigma: Option<f64>,
+    /// Cross-covariances wanted, as (row block, column block).
+    pub cross: Vec<(Block, Block)>,
+    /// The loss the solution was found with (its corrected Jacobians).
+    pub loss: Loss,
+    /// 0: all cores.
+    pub threads: usize,
+}
+
+impl Default for CovarianceOptions {
+    fn default() -> Self {
+        CovarianceOptions {
+            gauge: CovarianceGauge::default(),
+            sigma: None,
+            cross: Vec::new(),
+            loss: Loss::Trivial,
+            threads: 0,
+        }
+    }
+}
+
+/// One cross-covariance block, `rows × cols`, row-major.
+#[derive(Clone, Debug)]
+pub struct CrossCovariance {
+    pub a: Block,
+    pub b: Block,
+    pub rows: usize,
+    pub cols: usize,
+    pub values: Vec<f64>,
+}
+
+/// The covariance at a solution, scaled by σ².
+#[derive(Clone, Debug)]
+pub struct Covariance {
+    /// The gauge it is expressed in: a [`CovarianceGauge`] word, or
+    /// `constants` when the caller's constants fix the frame.
+    pub gauge: &'static str,
+    /// Per camera, the bits of the tangent parameters the gauge holds (their
+    /// rows and columns are 0).
+    pub gauge_held: Vec<u32>,
+    /// Per camera, the bits the caller holds.
+    pub held: Vec<u32>,
+    /// The σ (px) the covariance is scaled by, and whether it is σ̂ = e.
+    pub sigma: f64,
+    pub sigma_estimated: bool,
+    /// Degrees of freedom of Eq. 33.
+    pub dof: i64,
+    /// The camera's tangent parameters, in order (rotation in radians as
+    /// the so(3) correction of R ← exp([ω]×) R, then the model's).
+    pub parameter_names: &'static [&'static str],
+    /// Per camera, DIM×DIM row-major.
+    pub cameras: Vec<Vec<f64>>,
+    /// Per point, 3×3 row-major.
+    pub points: Vec<[f64; 9]>,
+    /// Per camera, the 3×3 covariance of its optical centre (propagated
+    /// from its parameters).
+    pub centres: Vec<[f64; 9]>,
+    pub cross: Vec<CrossCovariance>,
+    /// The largest relative residual of the similarity generators,
+    /// ‖J N‖/‖J_p N_p‖, for `minimum-trace` (0 otherwise).
+    pub null_space_residual: f64,
+}
+
+/// √(largest eigenvalue) of a 3×3 covariance: σ along the least
+/// determined direction.
+pub fn worst_sigma(m: &[f64; 9]) -> f64 {
+    let (values, _) = symmetric_eigen(m, 3);
+    values.iter().cloned().fold(0.0, f64::max).max(0.0).sqrt()
+}
+
+/// (median, largest) of [`worst_sigma`] over `blocks`; NaN for none.
+pub fn sigma_figures(blocks: &[[f64; 9]]) -> (f64, f64) {
+    let mut s: Vec<f64> = blocks.iter().map(worst_sigma).collect();
+    if s.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    s.sort_by(f64::total_cmp);
+    (s[s.len() / 2], s[s.len() - 1])
+}
+
+/// The covariance of `problem`'s parameters at their current values.
+pub fn covariance<C: GaugeParams>(
+    problem: &Problem<C>,
+    options: &CovarianceOptions,
+) -> Result<Covariance> {
+    if let Some(s) = options.sigma {
+        if !(s > 0.0) || !s.is_finite() {
+            return Err(Error::Covariance(format!(
+                "sigma must be a positive number of pixels (got {s})"
+            )));
+        }
+    }
+    let threads = if options.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        options.threads
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Threads {
+            threads,
+            message: e.to_string(),
+        })?;
+    pool.install(|| Engine::new(problem, options, threads, &pool)?.finish(problem, options))
+}
+
+/// The unknowns' S⁻¹, the chunks' blocks at the solution and, for the
+/// minimum-trace gauge, the similarity generators N and K = G N.
+struct Engine {
+    dim: usize,
+    /// Per camera parameter, its unknown.
+    unknown: Vec<u32>,
+    nu: usize,
+    chunks: Vec<Chunk>,
+    /// σ² S⁻¹ in the unknowns, held rows and columns 0.
+    inv: Mat<f64>,
+    sigma: f64,
+    sigma_estimated: bool,
+    dof: i64,
+    gauge: &'static str,
+    gauge_held: Vec<u32>,
+    held: Vec<u32>,
+    trace: Option<MinimumTrace>,
+}
+
+/// P G P = G − N M Kᵀ − K M Nᵀ + N M T M Nᵀ with M = (NᵀN)⁻¹, T = NᵀK.
+struct MinimumTrace {
+    /// N and K rows: per unknown and per point coordinate, 7 each.
+    n_u: Vec<[f64; 7]>,
+    n_p: Vec<[f64; 7]>,
+    k_u: Vec<[f64; 7]>,
+    k_p: Vec<[f64; 7]>,
+    m: [[f64; 7]; 7],
+    mtm: [[f64; 7]; 7],
+    residual: f64,
+}
+
+impl Engine {
+    fn new<C: GaugeParams>(
+        problem: &Problem<C>,
+        options: &CovarianceOptions,
+        threads: usize,
+        pool: &rayon::ThreadPool,
+    ) -> Result<Self> {
+        let (nc, dim) = (problem.num_cameras(), C::DIM);
+        let all = (1u32 << dim) - 1;
+        let mut held = problem.fixed.clone();
+        let mut seen = vec![false; nc];
+        for o in &problem.observations {
+            seen[o.camera as usize] = true;
+        }
+        // A camera nobody sees has no information: it is held whole.
+        for k in 0..nc {
+            if !seen[k] {
+                held[k] = all;
+            }
+        }
+        if let Some(layout) = &problem.layout {
+            layout.unify(&mut held, dim);
+        }
+        let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
+        let frame_fixed = problem.fixed_points.iter().any(|&f| f)
+            || (0..nc).any(|k| seen[k] && problem.fixed[k] & pose_bits != 0);
+        let (gauge, mut gauge_held) = if frame_fixed {
+            ("constants", vec![0u32; nc])
+        } else {
+            let g = match options.gauge {
+                CovarianceGauge::TwoCamsFromWorld => CovarianceGauge::TwoCamsFromWorld,
+                _ => CovarianceGauge::Lieba,
+            };
+            (options.gauge.word(), gauge_constants(problem, g, &seen)?)
+        };
+        if let Some(layout) = &problem.layout {
+            layout.unify(&mut gauge_held, dim);
+        }
+        let fixed: Vec<u32> = held.iter().zip(&gauge_held).map(|(a, b)| a | b).collect();
+
+        let (unknown, nu): (Vec<u32>, usize) = match &problem.layout {
+            Some(l) => (
+                l.unknowns().to_vec(),
+                *l.block_starts().last().unwrap() as usize,
+            ),
+            None => ((0..(nc * dim) as u32).collect(), nc * dim),
+        };
+        check_dense_size(nc, nu)?;
+        let pattern = Pattern::new(problem);
+        let mut chunks = Chunk::split(
+            problem,
+            &pattern,
+            threads.min(problem.num_points()).max(1),
+            true,
+            None,
+        );
+        // The blocks at the solution, with the caller's constants only (the
+        // gauge's parameters keep their Jacobian columns: the similarity
+        // generators need them).
+        let failed = std::sync::Mutex::new(None);
+        for_each_chunk(pool, &mut chunks, |c| {
+            if let Err(b) = c.evaluate(problem, &held, &options.loss, false) {
+                *failed.lock().unwrap() = Some(b);
+            }
+        });
+        if let Some(b) = failed.into_inner().unwrap() {
+            return Err(Error::Covariance(format!(
+                "point {} is behind camera {} at the solution",
+                b.point, b.camera
+            )));
+        }
+        let bad = std::sync::Mutex::new(None);
+        for_each_chunk(pool, &mut chunks, |c| {
+            if c.eliminate(problem, &pattern, 0.0, false, true).is_err() {
+                *bad.lock().unwrap() = Some(c.points.start);
+            }
+        });
+        if bad.into_inner().unwrap().is_some() {
+            let ranges = problem.point_ranges();
+            let a = (0..problem.num_points())
+                .find(|&a| !problem.fixed_points[a] && point_block_singular(problem, &chunks, a))
+                .unwrap_or(0);
+            return Err(Error::Covariance(format!(
+                "point {a} is not determined: its {} observations do not fix its position \
+                 (rays parallel or too few)",
+                ranges[a + 1] - ranges[a]
+            )));
+        }
+        let cost: f64 = chunks.iter().map(|c| c.cost).sum();
+        let n_obs = problem.num_observations();
+        let free = 3 * problem.num_free_points() + problem.num_free_camera_params(&held);
+        let freedoms = if frame_fixed { 0 } else { 7.min(free) };
+        let dof = 2 * n_obs as i64 - (free - freedoms) as i64;
+        let (sigma, sigma_estimated) = match options.sigma {
+            Some(s) => (s, false),
+            None if dof > 0 => ((2.0 * cost / dof as f64).sqrt(), true),
+            None => {
+                return Err(Error::Covariance(format!(
+                    "no σ̂: the problem has {dof} degrees of freedom (2n − unknowns ≤ 0), so e \
+                     of Eq. 33 does not estimate the noise; give the pixel noise σ"
+                )))
+            }
+        };
+        if !(sigma > 0.0) || !sigma.is_finite() {
+            return Err(Error::Covariance(format!(
+                "σ̂ = {sigma} px: the residuals are zero or not finite; give the pixel noise σ"
+            )));
+        }
+
+        // S in the unknowns (full storage), the held unknowns' rows and
+        // columns those of the identity.
+        let mut g = vec![0.0; dim * dim * nc];
+        let mut gd = vec![0.0; dim * nc];
+        let gc = vec![0.0; dim * nc];
+        for ch in &chunks {
+            for (a, b) in g.iter_mut().zip(&ch.g) {
+                *a += b;
+            }
+            for (a, b) in gd.iter_mut().zip(&ch.g_diag_gn) {
+                *a += b;
+            }
+        }
+        let blocks = CameraBlocks {
+            dim,
+            g: &g,
+            g_diag_gn: &gd,
+            gc: &gc,
+            lambda: 0.0,
+            fixed: &fixed,
+            chunks: &chunks,
+        };
+        let is_held = |c: usize, k: usize| fixed[c] & (1 << k) != 0;
+        let mut constant = vec![false; nu];
+        for c in 0..nc {
+            for k in 0..dim {
+                if is_held(c, k) {
+                    constant[unknown[c * dim + k] as usize] = true;
+                }
+            }
+        }
+        let mut s = Mat::<f64>::zeros(nu, nu);
+        let u = |c: usize, k: usize| unknown[c * dim + k] as usize;
+        for c in 0..nc {
+            for k in 0..dim {
+                for l in 0..=k {
+                    if is_held(c, k) || is_held(c, l) {
+                        continue;
+                    }
+                    let v = blocks.diagonal(c, k, l);
+                    s[(u(c, k), u(c, l))] += v;
+                    if k != l {
+                        s[(u(c, l), u(c, k))] += v;
+                    }
+                }
+            }
+        }
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            for k in 0..dim {
+                for l in 0..dim {
+                    if is_held(a, k) || is_held(b, l) {
+                        continue;
+                    }
+                    let v = blocks.pair(p, a, b, k, l);
+                    s[(u(a, k), u(b, l))] += v;
+                    s[(u(b, l), u(a, k))] += v;
+                }
+            }
+        }
+        for (i, &h) in constant.iter().enumerate() {
+            if h {
+                s[(i, i)] = 1.0;
+            }
+        }
+        let mut inv = spd_inverse(s, threads).map_err(|index| {
+            let (c, k) = (0..nc * dim)
+                .find(|&i| unknown[i] as usize == index)
+                .map(|i| (i / dim, i % dim))
+                .unwrap_or((0, 0));
+            Error::Covariance(format!(
+                "the parameters are not determined in gauge {gauge}: camera {c}'s {} (and those \
+                 it trades off with) can change without changing any residual; a camera that \
+                 sees too few points, or parameters that need holding",
+                C::PARAM_NAMES[k]
+            ))
+        })?;
+        let s2 = sigma * sigma;
+        for j in 0..nu {
+            for i in 0..nu {
+                inv[(i, j)] = if constant[i] || constant[j] {
+                    0.0
+                } else {
+                    s2 * inv[(i, j)]
+                };
+            }
+        }
+        let mut engine = Engine {
+            dim,
+            unknown,
+            nu,
+            chunks,
+            inv,
+            sigma,
+            sigma_estimated,
+            dof,
+            gauge,
+            gauge_held,
+            held,
+            trace: None,
+        };
+        if gauge == "minimum-trace" {
+            engine.trace = Some(engine.minimum_trace(problem)?);
+        }
+        Ok(engine)
+    }
+
+    /// σ² S⁻¹ block of cameras (c, c′), DIM×DIM.
+    fn camera_camera(&self, c: usize, d: usize, out: &mut [f64]) {
+        let dim = self.dim;
+        for k in 0..dim {
+            for l in 0..dim {
+                out[k * dim + l] = self.inv[(
+                    self.unknown[c * dim + k] as usize,
+                    self.unknown[d * dim + l] as usize,
+                )];
+            }
+        }
+    }
+
+    /// Point α's views: (camera, Y = E⁻¹ W, 3×DIM) and E⁻¹.
+    fn loadings<C: CameraModel>(
+        &self,
+        problem: &Problem<C>,
+        a: usize,
+    ) -> (Vec<(usize, Vec<f64>)>, [f64; 9]) {
+        let dim = self.dim;
+        let ch = self
+            .chunks
+            .iter()
+            .find(|c| c.points.contains(&a))
+            .expect("every point is in a chunk");
+        let la = a - ch.points.start;
+        let inv: [f64; 9] = ch.e_inv[la * 9..la * 9 + 9].try_into().unwrap();
+        let ranges = problem.point_ranges();
+        let mut out = Vec::with_capacity(ranges[a + 1] - ranges[a]);
+        for oi in ranges[a]..ranges[a + 1] {
+            let cam = problem.observations[oi].camera as usize;
+            let lo = oi - ch.obs.start;
+            let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            let mut y = vec![0.0; 3 * dim];
+            for r in 0..3 {
+                for k in 0..dim {
+                    y[r * dim + k] = inv[r * 3] * w[k]
+                        + inv[r * 3 + 1] * w[dim + k]
+                        + inv[r * 3 + 2] * w[2 * dim + k];
+                }
+            }
+            out.push((cam, y));
+        }
+        (out, inv)
+    }
+
+    /// The gauge's covariance of blocks (a, b), rows(a) × rows(b), before
+    /// the minimum-trace projection.
+    fn gauge_block<C: CameraModel>(&self, problem: &Problem<C>, a: Block, b: Block) -> Vec<f64> {
+        let dim = self.dim;
+        let s2 = self.sigma * self.sigma;
+        let mut sc = vec![0.0; dim * dim];
+        match (a, b) {
+            (Block::Camera(c), Block::Camera(d)) => {
+                let mut out = vec![0.0; dim * dim];
+                self.camera_camera(c, d, &mut out);
+                out
+            }
+            (Block::Camera(c), Block::Point(p)) => {
+                // −Σ_j Σ[c, c_j] Y_jᵀ
+                let (views, _) = self.loadings(problem, p);
+                let mut out = vec![0.0; dim * 3];
+                for (cj, y) in &views {
+                    self.camera_camera(c, *cj, &mut sc);
+                    for k in 0..dim {
+                        for r in 0..3 {
+                            let v: f64 = (0..dim).map(|l| sc[k * dim + l] * y[r * dim + l]).sum();
+                            out[k * 3 + r] -= v;
+                        }
+                    }
+                }
+                out
+            }
+            (Block::Point(_), Block::Camera(_)) => {
+                let t = self.gauge_block(problem, b, a);
+                transpose(&t, dim, 3)
+            }
+            (Block::Point(p), Block::Point(q)) => {
+                let (vp, einv) = self.loadings(problem, p);
+                let vq = if p == q {
+                    vp.clone()
+                } else {
+                    self.loadings(problem, q).0
+                };
+                let mut out = [0.0; 9];
+                if p == q && !problem.fixed_points[p] {
+                    for i in 0..9 {
+                        out[i] = s2 * einv[i];
+                    }
+                }
+                // Z_i = Σ_j Σ[c_i, c_j] Y_jᵀ (DIM×3), then Σ_i Y_i Z_i.
+                let mut z = vec![0.0; dim * 3];
+                for (ci, yi) in &vp {
+                    z.fill(0.0);
+                    for (cj, yj) in &vq {
+                        self.camera_camera(*ci, *cj, &mut sc);
+                        for k in 0..dim {
+                            for r in 0..3 {
+                                z[k * 3 + r] += (0..dim)
+                                    .map(|l| sc[k * dim + l] * yj[r * dim + l])
+                                    .sum::<f64>();
+                            }
+                        }
+                    }
+                    for r in 0..3 {
+                        for s in 0..3 {
+                            out[r * 3 + s] += (0..dim)
+                                .map(|k| yi[r * dim + k] * z[k * 3 + s])
+                                .sum::<f64>();
+                        }
+                    }
+                }
+                out.to_vec()
+            }
+        }
+    }
+
+    /// The rows of N (or K) of a block.
+    fn rows(&self, rows_u: &[[f64; 7]], rows_p: &[[f64; 7]], b: Block) -> Vec<[f64; 7]> {
+        match b {
+            Block::Camera(c) => (0..self.dim)
+                .map(|k| rows_u[self.unknown[c * self.dim + k] as usize])
+                .collect(),
+            Block::Point(p) => rows_p[p * 3..p * 3 + 3].to_vec(),
+        }
+    }
+
+    /// The covariance of blocks (a, b) in the requested gauge.
+    fn block<C: CameraModel>(&self, problem: &Problem<C>, a: Block, b: Block) -> Vec<f64> {
+        let mut out = self.gauge_block(problem, a, b);
+        if let Some(t) = &self.trace {
+            let (na, ka) = (self.rows(&t.n_u, &t.n_p, a), self.rows(&t.k_u, &t.k_p, a));
+            let (nb, kb) = (self.rows(&t.n_u, &t.n_p, b), self.rows(&t.k_u, &t.k_p, b));
+            let cols = nb.len();
+            for (i, (ni, ki)) in na.iter().zip(&ka).enumerate() {
+                let nm = mul7(ni, &t.m);
+                let km = mul7(ki, &t.m);
+                let nmtm = mul7(ni, &t.mtm);
+                for j in 0..cols {
+                    out[i * cols + j] +=
+                        -dot7(&nm, &kb[j]) - dot7(&km, &nb[j]) + dot7(&nmtm, &nb[j]);
+                }
+            }
+        }
+        out
+    }
+
+    /// N (the similarity generators in the parameters) and K = G N.
+    fn minimum_trace<C: GaugeParams>(&self, problem: &Problem<C>) -> Result<MinimumTrace> {
+        let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
+        // Generators about the points' centroid: translation along x, y,
+        // z, rotation about x, y, z, scale.
+        let mut centroid = [0.0; 3];
+        for x in &problem.points {
+            for i in 0..3 {
+                centroid[i] += x[i] / np as f64;
+            }
+        }
+        let mut n_p = vec![[0.0; 7]; 3 * np];
+        for (a, x) in problem.points.iter().enumerate() {
+            let d = [x[0] - centroid[0], x[1] - centroid[1], x[2] - centroid[2]];
+            for i in 0..3 {
+                n_p[a * 3 + i][i] = 1.0;
+                n_p[a * 3 + i][6] = d[i];
+            }
+            for k in 0..3 {
+                let mut e = [0.0; 3];
+                e[k] = 1.0;
+                let r = so3::cross(&e, &d);
+                for i in 0..3 {
+                    n_p[a * 3 + i][3 + k] = r[i];
+                }
+            }
+        }
+        // Camera rows: the camera motion that keeps every residual of the
+        // camera unchanged under the point motion, J_c δc = −J_p δX, in the
+        // least-squares sense over its observations (exact for a similarity).
+        let mut rhs = vec![[0.0; 7]; nc * dim];
+        let ranges = problem.point_ranges();
+        for ch in &self.chunks {
+            for a in ch.points.clone() {
+                for oi in ranges[a]..ranges[a + 1] {
+                    let cam = problem.observations[oi].camera as usize;
+                    let lo = oi - ch.obs.start;
+                    let jc = &ch.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+                    let jp = &ch.jp[lo * 6..lo * 6 + 6];
+                    for g in 0..7 {
+                        let v: [f64; 2] = [
+                            (0..3).map(|i| jp[i] * n_p[a * 3 + i][g]).sum(),
+                            (0..3).map(|i| jp[3 + i] * n_p[a * 3 + i][g]).sum(),
+                        ];
+                        for k in 0..dim {
+                            rhs[cam * dim + k][g] -= jc[k] * v[0] + jc[dim + k] * v[1];
+                        }
+                    }
+                }
+            }
+        }
+        let mut g = vec![0.0; dim * dim * nc];
+        for ch in &self.chunks {
+            for (a, b) in g.iter_mut().zip(&ch.g) {
+                *a += b;
+            }
+        }
+        let mut n_cam = vec![[0.0; 7]; nc * dim];
+        for c in 0..nc {
+            let free: Vec<usize> = (0..dim).filter(|&k| self.held[c] & (1 << k) == 0).collect();
+            if free.is_empty() {
+                continue;
+            }
+            let f = free.len();
+            let mut m = vec![0.0; f * f];
+            for (i, &k) in free.iter().enumerate() {
+                for (j, &l) in free.iter().enumerate() {
+                    let (hi, lo) = (k.max(l), k.min(l));
+                    m[i * f + j] = g[c * dim * dim + hi * dim + lo];
+                }
+            }
+            for gen in 0..7 {
+                let b: Vec<f64> = free.iter().map(|&k| rhs[c * dim + k][gen]).collect();
+                let x = small_solve(&m, &b, f).ok_or_else(|| {
+                    Error::Covariance(format!(
+                        "camera {c}'s parameters are not determined by its observations \
+                         (its Gauss–Newton block is singular); the minimum-trace gauge needs \
+                         each camera determined given the points"
+                    ))
+                })?;
+                for (i, &k) in free.iter().enumerate() {
+                    n_cam[c * dim + k][gen] = x[i];
+                }
+            }
+        }
+        // How exactly is J N = 0?
+        let mut worst = 0.0f64;
+        for ch in &self.chunks {
+            for a in ch.points.clone() {
+                for oi in ranges[a]..ranges[a + 1] {
+                    let cam = problem.observations[oi].camera as usize;
+                    let lo = oi - ch.obs.start;
+                    let jc = &ch.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+                    let jp = &ch.jp[lo * 6..lo * 6 + 6];
+                    for gen in 0..7 {
+                        for r in 0..2 {
+                            let p: f64 = (0..3).map(|i| jp[r * 3 + i] * n_p[a * 3 + i][gen]).sum();
+                            let q: f64 = (0..dim)
+                                .map(|k| jc[r * dim + k] * n_cam[cam * dim + k][gen])
+                                .sum();
+                            let scale = (0..3).map(|i| jp[r * 3 + i].abs()).sum::<f64>()
+                                * (0..3).map(|i| n_p[a * 3 + i][gen].abs()).sum::<f64>();
+                            if scale > 0.0 {
+                                worst = worst.max((p + q).abs() / scale);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if !(worst < 1e-6) {
+            return Err(Error::Covariance(format!(
+                "the similarity transformations are not a null space of this problem's \
+                 Jacobian (relative residual {worst:.1e}); use gauge lieba or \
+                 two-cams-from-world"
+            )));
+        }
+        let mut n_u = vec![[0.0; 7]; self.nu];
+        let mut set = vec![false; self.nu];
+        for (i, &u) in self.unknown.iter().enumerate() {
+            if !set[u as usize] {
+                n_u[u as usize] = n_cam[i];
+                set[u as usize] = true;
+            }
+        }
+        // K = G N by the Schur complement: r = n_u − Pᵀ Σ Wᵀ E⁻¹ n_α,
+        // x_u = S⁻¹ r, x_α = E⁻¹ (n_α − Σ W x_c). `inv` holds σ² S⁻¹: G
+        // here is unscaled, so divide.
+        let s2 = self.sigma * self.sigma;
+        let mut r = n_u.clone();
+        for ch in &self.chunks {
+            for a in ch.points.clone() {
+                let la = a - ch.points.start;
+                let inv = &ch.e_inv[la * 9..la * 9 + 9];
+                let y: Vec<[f64; 7]> = (0..3)
+                    .map(|i| {
+                        let mut v = [0.0; 7];
+                        for (gen, vg) in v.iter_mut().enumerate() {
+                            *vg = (0..3).map(|j| inv[i * 3 + j] * n_p[a * 3 + j][gen]).sum();
+                        }
+                        v
+                    })
+                    .collect();
+                for oi in ranges[a]..ranges[a + 1] {
+                    let cam = problem.observations[oi].camera as usize;
+                    let lo = oi - ch.obs.start;
+                    let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    for k in 0..dim {
+                        let u = self.unknown[cam * dim + k] as usize;
+                        for gen in 0..7 {
+                            r[u][gen] -= (0..3).map(|i| w[i * dim + k] * y[i][gen]).sum::<f64>();
+                        }
+                    }
+                }
+            }
+        }
+        let k_u: Vec<[f64; 7]> = (0..self.nu)
+            .into_par_iter()
+            .map(|i| {
+                let mut v = [0.0; 7];
+                for (j, rj) in r.iter().enumerate() {
+                    let s = self.inv[(i, j)];
+                    if s != 0.0 {
+                        for gen in 0..7 {
+                            v[gen] += s * rj[gen];
+                        }
+                    }
+                }
+                v.map(|x| x / s2)
+            })
+            .collect();
+        let mut k_p = vec![[0.0; 7]; 3 * np];
+        for ch in &self.chunks {
+            for a in ch.points.clone() {
+                let la = a - ch.points.start;
+                let inv = &ch.e_inv[la * 9..la * 9 + 9];
+                let mut t = [[0.0; 7]; 3];
+                for i in 0..3 {
+                    t[i] = n_p[a * 3 + i];
+                }
+                for oi in ranges[a]..ranges[a + 1] {
+                    let cam = problem.observations[oi].camera as usize;
+                    let lo = oi - ch.obs.start;
+                    let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    for i in 0..3 {
+                        for k in 0..dim {
+                            let xu = &k_u[self.unknown[cam * dim + k] as usize];
+                            for gen in 0..7 {
+                                t[i][gen] -= w[i * dim + k] * xu[gen];
+                            }
+                        }
+                    }
+                }
+                for i in 0..3 {
+                    for gen in 0..7 {
+                        k_p[a * 3 + i][gen] = (0..3).map(|j| inv[i * 3 + j] * t[j][gen]).sum();
+                    }
+                }
+            }
+        }
+        // K = G N with G = σ² × the unscaled inverse: scale K.
+        let k_u: Vec<[f64; 7]> = k_u.iter().map(|v| v.map(|x| x * s2)).collect();
+        let k_p: Vec<[f64; 7]> = k_p.iter().map(|v| v.map(|x| x * s2)).collect();
+        let mut ntn = [[0.0; 7]; 7];
+        let mut ntk = [[0.0; 7]; 7];
+        for (n, k) in n_u.iter().zip(&k_u).chain(n_p.iter().zip(&k_p)) {
+            for i in 0..7 {
+                for j in 0..7 {
+                    ntn[i][j] += n[i] * n[j];
+                    ntk[i][j] += n[i] * k[j];
+                }
+            }
+        }
+        let flat: Vec<f64> = ntn.iter().flatten().copied().collect();
+        let mut m = [[0.0; 7]; 7];
+        for j in 0..7 {
+            let mut e = vec![0.0; 7];
+            e[j] = 1.0;
+            let x = small_solve(&flat, &e, 7).ok_or_else(|| {
+                Error::Covariance(
+                    "the similarity generators are degenerate (all points on a line?)".into(),
+                )
+            })?;
+            for i in 0..7 {
+                m[i][j] = x[i];
+            }
+        }
+        let mtm = mat7(&mat7(&m, &ntk), &m);
+        Ok(MinimumTrace {
+            n_u,
+            n_p,
+            k_u,
+            k_p,
+            m,
+            mtm,
+            residual: worst,
+        })
+    }
+
+    fn finish<C: GaugeParams>(
+        self,
+        problem: &Problem<C>,
+        options: &CovarianceOptions,
+    ) -> Result<Covariance> {
+        let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
+        for &(a, b) in &options.cross {
+            for x in [a, b] {
+                let ok = match x {
+                    Block::Camera(c) => c < nc,
+                    Block::Point(p) => p < np,
+                };
+                if !ok {
+                    return Err(Error::Covariance(format!(
+                        "cross-covariance of {x:?}: the problem has {nc} cameras and {np} points"
+                    )));
+                }
+            }
+        }
+        let cameras: Vec<Vec<f64>> = (0..nc)
+            .into_par_iter()
+            .map(|c| self.block(problem, Block::Camera(c), Block::Camera(c)))
+            .collect();
+        let points: Vec<[f64; 9]> = (0..np)
+            .into_par_iter()
+            .map(|a| {
+                let v = self.block(problem, Block::Point(a), Block::Point(a));
+                v.try_into().unwrap()
+            })
+            .collect();
+        let centres: Vec<[f64; 9]> = (0..nc)
+            .map(|c| centre_covariance(&problem.cameras[c], &cameras[c]))
+            .collect();
+        let cross = options
+            .cross
+            .iter()
+            .map(|&(a, b)| {
+                let size = |x: Block| match x {
+                    Block::Camera(_) => dim,
+                    Block::Point(_) => 3,
+                };
+                CrossCovariance {
+                    a,
+                    b,
+                    rows: size(a),
+                    cols: size(b),
+                    values: self.block(problem, a, b),
+                }
+            })
+            .collect();
+        let all_finite = cameras
+            .iter()
+            .flatten()
+            .chain(points.iter().flatten())
+            .all(|v| v.is_finite());
+        if !all_finite {
+            return Err(Error::Covariance(
+                "the covariance is not finite (the problem is too ill-conditioned in this gauge)"
+                    .into(),
+            ));
+        }
+        // Minimum-trace holds nothing (the lieba gauge it starts from is
+        // projected out).
+        let gauge_held = if self.trace.is_some() {
+            vec![0; nc]
+        } else {
+            self.gauge_held
+        };
+        Ok(Covariance {
+            gauge: self.gauge,
+            gauge_held,
+            held: self.held,
+            sigma: self.sigma,
+            sigma_estimated: self.sigma_estimated,
+            dof: self.dof,
+            parameter_names: C::PARAM_NAMES,
+            cameras,
+            points,
+            centres,
+            cross,
+            null_space_residual: self.trace.as_ref().map_or(0.0, |t| t.residual),
+        })
+    }
+}
+
+/// Whether point α's block E_α (from its chunk) is singular.
+fn point_block_singular<C: CameraModel>(problem: &Problem<C>, chunks: &[Chunk], a: usize) -> bool {
+    let _ = problem;
+    let ch = chunks.iter().find(|c| c.points.contains(&a)).unwrap();
+    let la = a - ch.points.start;
+    let e: Vec<f64> = ch.e[la * 9..la * 9 + 9].to_vec();
+    small_solve(&e, &[1.0, 0.0, 0.0], 3).is_none()
+}
+
+/// The parameters a gauge holds (see the module documentation).
+fn gauge_constants<C: GaugeParams>(
+    problem: &Problem<C>,
+    gauge: CovarianceGauge,
+    seen: &[bool],
+) -> Result<Vec<u32>> {
+    let nc = problem.num_cameras();
+    let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
+    let Some(first) = (0..nc).find(|&k| seen[k]) else {
+        return Err(Error::Covariance("no camera has an observation".into()));
+    };
+    let c1 = &problem.cameras[first];
+    let o1 = c1.centre();
+    let dist = |k: usize| {
+        let o = problem.cameras[k].centre();
+        ((o[0] - o1[0]).powi(2) + (o[1] - o1[1]).powi(2) + (o[2] - o1[2]).powi(2)).sqrt()
+    };
+    let Some(second) =
+        (first + 1..nc).find(|&k| seen[k] && dist(k) > 1e-9 * (1.0 + so3::dot(&o1, &o1).sqrt()))
+    else {
+        return Err(Error::Covariance(
+            "the gauge needs two seen cameras with different centres".into(),
+        ));
+    };
+    let largest = |v: &[f64; 3]| {
+        (0..3)
+            .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()))
+            .unwrap_or(0)
+    };
+    let c2 = &problem.cameras[second];
+    let component = match gauge {
+        CovarianceGauge::TwoCamsFromWorld => {
+            // COLMAP: camera 2's centre in camera 1's axes, R₁(o₂ − o₁).
+            let o2 = c2.centre();
+            let d = so3::mul_vec(
+                &c1.rotation(),
+                &[o2[0] - o1[0], o2[1] - o1[1], o2[2] - o1[2]],
+            );
+            largest(&d)
+        }
+        _ => {
+            // The component the scale about camera 1's centre moves most:
+            // X′ = o₁ + (1 + ε)(X − o₁) is in_frame(I, o₁ ε/(1 + ε), 1/(1 + ε)).
+            let eps = 1e-6;
+            let t = [
+                o1[0] * eps / (1.0 + eps),
+                o1[1] * eps / (1.0 + eps),
+                o1[2] * eps / (1.0 + eps),
+            ];
+            let moved = c2
+                .in_frame(&so3::IDENTITY, &t, 1.0 / (1.0 + eps))
+                .gauge_translation();
+            let now = c2.gauge_translation();
+            largest(&[moved[0] - now[0], moved[1] - now[1], moved[2] - now[2]])
+        }
+    };
+    let mut held = vec![0u32; nc];
+    held[first] = pose_bits;
+    held[second] |= 1 << (C::CENTRE + component);
+    Ok(held)
+}
+
+/// The 3×3 covariance of a camera's optical centre, J Σ Jᵀ with J the
+/// centre's derivative by its tangent parameters (central differences of
+/// the retraction: the centre is linear in the translation and smooth in
+/// the rotation, so the error is O(ε²)).
+fn centre_covariance<C: CameraModel>(camera: &C, cov: &[f64]) -> [f64; 9] {
+    let dim = C::DIM;
+    let eps = 1e-6;
+    let mut j = vec![0.0; 3 * dim];
+    let mut delta = vec![0.0; dim];
+    for k in 0..dim {
+        delta[k] = eps;
+        let plus = camera.retract(&delta).centre();
+        delta[k] = -eps;
+        let minus = camera.retract(&delta).centre();
+        delta[k] = 0.0;
+        for i in 0..3 {
+            j[i * dim + k] = (plus[i] - minus[i]) / (2.0 * eps);
+        }
+    }
+    let mut out = [0.0; 9];
+    for r in 0..3 {
+        for s in 0..3 {
+            let mut v = 0.0;
+            for k in 0..dim {
+                for l in 0..dim {
+                    v += j[r * dim + k] * cov[k * dim + l] * j[s * dim + l];
+                }
+            }
+            out[r * 3 + s] = v;
+        }
+    }
+    out
+}
+
+/// The inverse of a symmetric positive definite matrix (full storage), by
+/// faer's Cholesky; Err(pivot) when it is not positive definite.
+fn spd_inverse(mut s: Mat<f64>, threads: usize) -> std::result::Result<Mat<f64>, usize> {
+    let n = s.nrows();
+    // Scaled to a unit diagonal first (D^-½ S D^-½): the parameters' units
+    // (radians, pixels, lengths) spread S's diagonal over many orders of
+    // magnitude, and the factorisation's pivots should not see that.
+    let mut d = vec![0.0; n];
+    for i in 0..n {
+        let v = s[(i, i)];
+        if !(v > 0.0) || !v.is_finite() {
+            return Err(i);
+        }
+        d[i] = 1.0 / v.sqrt();
+    }
+    for j in 0..n {
+        for i in 0..n {
+            s[(i, j)] *= d[i] * d[j];
+        }
+    }
+    let par = if n >= 512 && threads > 1 {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    };
+    let req = llt::factor::cholesky_in_place_scratch::<f64>(n, par, Default::default())
+        .or(llt::solve::solve_in_place_scratch::<f64>(n, n, par));
+    let mut buffer = MemBuffer::new(req);
+    llt::factor::cholesky_in_place(
+        s.as_mut(),
+        Default::default(),
+        par,
+        MemStack::new(&mut buffer),
+        Default::default(),
+    )
+    .map_err(|e| match e {
+        LltError::NonPositivePivot { index } => index,
+    })?;
+    let mut inv = Mat::<f64>::identity(n, n);
+    llt::solve::solve_in_place_with_conj(
+        s.as_ref(),
+        Conj::No,
+        inv.as_mut(),
+        par,
+        MemStack::new(&mut buffer),
+    );
+    for j in 0..n {
+        for i in 0..n {
+            inv[(i, j)] *= d[i] * d[j];
+        }
+    }
+    if (0..n).any(|j| inv.col_as_slice(j).iter().any(|v| !v.is_finite())) {
+        return Err(0);
+    }
+    Ok(inv)
+}
+
+/// Solves the small symmetric positive definite system m x = b (full
+/// storage, n ≤ 64) by Cholesky; `None` if it is not positive definite.
+fn small_solve(m: &[f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut l = m.to_vec();
+    let scale = (0..n).map(|i| m[i * n + i].abs()).fold(0.0, f64::max);
+    for j in 0..n {
+        let mut d = l[j * n + j];
+        for k in 0..j {
+            d -= l[j * n + k] * l[j * n + k];
+        }
+        if !(d > 1e-14 * scale) || !d.is_finite() {
+            return None;
+        }
+        let d = d.sqrt();
+        l[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = l[i * n + j];
+            for k in 0..j {
+                s -= l[i * n + k] * l[j * n + k];
+            }
+            l[i * n + j] = s / d;
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..n {
+        for k in 0..i {
+            y[i] -= l[i * n + k] * y[k];
+        }
+        y[i] /= l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        for k in i + 1..n {
+            y[i] -= l[k * n + i] * y[k];
+        }
+        y[i] /= l[i * n + i];
+    }
+    Some(y)
+}
+
+/// Eigenvalues and eigenvectors (columns, row-major n×n) of a symmetric
+/// matrix by cyclic Jacobi rotations.
+pub fn symmetric_eigen(m: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut a = m.to_vec();
+    let mut v = vec![0.0; n * n];
+    for i in 0..n {
+        v[i * n + i] = 1.0;
+    }
+    for _sweep in 0..64 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i * n + j] * a[i * n + j])
+            .sum();
+        let total: f64 = a.iter().map(|x| x * x).sum();
+        if off <= 1e-30 * total || off == 0.0 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                let apq = a[p * n + q];
+                if apq == 0.0 {
+                    continue;
+                }
+                let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let (akp, akq) = (a[k * n + p], a[k * n + q]);
+                    a[k * n + p] = c * akp - s * akq;
+                    a[k * n + q] = s * akp + c * akq;
+                }
+                for k in 0..n {
+                    let (apk, aqk) = (a[p * n + k], a[q * n + k]);
+                    a[p * n + k] = c * apk - s * aqk;
+                    a[q * n + k] = s * apk + c * aqk;
+                }
+                for k in 0..n {
+                    let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
+                    v[k * n + p] = c * vkp - s * vkq;
+                    v[k * n + q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    ((0..n).map(|i| a[i * n + i]).collect(), v)
+}
+
+fn transpose(m: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; rows * cols];
+    for i in 0..rows {
+        for j in 0..cols {
+            out[j * rows + i] = m[i * cols + j];
+        }
+    }
+    out
+}
+
+fn dot7(a: &[f64; 7], b: &[f64; 7]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Row vector times 7×7.
+fn mul7(v: &[f64; 7], m: &[[f64; 7]; 7]) -> [f64; 7] {
+    let mut out = [0.0; 7];
+    for j in 0..7 {
+        out[j] = (0..7).map(|i| v[i] * m[i][j]).sum();
+    }
+    out
+}
+
+fn mat7(a: &[[f64; 7]; 7], b: &[[f64; 7]; 7]) -> [[f64; 7]; 7] {
+    let mut out = [[0.0; 7]; 7];
+    for i in 0..7 {
+        for j in 0..7 {
+            out[i][j] = (0..7).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    out
+}
