@@ -91,6 +91,24 @@ struct SolveArgs {
     /// residuals, summary) that opens offline.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Write the covariance of every camera's and every point's parameters
+    /// at the solution (JSON; docs/method.md §10), in --covariance-gauge,
+    /// scaled by σ̂ = e of Eq. 33 or by --sigma.
+    #[arg(long)]
+    covariance: Option<PathBuf>,
+    /// The gauge of --covariance: minimum-trace (nothing held, the least
+    /// trace), lieba (camera 1's pose and one centre component of camera 2
+    /// held) or two-cams-from-world (COLMAP's).
+    #[arg(long, default_value = "minimum-trace", requires = "covariance",
+          value_parser = ["minimum-trace", "lieba", "two-cams-from-world"])]
+    covariance_gauge: String,
+    /// The pixel noise σ that scales --covariance (default: σ̂ = e).
+    #[arg(long, requires = "covariance")]
+    sigma: Option<f64>,
+    /// Cross-covariances for --covariance, comma separated pairs A:B of
+    /// blocks cN (camera N) or pN (point N), 0-based: e.g. c0:c1,c0:p12.
+    #[arg(long, value_delimiter = ',', requires = "covariance")]
+    cross: Vec<String>,
     /// Print only the summary.
     #[arg(long, conflicts_with = "verbose")]
     quiet: bool,
@@ -256,7 +274,10 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     }
     // Refuse an output that cannot be written before spending the solve: a
     // file is created and removed beside each.
-    for path in [&args.json, &args.report].into_iter().flatten() {
+    for path in [&args.json, &args.report, &args.covariance]
+        .into_iter()
+        .flatten()
+    {
         lieba::io::probe_output(path, false)?;
     }
     if let Some(dir) = &args.output {
@@ -364,14 +385,63 @@ fn solve_reported<C: lieba::GaugeParams>(
     let verbosity = args.verbosity();
     fix_all(problem, &args.fix)?;
     let initial = args.report.is_some().then(|| problem.clone());
+    let cross = covariance_cross(&args.cross)?;
     let mut summary = run_solve(problem, options, verbosity)?;
     summary.initialisation = initialisation;
     summary.held = held;
+    // Before anything is written: a covariance that cannot be computed
+    // fails the run whole.
+    let covariance = match &args.covariance {
+        Some(_) => {
+            let _phase = Phase::start("computing the covariance", verbosity);
+            Some(lieba::covariance(
+                problem,
+                &lieba::CovarianceOptions {
+                    gauge: lieba::CovarianceGauge::parse(&args.covariance_gauge)
+                        .expect("clap checks the gauge"),
+                    sigma: args.sigma,
+                    cross,
+                    loss: options.loss,
+                    threads: options.resolved_threads(),
+                },
+            )?)
+        }
+        None => None,
+    };
     finish(args, &summary)?;
+    if let (Some(path), Some(cov)) = (&args.covariance, &covariance) {
+        println!("{}", cov.summary_line());
+        write_json(path, &cov.to_json())?;
+        if verbosity != Verbosity::Quiet {
+            println!("wrote {}", path.display());
+        }
+    }
     if let (Some(path), Some(initial)) = (&args.report, &initial) {
         write_report(path, initial, problem, &summary, verbosity)?;
     }
     Ok(summary)
+}
+
+/// The --cross pairs.
+fn covariance_cross(
+    pairs: &[String],
+) -> lieba::Result<Vec<(lieba::covariance::Block, lieba::covariance::Block)>> {
+    pairs
+        .iter()
+        .map(|p| {
+            let parsed = p.split_once(':').and_then(|(a, b)| {
+                Some((
+                    lieba::covariance::parse_block(a)?,
+                    lieba::covariance::parse_block(b)?,
+                ))
+            });
+            parsed.ok_or_else(|| lieba::Error::Option {
+                name: "cross",
+                value: p.clone(),
+                expected: "pairs A:B of cN (camera N) or pN (point N), e.g. c0:c1,c0:p12".into(),
+            })
+        })
+        .collect()
 }
 
 /// Holds the named parameters constant in every camera.

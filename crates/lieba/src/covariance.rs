@@ -10,8 +10,10 @@
 //!   that the scale moves most (the paper's gauge, in the frame the result
 //!   is written in);
 //! * `two-cams-from-world`: COLMAP's: camera 1's pose held, and the
-//!   component of camera 2's centre parameters along which camera 2 lies
-//!   farthest from camera 1 in camera 1's axes;
+//!   component of camera 2's translation whose index is the axis along
+//!   which camera 2 lies farthest from camera 1 in camera 1's axes (for the
+//!   paper's camera, whose centre parameters are the centre itself, the
+//!   world axis of largest displacement);
 //! * `minimum-trace`: no parameter held; the Moore–Penrose inverse H⁺, whose
 //!   trace is the least of all gauges (photogrammetry's inner constraints).
 //!   With N the 7 similarity generators (H N = 0) and P = I − N(NᵀN)⁻¹Nᵀ,
@@ -155,13 +157,139 @@ pub struct Covariance {
     /// The largest relative residual of the similarity generators,
     /// ‖J N‖/‖J_p N_p‖, for `minimum-trace` (0 otherwise).
     pub null_space_residual: f64,
+    /// Wall-clock seconds of the computation.
+    pub seconds: f64,
+}
+
+impl Covariance {
+    /// (median, worst) σ of the seen cameras' optical centres and of the
+    /// free points, along each one's least determined direction
+    /// ([`worst_sigma`]), in the scene's units.
+    pub fn sigma_figures(&self) -> ((f64, f64), (f64, f64)) {
+        let centres: Vec<[f64; 9]> = self
+            .centres
+            .iter()
+            .zip(&self.cameras)
+            .filter(|(_, m)| m.iter().any(|&v| v != 0.0))
+            .map(|(c, _)| *c)
+            .collect();
+        let points: Vec<[f64; 9]> = self
+            .points
+            .iter()
+            .filter(|m| m.iter().any(|&v| v != 0.0))
+            .copied()
+            .collect();
+        (sigma_figures(&centres), sigma_figures(&points))
+    }
+
+    /// The terminal summary's line.
+    pub fn summary_line(&self) -> String {
+        let ((cm, cw), (pm, pw)) = self.sigma_figures();
+        format!(
+            "covariance   gauge {}, σ {:.6} px ({}); σ of camera centres median {:.3e}, worst \
+             {:.3e}; of points median {:.3e}, worst {:.3e} (scene units, along the least \
+             determined direction); {:.3} s",
+            self.gauge,
+            self.sigma,
+            if self.sigma_estimated {
+                "σ̂ = e, Eq. 33"
+            } else {
+                "given"
+            },
+            cm,
+            cw,
+            pm,
+            pw,
+            self.seconds
+        )
+    }
+
+    /// The JSON the CLI writes (`--covariance`) and Python reads.
+    pub fn to_json(&self) -> serde_json::Value {
+        use serde_json::json;
+        let dim = self.parameter_names.len();
+        let rows =
+            |m: &[f64], n: usize| -> Vec<Vec<f64>> { m.chunks(n).map(|r| r.to_vec()).collect() };
+        let names = |mask: u32| -> Vec<&str> {
+            (0..dim)
+                .filter(|&k| mask & (1 << k) != 0)
+                .map(|k| self.parameter_names[k])
+                .collect()
+        };
+        let block = |b: Block| match b {
+            Block::Camera(c) => json!({ "camera": c }),
+            Block::Point(p) => json!({ "point": p }),
+        };
+        let ((cm, cw), (pm, pw)) = self.sigma_figures();
+        json!({
+            "gauge": self.gauge,
+            "sigma_px": self.sigma,
+            "sigma_estimated": self.sigma_estimated,
+            "dof": self.dof,
+            "parameter_names": self.parameter_names,
+            "units": "σ² (JᵀJ)⁻¹ with J of the pixel residuals; a camera's rotation parameters \
+                      are the so(3) correction of R ← exp([ω]×) R, in radians; lengths in the \
+                      scene's units; focal lengths and principal points in pixels",
+            "camera_centre_sigma": { "median": cm, "worst": cw },
+            "point_sigma": { "median": pm, "worst": pw },
+            "null_space_residual": self.null_space_residual,
+            "seconds": self.seconds,
+            "cameras": self.cameras.iter().enumerate().map(|(c, m)| json!({
+                "index": c,
+                "held": names(self.held[c]),
+                "gauge_held": names(self.gauge_held[c]),
+                "covariance": rows(m, dim),
+                "centre_covariance": rows(&self.centres[c], 3),
+            })).collect::<Vec<_>>(),
+            "points": self.points.iter().enumerate().map(|(a, m)| json!({
+                "index": a,
+                "covariance": rows(m, 3),
+            })).collect::<Vec<_>>(),
+            "cross": self.cross.iter().map(|x| json!({
+                "a": block(x.a),
+                "b": block(x.b),
+                "covariance": rows(&x.values, x.cols),
+            })).collect::<Vec<_>>(),
+        })
+    }
+}
+
+/// Parses a cross-covariance block: `c3` or `camera:3`, `p7` or `point:7`
+/// (0-based).
+pub fn parse_block(text: &str) -> Option<Block> {
+    let t = text.trim();
+    if let Some(n) = t.strip_prefix("camera:").or_else(|| t.strip_prefix('c')) {
+        return n.parse().ok().map(Block::Camera);
+    }
+    if let Some(n) = t.strip_prefix("point:").or_else(|| t.strip_prefix('p')) {
+        return n.parse().ok().map(Block::Point);
+    }
+    None
 }
 
 /// √(largest eigenvalue) of a 3×3 covariance: σ along the least
 /// determined direction.
 pub fn worst_sigma(m: &[f64; 9]) -> f64 {
-    let (values, _) = symmetric_eigen(m, 3);
-    values.iter().cloned().fold(0.0, f64::max).max(0.0).sqrt()
+    largest_eigenvalue3(m).max(0.0).sqrt()
+}
+
+/// The largest eigenvalue of a symmetric 3×3 matrix, in closed form
+/// (the trigonometric solution of the characteristic cubic).
+fn largest_eigenvalue3(m: &[f64; 9]) -> f64 {
+    let p1 = m[1] * m[1] + m[2] * m[2] + m[5] * m[5];
+    let q = (m[0] + m[4] + m[8]) / 3.0;
+    if p1 == 0.0 {
+        return m[0].max(m[4]).max(m[8]);
+    }
+    let p2 = (m[0] - q).powi(2) + (m[4] - q).powi(2) + (m[8] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b: Vec<f64> = (0..9)
+        .map(|i| (m[i] - if i % 4 == 0 { q } else { 0.0 }) / p)
+        .collect();
+    let det = b[0] * (b[4] * b[8] - b[5] * b[7]) - b[1] * (b[3] * b[8] - b[5] * b[6])
+        + b[2] * (b[3] * b[7] - b[4] * b[6]);
+    let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    q + 2.0 * p * phi.cos()
 }
 
 /// (median, largest) of [`worst_sigma`] over `blocks`; NaN for none.
@@ -198,7 +326,11 @@ pub fn covariance<C: GaugeParams>(
             threads,
             message: e.to_string(),
         })?;
-    pool.install(|| Engine::new(problem, options, threads, &pool)?.finish(problem, options))
+    let start = std::time::Instant::now();
+    let mut out =
+        pool.install(|| Engine::new(problem, options, threads, &pool)?.finish(problem, options))?;
+    out.seconds = start.elapsed().as_secs_f64();
+    Ok(out)
 }
 
 /// The unknowns' S⁻¹, the chunks' blocks at the solution and, for the
@@ -867,7 +999,7 @@ impl Engine {
         let centres: Vec<[f64; 9]> = (0..nc)
             .map(|c| centre_covariance(&problem.cameras[c], &cameras[c]))
             .collect();
-        let cross = options
+        let cross: Vec<CrossCovariance> = options
             .cross
             .iter()
             .map(|&(a, b)| {
@@ -888,6 +1020,8 @@ impl Engine {
             .iter()
             .flatten()
             .chain(points.iter().flatten())
+            .chain(centres.iter().flatten())
+            .chain(cross.iter().flat_map(|x: &CrossCovariance| x.values.iter()))
             .all(|v| v.is_finite());
         if !all_finite {
             return Err(Error::Covariance(
@@ -915,6 +1049,7 @@ impl Engine {
             centres,
             cross,
             null_space_residual: self.trace.as_ref().map_or(0.0, |t| t.residual),
+            seconds: 0.0,
         })
     }
 }
@@ -959,14 +1094,25 @@ fn gauge_constants<C: GaugeParams>(
     };
     let c2 = &problem.cameras[second];
     let component = match gauge {
-        CovarianceGauge::TwoCamsFromWorld => {
-            // COLMAP: camera 2's centre in camera 1's axes, R₁(o₂ − o₁).
+        CovarianceGauge::TwoCamsFromWorld if !C::CENTRE_IS_OPTICAL_CENTRE => {
+            // COLMAP: camera 2's centre in camera 1's axes, R₁(o₂ − o₁)
+            // with R₁ world to camera (`rotation()` is camera to world); the
+            // component of that index of camera 2's translation is held.
             let o2 = c2.centre();
-            let d = so3::mul_vec(
+            let d = so3::mul_t_vec(
                 &c1.rotation(),
                 &[o2[0] - o1[0], o2[1] - o1[1], o2[2] - o1[2]],
             );
             largest(&d)
+        }
+        CovarianceGauge::TwoCamsFromWorld => {
+            // The paper's camera has no translation of its own frame to
+            // hold a coordinate of: its centre parameters are the centre in
+            // the world, and the index COLMAP's rule picks in camera 1's
+            // axes would not be the direction that fixes the scale. The
+            // component of largest |o₂ − o₁| is.
+            let o2 = c2.centre();
+            largest(&[o2[0] - o1[0], o2[1] - o1[1], o2[2] - o1[2]])
         }
         _ => {
             // The component the scale about camera 1's centre moves most:
@@ -1200,4 +1346,36 @@ fn mat7(a: &[[f64; 7]; 7], b: &[[f64; 7]; 7]) -> [[f64; 7]; 7] {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigenvalues_in_closed_form_and_by_jacobi_agree() {
+        let ms = [
+            [4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0],
+            [1e-6, 0.0, 0.0, 0.0, 3e-6, 0.0, 0.0, 0.0, 2e-6],
+            [2.0, 2.0, 0.0, 2.0, 2.0, 0.0, 0.0, 0.0, 1.0],
+        ];
+        for m in ms {
+            let (values, vectors) = symmetric_eigen(&m, 3);
+            let top = values.iter().cloned().fold(f64::MIN, f64::max);
+            assert!(
+                (largest_eigenvalue3(&m) - top).abs() <= 1e-12 * top.abs(),
+                "{m:?}"
+            );
+            // M v = λ v for every column.
+            for (e, &lambda) in values.iter().enumerate() {
+                for i in 0..3 {
+                    let mv: f64 = (0..3).map(|k| m[i * 3 + k] * vectors[k * 3 + e]).sum();
+                    assert!((mv - lambda * vectors[i * 3 + e]).abs() <= 1e-12 * top);
+                }
+            }
+        }
+        assert_eq!(parse_block("c3"), Some(Block::Camera(3)));
+        assert_eq!(parse_block("point:7"), Some(Block::Point(7)));
+        assert_eq!(parse_block("x1"), None);
+    }
 }

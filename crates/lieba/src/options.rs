@@ -565,7 +565,7 @@ impl Options {
 
     /// The worker threads to start: `threads`, one per core for 0, and at
     /// most one per core unless `threads_exact`.
-    pub(crate) fn resolved_threads(&self) -> usize {
+    pub fn resolved_threads(&self) -> usize {
         let cores = cores();
         match self.threads {
             0 => cores,

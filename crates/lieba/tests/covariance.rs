@@ -133,6 +133,16 @@ fn the_gauges_are_related_by_the_gauge_transformation() {
     assert_eq!(held(&cl).len(), 7);
     assert_eq!(held(&cc).len(), 7);
     assert!(ct.gauge_held.iter().all(|&m| m == 0));
+    // For the paper's camera, whose centre parameters are the centre in the
+    // world, the world axis of camera 2's largest displacement.
+    let (o1, o2) = (problem.cameras[0].t, problem.cameras[1].t);
+    let d = [o2[0] - o1[0], o2[1] - o1[1], o2[2] - o1[2]];
+    let j = (0..3)
+        .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
+        .unwrap();
+    let mut want = (3..9).collect::<Vec<_>>();
+    want.push(9 + 3 + j);
+    assert_eq!(held(&cc), want, "camera 2 from camera 1: {d:?}");
     // Each gauge's covariance is the other's moved by the gauge map.
     assert_close(
         &transform(&lieba_gauge, n, &gen, &held(&cc)),
@@ -192,7 +202,10 @@ fn a_given_sigma_scales_the_covariance() {
     for (a, b) in est.points.iter().zip(&given.points) {
         let scale = b.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for i in 0..9 {
-            assert!((a[i] * r - b[i]).abs() <= 1e-9 * scale, "{a:?} × {r} against {b:?}");
+            assert!(
+                (a[i] * r - b[i]).abs() <= 1e-9 * scale,
+                "{a:?} × {r} against {b:?}"
+            );
         }
     }
 }

@@ -1,0 +1,474 @@
+#!/usr/bin/env python3
+"""lieba's covariance at the solution against pycolmap's estimate_ba_covariance (pycolmap 4.2.1).
+
+    bench/.venv-colmap/bin/python bench/covariance.py [--lieba PATH] [--threads 2]
+        [--json out.json] [--keep DIR] [--bal FILE] [--synthetic 24x600] [--repeat 3]
+
+Cases: the COLMAP sample model data/colmap-maupertuis (4 images, SIMPLE_PINHOLE) and synthetic
+COLMAP models made with bench/colmap.py's synthesize() + perturbed() (one shared SIMPLE_RADIAL
+camera, tracks of 6, seed 0; --synthetic IMAGESxPOINTS,..., default 24x600 and 100x5000). For each:
+
+1. The model is read with pycolmap, observations of one 3-D point by several keypoints of
+   one image are cut down to the first keypoint (lieba merges them into one observation at
+   their mean, COLMAP keeps every keypoint as a residual: the problems would differ), and it
+   is written back as text (images and points in ascending id order).
+2. lieba refines it (`solve --output REFINED`, COLMAP's default refine options: focal and
+   extra parameters, poses, points; principal point held). Both estimators then work on
+   REFINED: lieba with `--max-iterations 0` (no step: the covariance is evaluated at exactly
+   the parameters of REFINED), pycolmap on pycolmap.Reconstruction(REFINED).
+3. pycolmap: create_default_ceres_bundle_adjuster(options, config, rec) with the same refine
+   options and BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD (never solved), then
+   estimate_ba_covariance(BACovarianceOptions(damping=0), rec, adjuster). pycolmap's
+   covariance is (JᵀJ)⁻¹, not scaled by σ̂², so lieba runs with --sigma 1.
+4. Compared (relative Frobenius difference ‖A − B‖_F / ‖B‖_F, B = pycolmap's):
+   * intrinsics: the marginal covariance of the refined intrinsics (gauge invariant; pycolmap's
+     get_other_params_cov(camera.params) against lieba's intrinsics block);
+   * poses in COLMAP's TWO_CAMS_FROM_WORLD gauge (lieba --covariance-gauge two-cams-from-world;
+     both hold the pose of the image of lowest id and the component of the second image's
+     translation along which it lies farthest from the first in the first's axes; the script
+     checks that the two hold the same images and component). pycolmap's rotation tangent is
+     Ceres' quaternion manifold, q ← [cos|δ|, sin|δ| δ/|δ|] ⊗ q: a left correction like lieba's
+     R ← exp([ω]×) R but with δ = ω/2 (half angle), so lieba's 6×6 is mapped by
+     T = diag(½,½,½,1,1,1) before comparing; the translation is t of x = R X + t in both;
+   * points: pycolmap's get_point_cov is the covariance of a point *conditioned* on every
+     pose and intrinsic held (its own 3×3 block (JᵀJ)_pp⁻¹; gauge invariant), not the marginal
+     covariance lieba writes. The like-for-like lieba figure is a second run on REFINED with
+     `--refine points` (poses and intrinsics held), whose point covariance is that same
+     conditional one. lieba's marginal point covariance (gauge dependent) has no pycolmap
+     counterpart: the table only gives its size against the conditional one.
+5. Seconds (wall clock, best of --repeat): lieba `solve REFINED --max-iterations 0` with and
+   without --covariance (the difference is the covariance; the JSON's `seconds` when it has
+   one), pycolmap the adjuster's set-up and the estimate_ba_covariance call.
+
+And on a BAL file (default Dubrovnik 16): `lieba solve FILE --threads N --quiet --json s.json`
+against the same with `--covariance c.json` (minimum-trace gauge, σ̂): the LM seconds
+(s.json seconds.total), the covariance seconds (c.json `seconds` if present, else the
+wall-clock difference of the two runs).
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH = ROOT / "bench"
+LIEBA = ROOT / "target" / "release" / "lieba"
+MAUPERTUIS = ROOT / "data" / "colmap-maupertuis"
+BAL = Path("/work/shared/data/bal/dubrovnik/problem-16-22106-pre.txt")
+ROT = 0.5  # pycolmap's rotation tangent = ROT x lieba's (Ceres' quaternion manifold: half angle)
+
+
+def parse_args():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--lieba", type=Path, default=LIEBA)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--keep", type=Path, default=None, help="keep the models and lieba's JSON here")
+    ap.add_argument("--bal", default=str(BAL), help="BAL file for the timing row ('' = skip)")
+    ap.add_argument("--synthetic", default="24x600,100x5000",
+                    help="comma list of IMAGESxPOINTS, one synthetic case each ('' = none)")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs; the best is reported")
+    a = ap.parse_args()
+    if not (a.lieba.is_file() and os.access(a.lieba, os.X_OK)):
+        ap.error(f"--lieba {a.lieba}: not an executable file")
+    return a
+
+
+# ---------------------------------------------------------------- helpers
+def rel_fro(a, b, np):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def run(cmd, timeout=1800):
+    t0 = time.perf_counter()
+    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))}: exit {p.returncode}: {(p.stdout + p.stderr)[-500:]}")
+    return wall, p.stdout + p.stderr
+
+
+def best_of(n, cmd):
+    walls = []
+    for _ in range(n):
+        w, _ = run(cmd)
+        walls.append(w)
+    return min(walls)
+
+
+def text_order(model_dir):
+    """Image ids and point ids in the order of images.txt / points3D.txt (lieba's problem order)."""
+    images, points = [], []
+    lines = [l for l in (model_dir / "images.txt").read_text().splitlines() if l and not l.startswith("#")]
+    for line in lines[0::2]:
+        images.append(int(line.split()[0]))
+    for line in (model_dir / "points3D.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            points.append(int(line.split()[0]))
+    return images, points
+
+
+def dedup(rec):
+    """Keep the first keypoint of every (image, 3-D point) pair; returns how many were dropped."""
+    dropped = 0
+    for iid in sorted(rec.reg_image_ids()):
+        seen = set()
+        for idx in list(rec.images[iid].get_observation_point2D_idxs()):
+            pid = rec.images[iid].points2D[idx].point3D_id
+            if pid in seen:
+                rec.delete_observation(iid, idx)
+                dropped += 1
+            else:
+                seen.add(pid)
+    return dropped
+
+
+def sort_model(model_dir):
+    """Rewrite images.txt (two lines per image) and points3D.txt in ascending id order, the order
+    COLMAP's std::set of image ids gives its gauge; lieba's camera index = this file order."""
+    path = model_dir / "images.txt"
+    lines = path.read_text().splitlines()
+    head = [l for l in lines if l.startswith("#")]
+    body = [l for l in lines if not l.startswith("#")]
+    pairs = sorted(zip(body[0::2], body[1::2]), key=lambda p: int(p[0].split()[0]))
+    path.write_text("\n".join(head + [x for p in pairs for x in p]) + "\n")
+    path = model_dir / "points3D.txt"
+    lines = path.read_text().splitlines()
+    head = [l for l in lines if l.startswith("#")]
+    body = sorted((l for l in lines if l and not l.startswith("#")), key=lambda l: int(l.split()[0]))
+    path.write_text("\n".join(head + body) + "\n")
+
+
+class quiet_stderr:
+    """Silences file descriptor 2 (glog) inside the block."""
+
+    def __enter__(self):
+        sys.stderr.flush()
+        self.saved = os.dup(2)
+        self.null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(self.null, 2)
+
+    def __exit__(self, *exc):
+        sys.stderr.flush()
+        os.dup2(self.saved, 2)
+        os.close(self.saved)
+        os.close(self.null)
+        return False
+
+
+# ---------------------------------------------------------------- pycolmap side
+def colmap_covariance(pycolmap, rec, gauge, repeat):
+    o = pycolmap.BundleAdjustmentOptions()
+    o.refine_focal_length, o.refine_principal_point, o.refine_extra_params = True, False, True
+    o.refine_rig_from_world, o.refine_sensor_from_rig, o.refine_points3D = True, True, True
+    o.print_summary = False
+    config = pycolmap.BundleAdjustmentConfig()
+    for iid in sorted(rec.reg_image_ids()):
+        config.add_image(iid)
+    config.fix_gauge(gauge)
+    co = pycolmap.BACovarianceOptions()
+    co.damping = 0.0
+    co.params = pycolmap.BACovarianceOptionsParams.ALL
+    setup, call, cov = [], [], None
+    for _ in range(repeat):
+        # The adjuster writes nothing into rec before solve(); a fresh copy per run all the same.
+        r = pycolmap.Reconstruction(rec)
+        t0 = time.perf_counter()
+        adjuster = pycolmap.create_default_ceres_bundle_adjuster(o, config, r)
+        t1 = time.perf_counter()
+        with quiet_stderr():
+            c = pycolmap.estimate_ba_covariance(co, r, adjuster)
+        t2 = time.perf_counter()
+        setup.append(t1 - t0)
+        call.append(t2 - t1)
+        cov, keep = c, (r, adjuster)
+    return cov, keep[0], min(setup), min(call)
+
+
+# ---------------------------------------------------------------- one COLMAP case
+def colmap_case(name, source_rec, work, a, pycolmap, np):
+    work.mkdir(parents=True, exist_ok=True)
+    model, refined = work / "model", work / "refined"
+    model.mkdir(exist_ok=True)
+    rec = pycolmap.Reconstruction(source_rec)
+    dropped = dedup(rec)
+    rec.write_text(str(model))
+    sort_model(model)
+    L = [a.lieba, "solve"]
+    common = ["--threads", a.threads, "--quiet"]
+    # 1. refine with lieba
+    wall_refine, _ = run(L + [model] + common + ["--json", work / "refine.json", "--output", refined,
+                                                 "--gauge", "two-cams-from-world"])
+    s_refine = json.loads((work / "refine.json").read_text())
+    images, points = text_order(refined)
+    if text_order(model) != (images, points):
+        raise RuntimeError("lieba's written model orders images/points unlike its input")
+    # 2. lieba's covariances at REFINED
+    at = L + [refined] + common + ["--max-iterations", 0]
+    run(at + ["--json", work / "plain.json"])
+    wall_plain = best_of(a.repeat, at + ["--json", work / "plain.json"])
+    cov_cmd = at + ["--json", work / "tc.json", "--covariance", work / "two-cams.json",
+                    "--covariance-gauge", "two-cams-from-world", "--sigma", 1]
+    wall_cov = best_of(a.repeat, cov_cmd)
+    lt = json.loads((work / "two-cams.json").read_text())
+    # the same with camera 2's cross-covariances with every camera (for the gauge map below; untimed)
+    run(at + ["--covariance", work / "two-cams-cross.json", "--covariance-gauge", "two-cams-from-world",
+                        "--sigma", 1, "--cross", ",".join(f"c1:c{i}" for i in range(len(lt["cameras"])))])
+    lx = json.loads((work / "two-cams-cross.json").read_text())
+    run(at + ["--refine", "points", "--covariance", work / "points-only.json", "--sigma", 1])
+    lp = json.loads((work / "points-only.json").read_text())
+    # 3. pycolmap's
+    crec = pycolmap.Reconstruction(str(refined))
+    cov, crec, c_setup, c_call = colmap_covariance(pycolmap, crec, pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD,
+                                                   a.repeat)
+    if cov is None:
+        raise RuntimeError("pycolmap.estimate_ba_covariance returned None")
+    names = lt["parameter_names"]
+    row = dict(case=name, images=len(images), points=len(points), dropped_duplicates=dropped,
+               observations=s_refine.get("observations"), lieba_refine_seconds=s_refine["seconds"]["total"],
+               lieba_refine_wall=wall_refine, lieba_final_rms=s_refine.get("final_rms_px"),
+               parameter_names=names, notes=[])
+    # --- poses, two-cams-from-world
+    # COLMAP: image1 = lowest id, image2 = the next (with a baseline), held component
+    # argmax |(cam1_from_world * cam2_from_world^-1).translation| = argmax |R1 (o2 - o1)|.
+    first, second = images[0], images[1]
+    if sorted(images) != images:
+        raise RuntimeError("the model's images are not in ascending id order")
+    base = (crec.images[first].cam_from_world() * crec.images[second].cam_from_world().inverse()).translation
+    k_colmap = int(np.argmax(np.abs(base)))
+    held2 = [n for n in lt["cameras"][1]["gauge_held"]]
+    k_lieba = [k for k in range(3) if names[3 + k] in held2]
+    row["gauge"] = dict(first=first, second=second, colmap_component="xyz"[k_colmap],
+                        lieba_component="".join("xyz"[k] for k in k_lieba),
+                        baseline_R1_o2_minus_o1=[float(v) for v in base])
+    # lieba's covariance moved into COLMAP's gauge when the held component differs: with camera 1's
+    # pose held, the one freedom left is the scale about camera 1's centre, whose generator is
+    # n_i = (0, R_i (o_1 - o_i)) for camera i's (w, t) (and 0 for intrinsics); x_B = x_A - n x_A[k] / n[k]
+    # with k camera 2's t_k, so Sigma_B = P Sigma_A P^T needs Sigma_A[cam i, cam 2 t_k]: lieba's --cross.
+    o1 = crec.images[first].projection_center()
+    def gen(iid):
+        im = crec.images[iid]
+        return np.concatenate([np.zeros(3), im.cam_from_world().rotation.matrix() @ (o1 - im.projection_center())])
+    cross = {x["b"]["camera"]: np.asarray(x["covariance"], float) for x in lx["cross"]}
+    n2 = gen(second)
+    v = float(np.asarray(lt["cameras"][1]["covariance"], float)[3 + k_colmap, 3 + k_colmap])
+    def to_colmap_gauge(i, sig):
+        if k_lieba == [k_colmap]:
+            return sig
+        n = gen(images[i])
+        sv = cross[i][3 + k_colmap, :6]
+        nk = n2[3 + k_colmap]
+        return sig - (np.outer(n, sv) + np.outer(sv, n)) / nk + v * np.outer(n, n) / nk ** 2
+    pose_diffs, rot_diffs, direct, held_c = [], [], [], []
+    T = np.diag([ROT] * 3 + [1.0] * 3)
+    for cam in lt["cameras"]:
+        i = cam["index"]
+        iid = images[i]
+        c = cov.get_cam_cov_from_world(iid)
+        if c is None:
+            held_c.append(iid)
+            continue
+        c = np.asarray(c)
+        free = [k for k in range(6) if not (iid == second and k == 3 + k_colmap)]
+        if len(free) != c.shape[0]:
+            row["notes"].append(f"image {iid}: pycolmap {c.shape[0]} free pose parameters, expected {len(free)}")
+            continue
+        raw = np.asarray(cam["covariance"], float)[:6, :6]
+        moved = T @ to_colmap_gauge(i, raw) @ T
+        lf = moved[np.ix_(free, free)]
+        pose_diffs.append(rel_fro(lf, c, np))
+        nr = sum(1 for k in free if k < 3)
+        rot_diffs.append(rel_fro(lf[:nr, :nr], c[:nr, :nr], np))
+        if iid != second:  # lieba's own gauge, only the half-angle map: wrong when the components differ
+            direct.append(rel_fro(T @ raw @ T, c, np))
+        if "pose_example" not in row and iid != second:
+            row["pose_example"] = dict(image=iid, rel_fro_without_half_angle_map=rel_fro(
+                to_colmap_gauge(i, raw), c, np))
+    if held_c != [first]:
+        row["notes"].append(f"pycolmap holds the poses of images {held_c}, expected [{first}]")
+    row["pose"] = dict(compared=len(pose_diffs), held_by_both=held_c,
+                       median=float(np.median(pose_diffs)) if pose_diffs else None,
+                       max=max(pose_diffs) if pose_diffs else None,
+                       rotation_block_max=max(rot_diffs) if rot_diffs else None,
+                       in_lieba_gauge_max=max(direct) if direct else None)
+    # --- intrinsics (shared camera: every image's block is the same camera's)
+    cam0 = lt["cameras"][0]
+    intr = [k for k in range(6, len(names)) if names[k] not in cam0["held"]]
+    camera = crec.cameras[crec.images[images[0]].camera_id]
+    ci = cov.get_other_params_cov(camera.params)
+    li = np.asarray(cam0["covariance"], float)[np.ix_(intr, intr)]
+    row["intrinsics"] = dict(names=[names[k] for k in intr], lieba=li.tolist(),
+                             colmap=None if ci is None else np.asarray(ci).tolist(),
+                             rel_fro=None if ci is None or np.asarray(ci).shape != li.shape else rel_fro(li, ci, np))
+    # --- points
+    cond, marg_vs_cond, missing = [], [], 0
+    lpoints = {p["index"]: p["covariance"] for p in lp["points"]}
+    for p in lt["points"]:
+        pid = points[p["index"]]
+        c = cov.get_point_cov(pid)
+        if c is None:
+            missing += 1
+            continue
+        cond.append(rel_fro(lpoints[p["index"]], c, np))
+        marg_vs_cond.append(math.sqrt(np.trace(np.asarray(p["covariance"])) / np.trace(np.asarray(c))))
+    row["points_conditional"] = dict(compared=len(cond), missing_in_colmap=missing,
+                                     median=float(np.median(cond)), max=max(cond))
+    row["points_marginal_over_conditional_sigma"] = dict(median=float(np.median(marg_vs_cond)),
+                                                         max=max(marg_vs_cond))
+    row["seconds"] = dict(lieba_solve_no_cov=wall_plain, lieba_solve_with_cov=wall_cov,
+                          lieba_cov=wall_cov - wall_plain, lieba_cov_json=lt.get("seconds"),
+                          colmap_setup=c_setup, colmap_estimate=c_call)
+    # --- free gauge: pycolmap 4.2.1 with BundleAdjustmentGauge.UNSPECIFIED (information only)
+    try:
+        free_cov, _, _, free_call = colmap_covariance(pycolmap, pycolmap.Reconstruction(str(refined)),
+                                                      pycolmap.BundleAdjustmentGauge.UNSPECIFIED, 1)
+        row["colmap_free_gauge"] = ("returned None" if free_cov is None else
+                                    f"returned covariances ({free_call:.3f} s)")
+    except Exception as e:  # noqa: BLE001
+        row["colmap_free_gauge"] = f"failed: {e}"
+    return row
+
+
+# ---------------------------------------------------------------- BAL timing
+def bal_timing(a, work):
+    work.mkdir(parents=True, exist_ok=True)
+    base = [a.lieba, "solve", a.bal, "--threads", a.threads, "--quiet"]
+    s1, s2, c = work / "bal-s.json", work / "bal-sc.json", work / "bal-c.json"
+    plain, cov = [], []
+    for _ in range(a.repeat):
+        w, _ = run(base + ["--json", s1])
+        plain.append((w, json.loads(s1.read_text())["seconds"]["total"]))
+        w, _ = run(base + ["--json", s2, "--covariance", c])
+        cov.append((w, json.loads(s2.read_text())["seconds"]["total"]))
+    cj = json.loads(c.read_text())
+    s = json.loads(s1.read_text())
+    return dict(file=str(a.bal), cameras=len(cj["cameras"]), points=len(cj["points"]),
+                observations=s.get("observations"), iterations=s.get("iterations"),
+                lm_seconds=min(x[1] for x in plain), wall_no_cov=min(x[0] for x in plain),
+                lm_seconds_with_cov_run=min(x[1] for x in cov), wall_with_cov=min(x[0] for x in cov),
+                cov_seconds_json=cj.get("seconds"),
+                cov_seconds_wall_diff=min(x[0] for x in cov) - min(x[0] for x in plain),
+                gauge=cj["gauge"], sigma_px=cj["sigma_px"], camera_centre_sigma=cj["camera_centre_sigma"],
+                point_sigma=cj["point_sigma"])
+
+
+# ---------------------------------------------------------------- main
+def fmt(v, spec=".2e"):
+    return "-" if v is None else format(v, spec)
+
+
+def main():
+    a = parse_args()
+    import numpy as np
+    import pycolmap
+
+    sys.path.insert(0, str(BENCH))
+    import colmap as colbench  # bench/colmap.py: synthesize(), perturbed()
+
+    print(f"pycolmap {pycolmap.__version__} (Ceres {pycolmap.__ceres_version__}), numpy {np.__version__}; "
+          f"lieba {a.lieba}; threads {a.threads} (lieba --threads {a.threads}; pycolmap's estimator "
+          f"runs on one thread, Eigen); best of {a.repeat} runs")
+    try:
+        import pyceres  # noqa: F401
+        print("pyceres importable (Ceres' Covariance not wired in this script)")
+        pyceres_note = "importable, not used"
+    except ImportError:
+        print("pyceres: not installed in this venv; Ceres' Covariance skipped")
+        pyceres_note = "not installed: skipped"
+    load = os.getloadavg()
+    cases = []
+    tmp = tempfile.TemporaryDirectory(prefix="lieba-covbench-")
+    root = a.keep.resolve() if a.keep else Path(tmp.name)
+    if MAUPERTUIS.is_dir():
+        cases.append(("maupertuis", pycolmap.Reconstruction(str(MAUPERTUIS))))
+    else:
+        print(f"note: {MAUPERTUIS} missing, skipped")
+    for size in filter(None, a.synthetic.split(",")):
+        n_img, n_pts = (int(v) for v in size.lower().split("x"))
+        colbench.SIZES["cov"] = (n_img, n_pts)
+        truth = colbench.synthesize(pycolmap, "cov", "SIMPLE_RADIAL", "shared", 0)
+        cases.append((f"synthetic {n_img}x{n_pts} SIMPLE_RADIAL",
+                      colbench.perturbed(pycolmap, np, truth, 0)))
+    rows, failures = [], []
+    for name, rec in cases:
+        try:
+            rows.append(colmap_case(name, rec, root / "_".join(name.split()[:2]), a, pycolmap, np))
+        except Exception as e:  # noqa: BLE001
+            failures.append((name, str(e)))
+    bal = None
+    a.bal = Path(a.bal) if a.bal else None
+    if a.bal and a.bal.is_file():
+        try:
+            bal = bal_timing(a, root / "bal")
+        except Exception as e:  # noqa: BLE001
+            failures.append(("bal", str(e)))
+    elif a.bal:
+        failures.append(("bal", f"{a.bal} missing"))
+
+    print("\nlieba vs pycolmap.estimate_ba_covariance, at the same (lieba-refined) parameters, σ = 1, "
+          "relative Frobenius differences (pycolmap's as reference)")
+    head = (f"{'case':<34} {'img':>4} {'pts':>5} | {'intrinsics':>10} | {'poses med':>9} {'max':>8} "
+            f"{'rot max':>8} | {'pts(cond) med':>13} {'max':>8} | {'marg/cond σ':>11}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        p, q = r["pose"], r["points_conditional"]
+        print(f"{r['case']:<34} {r['images']:>4} {r['points']:>5} | {fmt(r['intrinsics']['rel_fro']):>10} | "
+              f"{fmt(p['median']):>9} {fmt(p['max']):>8} {fmt(p['rotation_block_max']):>8} | "
+              f"{fmt(q['median']):>13} {fmt(q['max']):>8} | "
+              f"{r['points_marginal_over_conditional_sigma']['median']:>11.2f}")
+    print("\nseconds (wall clock, best of runs): lieba = `solve REFINED --max-iterations 0` without / with "
+          "--covariance (two-cams-from-world) and the difference; pycolmap = adjuster set-up + estimate_ba_covariance")
+    head = (f"{'case':<34} | {'lieba refine':>12} | {'lieba no cov':>12} {'with cov':>9} {'cov':>8} | "
+            f"{'colmap setup':>12} {'estimate':>9}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        s = r["seconds"]
+        print(f"{r['case']:<34} | {r['lieba_refine_seconds']:>12.4f} | {s['lieba_solve_no_cov']:>12.4f} "
+              f"{s['lieba_solve_with_cov']:>9.4f} {s['lieba_cov']:>8.4f} | {s['colmap_setup']:>12.4f} "
+              f"{s['colmap_estimate']:>9.4f}")
+    for r in rows:
+        ex = r.get("pose_example")
+        g = r["gauge"]
+        print(f"note {r['case']}: {r['dropped_duplicates']} duplicate keypoints dropped; gauge: both hold image "
+              f"{g['first']}'s pose and one translation component of image {g['second']}: COLMAP t{g['colmap_component']} "
+              f"(argmax |R1(o2-o1)| = {[round(x, 4) for x in g['baseline_R1_o2_minus_o1']]}), lieba "
+              f"t{g['lieba_component']}"
+              + ("" if g["colmap_component"] == g["lieba_component"] else
+                 f" -> lieba's covariance mapped into COLMAP's gauge for the table (in lieba's own gauge the poses "
+                 f"differ by up to {fmt(r['pose']['in_lieba_gauge_max'])})")
+              + (f"; without the half-angle map image {ex['image']}'s pose differs by "
+                 f"{ex['rel_fro_without_half_angle_map']:.2f}" if ex else "")
+              + f"; pycolmap with gauge UNSPECIFIED: {r['colmap_free_gauge']}")
+        if r["intrinsics"]["colmap"] is not None:
+            print(f"note {r['case']}: intrinsics {r['intrinsics']['names']} variance lieba "
+                  f"{np.diag(r['intrinsics']['lieba']).tolist()} pycolmap {np.diag(r['intrinsics']['colmap']).tolist()}")
+        for n in r["notes"]:
+            print(f"note {r['case']}: {n}")
+    if bal:
+        print(f"\nBAL {bal['file']} ({bal['cameras']} cameras, {bal['points']} points, {bal['iterations']} iterations, "
+              f"--threads {a.threads}): LM seconds.total {bal['lm_seconds']:.3f} (wall {bal['wall_no_cov']:.3f}); "
+              f"with --covariance wall {bal['wall_with_cov']:.3f}, covariance "
+              + (f"{bal['cov_seconds_json']} s (JSON)" if bal["cov_seconds_json"] is not None
+                 else f"{bal['cov_seconds_wall_diff']:.3f} s (wall-clock difference; the JSON has no seconds)")
+              + f"; gauge {bal['gauge']}, σ̂ {bal['sigma_px']:.4f} px")
+    for name, why in failures:
+        print(f"FAILED {name}: {why}")
+    print(f"load average {load[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end (other work on the "
+          "machine inflates the seconds)")
+    if a.json:
+        a.json.write_text(json.dumps(dict(threads=a.threads, pycolmap=pycolmap.__version__, lieba=str(a.lieba),
+                                          pyceres=pyceres_note, cases=rows, bal=bal, failures=failures),
+                                     indent=1) + "\n")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
