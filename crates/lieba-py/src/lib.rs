@@ -516,6 +516,58 @@ fn solve(
     Ok((out, json, stop, warnings))
 }
 
+/// The covariance of `problem`'s parameters at their values, as the CLI's
+/// `--covariance` JSON. `cross`: pairs of blocks "cN"/"pN".
+#[pyfunction]
+#[pyo3(signature = (problem, gauge, sigma=None, cross=Vec::new(), threads=0, loss=None))]
+fn covariance(
+    py: Python<'_>,
+    problem: &PyProblem,
+    gauge: &str,
+    sigma: Option<f64>,
+    cross: Vec<(String, String)>,
+    threads: usize,
+    loss: Option<String>,
+) -> PyResult<String> {
+    let gauge = lieba::CovarianceGauge::parse(gauge).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "gauge {gauge:?}: expected one of {}",
+            lieba::CovarianceGauge::WORDS.join(", ")
+        ))
+    })?;
+    let block = |t: &str| {
+        lieba::covariance::parse_block(t).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "cross block {t:?}: expected \"cN\" (camera N) or \"pN\" (point N)"
+            ))
+        })
+    };
+    let cross = cross
+        .iter()
+        .map(|(a, b)| Ok((block(a)?, block(b)?)))
+        .collect::<PyResult<Vec<_>>>()?;
+    let loss = match loss {
+        Some(text) => text
+            .parse::<lieba::Loss>()
+            .map_err(|e| PyValueError::new_err(e.to_string()))?,
+        None => lieba::Loss::Trivial,
+    };
+    let options = lieba::CovarianceOptions {
+        gauge,
+        sigma,
+        cross,
+        loss,
+        threads,
+    };
+    let cov = py
+        .detach(|| match &problem.inner {
+            Inner::Kanatani(p) => lieba::covariance(p, &options),
+            Inner::Bal(p) => lieba::covariance(p, &options),
+        })
+        .map_err(to_py)?;
+    serde_json::to_string(&cov.to_json()).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
 /// Whether option `name` takes a list (ids, or words like `refine`'s).
 fn takes_list(name: &str) -> bool {
     lieba::option_specs::spec(name).is_some_and(|s| matches!(s.kind, Kind::Ids | Kind::List(_)))
@@ -630,6 +682,7 @@ fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(write_reconstruction, m)?)?;
     m.add_function(wrap_pyfunction!(solve, m)?)?;
     m.add_function(wrap_pyfunction!(solve_colmap, m)?)?;
+    m.add_function(wrap_pyfunction!(covariance, m)?)?;
     m.add_function(wrap_pyfunction!(option_specs, m)?)?;
     m.add_function(wrap_pyfunction!(img_from_cam, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

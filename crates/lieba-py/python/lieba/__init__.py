@@ -19,7 +19,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -210,16 +210,86 @@ class Summary:
                 f"{self._data['final_e_px']:.6f} px, {self._data['iterations']} iterations, {t['reason']})")
 
 
+class Covariance:
+    """The covariance of a solution's parameters (as ``lieba solve
+    --covariance``; docs/method.md §10): σ² (JᵀJ)⁻¹ in a stated gauge.
+
+    cameras : (M, D, D) array, each camera's tangent parameters in the order
+        of ``parameter_names`` (rotation: the so(3) correction of
+        R ← exp([ω]×) R, radians; lengths in the scene's units; focal
+        lengths and principal points in pixels).
+    points : (N, 3, 3) array.
+    centres : (M, 3, 3) array, the optical centres' covariance.
+    cross : {(a, b): array} for the requested pairs of blocks ("c3", "p7").
+    gauge, sigma, sigma_estimated, dof : what it is scaled by and in.
+    """
+
+    def __init__(self, data: Dict[str, Any]) -> None:
+        self._data = data
+        self.gauge: str = data["gauge"]
+        self.sigma: float = data["sigma_px"]
+        self.sigma_estimated: bool = data["sigma_estimated"]
+        self.dof: int = data["dof"]
+        self.parameter_names: List[str] = list(data["parameter_names"])
+        self.seconds: float = data["seconds"]
+        d = len(self.parameter_names)
+        self.cameras = np.array([c["covariance"] for c in data["cameras"]], dtype=float).reshape(-1, d, d)
+        self.centres = np.array([c["centre_covariance"] for c in data["cameras"]], dtype=float).reshape(-1, 3, 3)
+        self.points = np.array([p["covariance"] for p in data["points"]], dtype=float).reshape(-1, 3, 3)
+
+        def name(b: Dict[str, int]) -> str:
+            return f"c{b['camera']}" if "camera" in b else f"p{b['point']}"
+        self.cross = {(name(x["a"]), name(x["b"])): np.array(x["covariance"], dtype=float)
+                      for x in data["cross"]}
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The CLI's --covariance JSON, as a dict."""
+        return json.loads(json.dumps(self._data))
+
+    def __repr__(self) -> str:
+        return (f"lieba.Covariance(gauge {self.gauge}, σ {self.sigma:.6f} px, "
+                f"{len(self.cameras)} cameras, {len(self.points)} points)")
+
+
+def covariance(problem: "Problem", gauge: str = "minimum-trace", *, sigma: Optional[float] = None,
+               cross: Sequence[Tuple[str, str]] = (), threads: int = 0,
+               loss: Optional[str] = None) -> Covariance:
+    """The covariance of `problem`'s parameters at their current values
+    (call it on a solved problem, or use ``Result.covariance``).
+
+    gauge : "minimum-trace" (nothing held; the Moore–Penrose inverse, the
+        least trace), "lieba" (camera 1's pose and one centre component of
+        camera 2 held) or "two-cams-from-world" (COLMAP's). When held points
+        or poses fix the frame, the covariance is unique and its gauge is
+        "constants".
+    sigma : the pixel noise; default σ̂ = e of Eq. 33.
+    cross : pairs of blocks for cross-covariances, "cN" (camera N) or "pN"
+        (point N), 0-based.
+    Raises ValueError saying which parameters are not determined, or why σ̂
+    does not exist.
+    """
+    text = _lieba.covariance(problem._p, gauge, sigma, [(str(a), str(b)) for a, b in cross],
+                             int(threads), loss)
+    return Covariance(json.loads(text))
+
+
 @dataclass
 class Result:
     """What `solve` returns: the refined problem, its summary, and whether
     the solve was interrupted (Ctrl-C or the callback) — then ``problem``
-    holds the best state reached."""
+    holds the best state reached. ``covariance()`` gives the covariance of
+    the refined parameters."""
 
     problem: Problem
     summary: Summary
     interrupted: bool
     stopped_by: Optional[str]
+
+    def covariance(self, gauge: str = "minimum-trace", *, sigma: Optional[float] = None,
+                   cross: Sequence[Tuple[str, str]] = (), threads: int = 0) -> Covariance:
+        """`lieba.covariance` of the refined problem, with the solve's loss."""
+        return covariance(self.problem, gauge, sigma=sigma, cross=cross, threads=threads,
+                          loss=self.summary.loss)
 
     @property
     def cameras(self) -> np.ndarray:

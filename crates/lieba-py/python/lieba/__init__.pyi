@@ -54,6 +54,30 @@ class Summary:
     def history(self) -> List[Dict[str, Any]]: ...
     def to_dict(self) -> Dict[str, Any]: ...
 
+class Covariance:
+    gauge: str  # "minimum-trace" | "lieba" | "two-cams-from-world" | "constants"
+    sigma: float
+    sigma_estimated: bool
+    dof: int
+    parameter_names: List[str]
+    seconds: float
+    cameras: npt.NDArray[np.float64]  # (M, D, D)
+    centres: npt.NDArray[np.float64]  # (M, 3, 3)
+    points: npt.NDArray[np.float64]  # (N, 3, 3)
+    cross: Dict[Tuple[str, str], npt.NDArray[np.float64]]
+    def __init__(self, data: Dict[str, Any]) -> None: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+
+def covariance(
+    problem: Problem,
+    gauge: str = ...,
+    *,
+    sigma: Optional[float] = ...,
+    cross: Sequence[Tuple[str, str]] = ...,
+    threads: int = ...,
+    loss: Optional[str] = ...,
+) -> Covariance: ...
+
 class Result:
     problem: Problem
     summary: Summary
@@ -63,6 +87,14 @@ class Result:
     def cameras(self) -> npt.NDArray[np.float64]: ...
     @property
     def points(self) -> npt.NDArray[np.float64]: ...
+    def covariance(
+        self,
+        gauge: str = ...,
+        *,
+        sigma: Optional[float] = ...,
+        cross: Sequence[Tuple[str, str]] = ...,
+        threads: int = ...,
+    ) -> Covariance: ...
 
 def read_vgg(tracks: str, projections: str, f0: float = ...) -> Problem: ...
 def read_bal(path: str) -> Problem: ...
