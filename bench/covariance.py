@@ -23,10 +23,11 @@ camera, tracks of 6, seed 0; --synthetic IMAGESxPOINTS,..., default 24x600 and 1
 4. Compared (relative Frobenius difference ‖A − B‖_F / ‖B‖_F, B = pycolmap's):
    * intrinsics: the marginal covariance of the refined intrinsics (gauge invariant; pycolmap's
      get_other_params_cov(camera.params) against lieba's intrinsics block);
-   * poses in COLMAP's TWO_CAMS_FROM_WORLD gauge (lieba --covariance-gauge two-cams-from-world;
-     both hold the pose of the image of lowest id and the component of the second image's
-     translation along which it lies farthest from the first in the first's axes; the script
-     checks that the two hold the same images and component). pycolmap's rotation tangent is
+   * poses directly in lieba's own two-cams-from-world gauge (--covariance-gauge
+     two-cams-from-world), which is COLMAP's TWO_CAMS_FROM_WORLD: both hold the pose of the image
+     of lowest id and the component of the second image's translation along which it lies
+     farthest from the first in the first's axes (the script checks that the two hold the same
+     images and component; no gauge map is applied). pycolmap's rotation tangent is
      Ceres' quaternion manifold, q ← [cos|δ|, sin|δ| δ/|δ|] ⊗ q: a left correction like lieba's
      R ← exp([ω]×) R but with δ = ω/2 (half angle), so lieba's 6×6 is mapped by
      T = diag(½,½,½,1,1,1) before comparing; the translation is t of x = R X + t in both;
@@ -36,14 +37,15 @@ camera, tracks of 6, seed 0; --synthetic IMAGESxPOINTS,..., default 24x600 and 1
      `--refine points` (poses and intrinsics held), whose point covariance is that same
      conditional one. lieba's marginal point covariance (gauge dependent) has no pycolmap
      counterpart: the table only gives its size against the conditional one.
-5. Seconds (wall clock, best of --repeat): lieba `solve REFINED --max-iterations 0` with and
-   without --covariance (the difference is the covariance; the JSON's `seconds` when it has
-   one), pycolmap the adjuster's set-up and the estimate_ba_covariance call.
+5. Seconds (best of --repeat): lieba's covariance = the covariance JSON's `seconds` (the
+   covariance computation alone; when the JSON has none, the wall-clock difference of
+   `solve REFINED --max-iterations 0` with and without --covariance), pycolmap the adjuster's
+   set-up and the estimate_ba_covariance call (wall clock).
 
-And on a BAL file (default Dubrovnik 16): `lieba solve FILE --threads N --quiet --json s.json`
-against the same with `--covariance c.json` (minimum-trace gauge, σ̂): the LM seconds
-(s.json seconds.total), the covariance seconds (c.json `seconds` if present, else the
-wall-clock difference of the two runs).
+And on a BAL file (default Dubrovnik 16), for --covariance-gauge minimum-trace and lieba (σ̂):
+`lieba solve FILE --threads N --quiet --json s.json --covariance c.json`, --repeat runs each,
+median of the LM seconds (s.json seconds.total, the solve alone) and of the covariance seconds
+(c.json `seconds`).
 """
 import argparse
 import json
@@ -215,12 +217,13 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
     wall_plain = best_of(a.repeat, at + ["--json", work / "plain.json"])
     cov_cmd = at + ["--json", work / "tc.json", "--covariance", work / "two-cams.json",
                     "--covariance-gauge", "two-cams-from-world", "--sigma", 1]
-    wall_cov = best_of(a.repeat, cov_cmd)
+    walls_cov, json_cov = [], []
+    for _ in range(a.repeat):
+        w, _ = run(cov_cmd)
+        walls_cov.append(w)
+        json_cov.append(json.loads((work / "two-cams.json").read_text()).get("seconds"))
+    wall_cov = min(walls_cov)
     lt = json.loads((work / "two-cams.json").read_text())
-    # the same with camera 2's cross-covariances with every camera (for the gauge map below; untimed)
-    run(at + ["--covariance", work / "two-cams-cross.json", "--covariance-gauge", "two-cams-from-world",
-                        "--sigma", 1, "--cross", ",".join(f"c1:c{i}" for i in range(len(lt["cameras"])))])
-    lx = json.loads((work / "two-cams-cross.json").read_text())
     run(at + ["--refine", "points", "--covariance", work / "points-only.json", "--sigma", 1])
     lp = json.loads((work / "points-only.json").read_text())
     # 3. pycolmap's
@@ -247,25 +250,10 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
     row["gauge"] = dict(first=first, second=second, colmap_component="xyz"[k_colmap],
                         lieba_component="".join("xyz"[k] for k in k_lieba),
                         baseline_R1_o2_minus_o1=[float(v) for v in base])
-    # lieba's covariance moved into COLMAP's gauge when the held component differs: with camera 1's
-    # pose held, the one freedom left is the scale about camera 1's centre, whose generator is
-    # n_i = (0, R_i (o_1 - o_i)) for camera i's (w, t) (and 0 for intrinsics); x_B = x_A - n x_A[k] / n[k]
-    # with k camera 2's t_k, so Sigma_B = P Sigma_A P^T needs Sigma_A[cam i, cam 2 t_k]: lieba's --cross.
-    o1 = crec.images[first].projection_center()
-    def gen(iid):
-        im = crec.images[iid]
-        return np.concatenate([np.zeros(3), im.cam_from_world().rotation.matrix() @ (o1 - im.projection_center())])
-    cross = {x["b"]["camera"]: np.asarray(x["covariance"], float) for x in lx["cross"]}
-    n2 = gen(second)
-    v = float(np.asarray(lt["cameras"][1]["covariance"], float)[3 + k_colmap, 3 + k_colmap])
-    def to_colmap_gauge(i, sig):
-        if k_lieba == [k_colmap]:
-            return sig
-        n = gen(images[i])
-        sv = cross[i][3 + k_colmap, :6]
-        nk = n2[3 + k_colmap]
-        return sig - (np.outer(n, sv) + np.outer(sv, n)) / nk + v * np.outer(n, n) / nk ** 2
-    pose_diffs, rot_diffs, direct, held_c = [], [], [], []
+    if k_lieba != [k_colmap]:
+        row["notes"].append(f"lieba holds t{row['gauge']['lieba_component']} of image {second}, COLMAP "
+                            f"t{row['gauge']['colmap_component']}: the pose figures compare different gauges")
+    pose_diffs, rot_diffs, held_c = [], [], []
     T = np.diag([ROT] * 3 + [1.0] * 3)
     for cam in lt["cameras"]:
         i = cam["index"]
@@ -280,23 +268,19 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
             row["notes"].append(f"image {iid}: pycolmap {c.shape[0]} free pose parameters, expected {len(free)}")
             continue
         raw = np.asarray(cam["covariance"], float)[:6, :6]
-        moved = T @ to_colmap_gauge(i, raw) @ T
-        lf = moved[np.ix_(free, free)]
+        lf = (T @ raw @ T)[np.ix_(free, free)]  # lieba's own gauge; only the half-angle tangent map
         pose_diffs.append(rel_fro(lf, c, np))
         nr = sum(1 for k in free if k < 3)
         rot_diffs.append(rel_fro(lf[:nr, :nr], c[:nr, :nr], np))
-        if iid != second:  # lieba's own gauge, only the half-angle map: wrong when the components differ
-            direct.append(rel_fro(T @ raw @ T, c, np))
         if "pose_example" not in row and iid != second:
             row["pose_example"] = dict(image=iid, rel_fro_without_half_angle_map=rel_fro(
-                to_colmap_gauge(i, raw), c, np))
+                raw[np.ix_(free, free)], c, np))
     if held_c != [first]:
         row["notes"].append(f"pycolmap holds the poses of images {held_c}, expected [{first}]")
     row["pose"] = dict(compared=len(pose_diffs), held_by_both=held_c,
                        median=float(np.median(pose_diffs)) if pose_diffs else None,
                        max=max(pose_diffs) if pose_diffs else None,
-                       rotation_block_max=max(rot_diffs) if rot_diffs else None,
-                       in_lieba_gauge_max=max(direct) if direct else None)
+                       rotation_block_max=max(rot_diffs) if rot_diffs else None)
     # --- intrinsics (shared camera: every image's block is the same camera's)
     cam0 = lt["cameras"][0]
     intr = [k for k in range(6, len(names)) if names[k] not in cam0["held"]]
@@ -321,8 +305,11 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
                                      median=float(np.median(cond)), max=max(cond))
     row["points_marginal_over_conditional_sigma"] = dict(median=float(np.median(marg_vs_cond)),
                                                          max=max(marg_vs_cond))
+    have_json = all(v is not None for v in json_cov)
     row["seconds"] = dict(lieba_solve_no_cov=wall_plain, lieba_solve_with_cov=wall_cov,
-                          lieba_cov=wall_cov - wall_plain, lieba_cov_json=lt.get("seconds"),
+                          lieba_cov=min(json_cov) if have_json else wall_cov - wall_plain,
+                          lieba_cov_source="covariance JSON seconds" if have_json else "wall-clock difference",
+                          lieba_cov_json_runs=json_cov,
                           colmap_setup=c_setup, colmap_estimate=c_call)
     # --- free gauge: pycolmap 4.2.1 with BundleAdjustmentGauge.UNSPECIFIED (information only)
     try:
@@ -337,25 +324,31 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
 
 # ---------------------------------------------------------------- BAL timing
 def bal_timing(a, work):
+    """Median over --repeat runs of the LM seconds (summary seconds.total) and the covariance
+    seconds (covariance JSON `seconds`) for each of the minimum-trace and lieba covariance gauges."""
+    import statistics
     work.mkdir(parents=True, exist_ok=True)
     base = [a.lieba, "solve", a.bal, "--threads", a.threads, "--quiet"]
-    s1, s2, c = work / "bal-s.json", work / "bal-sc.json", work / "bal-c.json"
-    plain, cov = [], []
-    for _ in range(a.repeat):
-        w, _ = run(base + ["--json", s1])
-        plain.append((w, json.loads(s1.read_text())["seconds"]["total"]))
-        w, _ = run(base + ["--json", s2, "--covariance", c])
-        cov.append((w, json.loads(s2.read_text())["seconds"]["total"]))
-    cj = json.loads(c.read_text())
-    s = json.loads(s1.read_text())
-    return dict(file=str(a.bal), cameras=len(cj["cameras"]), points=len(cj["points"]),
-                observations=s.get("observations"), iterations=s.get("iterations"),
-                lm_seconds=min(x[1] for x in plain), wall_no_cov=min(x[0] for x in plain),
-                lm_seconds_with_cov_run=min(x[1] for x in cov), wall_with_cov=min(x[0] for x in cov),
-                cov_seconds_json=cj.get("seconds"),
-                cov_seconds_wall_diff=min(x[0] for x in cov) - min(x[0] for x in plain),
-                gauge=cj["gauge"], sigma_px=cj["sigma_px"], camera_centre_sigma=cj["camera_centre_sigma"],
-                point_sigma=cj["point_sigma"])
+    s1, c = work / "bal-s.json", work / "bal-c.json"
+    out = dict(file=str(a.bal), runs=a.repeat, gauges={})
+    for gauge in ("minimum-trace", "lieba"):
+        lm, cv, walls = [], [], []
+        for _ in range(a.repeat):
+            w, _ = run(base + ["--json", s1, "--covariance", c, "--covariance-gauge", gauge])
+            walls.append(w)
+            lm.append(json.loads(s1.read_text())["seconds"]["total"])
+            cj = json.loads(c.read_text())
+            cv.append(cj.get("seconds"))
+        s = json.loads(s1.read_text())
+        out.update(cameras=len(cj["cameras"]), points=len(cj["points"]),
+                   observations=s.get("observations"), iterations=s.get("iterations"))
+        med_cov = statistics.median(cv) if all(v is not None for v in cv) else None
+        out["gauges"][gauge] = dict(lm_seconds_runs=lm, cov_seconds_runs=cv, wall_runs=walls,
+                                    lm_seconds=statistics.median(lm), cov_seconds=med_cov,
+                                    cov_over_lm=None if med_cov is None else med_cov / statistics.median(lm),
+                                    sigma_px=cj["sigma_px"], camera_centre_sigma=cj["camera_centre_sigma"],
+                                    point_sigma=cj["point_sigma"])
+    return out
 
 
 # ---------------------------------------------------------------- main
@@ -423,8 +416,9 @@ def main():
               f"{fmt(p['median']):>9} {fmt(p['max']):>8} {fmt(p['rotation_block_max']):>8} | "
               f"{fmt(q['median']):>13} {fmt(q['max']):>8} | "
               f"{r['points_marginal_over_conditional_sigma']['median']:>11.2f}")
-    print("\nseconds (wall clock, best of runs): lieba = `solve REFINED --max-iterations 0` without / with "
-          "--covariance (two-cams-from-world) and the difference; pycolmap = adjuster set-up + estimate_ba_covariance")
+    print("\nseconds (best of runs): lieba = `solve REFINED --max-iterations 0` without / with --covariance "
+          "(two-cams-from-world, wall clock) and the covariance alone (its JSON's `seconds`); pycolmap = adjuster "
+          "set-up + estimate_ba_covariance (wall clock)")
     head = (f"{'case':<34} | {'lieba refine':>12} | {'lieba no cov':>12} {'with cov':>9} {'cov':>8} | "
             f"{'colmap setup':>12} {'estimate':>9}")
     print(head)
@@ -441,9 +435,8 @@ def main():
               f"{g['first']}'s pose and one translation component of image {g['second']}: COLMAP t{g['colmap_component']} "
               f"(argmax |R1(o2-o1)| = {[round(x, 4) for x in g['baseline_R1_o2_minus_o1']]}), lieba "
               f"t{g['lieba_component']}"
-              + ("" if g["colmap_component"] == g["lieba_component"] else
-                 f" -> lieba's covariance mapped into COLMAP's gauge for the table (in lieba's own gauge the poses "
-                 f"differ by up to {fmt(r['pose']['in_lieba_gauge_max'])})")
+              + (" (the same: poses compared directly in lieba's gauge)" if g["colmap_component"] == g["lieba_component"]
+                 else " (DIFFERENT: the pose figures compare different gauges)")
               + (f"; without the half-angle map image {ex['image']}'s pose differs by "
                  f"{ex['rel_fro_without_half_angle_map']:.2f}" if ex else "")
               + f"; pycolmap with gauge UNSPECIFIED: {r['colmap_free_gauge']}")
@@ -454,11 +447,12 @@ def main():
             print(f"note {r['case']}: {n}")
     if bal:
         print(f"\nBAL {bal['file']} ({bal['cameras']} cameras, {bal['points']} points, {bal['iterations']} iterations, "
-              f"--threads {a.threads}): LM seconds.total {bal['lm_seconds']:.3f} (wall {bal['wall_no_cov']:.3f}); "
-              f"with --covariance wall {bal['wall_with_cov']:.3f}, covariance "
-              + (f"{bal['cov_seconds_json']} s (JSON)" if bal["cov_seconds_json"] is not None
-                 else f"{bal['cov_seconds_wall_diff']:.3f} s (wall-clock difference; the JSON has no seconds)")
-              + f"; gauge {bal['gauge']}, σ̂ {bal['sigma_px']:.4f} px")
+              f"--threads {a.threads}; median of {bal['runs']} runs per gauge, σ̂):")
+        for gauge, g in bal["gauges"].items():
+            print(f"  --covariance-gauge {gauge:<13}: LM seconds.total {g['lm_seconds']:.3f} s, covariance "
+                  + ("- (the JSON has no seconds)" if g["cov_seconds"] is None else
+                     f"{g['cov_seconds']:.3f} s (JSON seconds; {g['cov_over_lm']:.2f} x LM)")
+                  + f"; σ̂ {g['sigma_px']:.4f} px")
     for name, why in failures:
         print(f"FAILED {name}: {why}")
     print(f"load average {load[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end (other work on the "

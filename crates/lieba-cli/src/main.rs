@@ -166,6 +166,36 @@ enum ExperimentCommand {
     /// The two-view experiment: 91 points on a curved grid, two 600 × 600
     /// cameras with f = 600 px, Gaussian noise.
     TwoView(ExperimentArgs),
+    /// Is the predicted covariance right? Solves noisy copies of a scene with
+    /// known σ and compares the scatter with the covariance (NEES, trace
+    /// ratios) and with the KCR lower bound (efficiency).
+    Covariance(CovarianceExperimentArgs),
+}
+
+#[derive(Args)]
+struct CovarianceExperimentArgs {
+    /// Noisy copies solved.
+    #[arg(long, default_value_t = 200)]
+    trials: usize,
+    /// Pixel noise σ.
+    #[arg(long, default_value_t = 0.1)]
+    sigma: f64,
+    #[arg(long, default_value_t = 6)]
+    cameras: usize,
+    #[arg(long, default_value_t = 40)]
+    points: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The gauge: lieba, two-cams-from-world or minimum-trace.
+    #[arg(long, default_value = "lieba",
+          value_parser = ["minimum-trace", "lieba", "two-cams-from-world"])]
+    gauge: String,
+    /// Worker threads (the figures depend only on the seed).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -235,6 +265,7 @@ fn main() -> ExitCode {
         Command::Synthetic(args) => synthetic(args),
         Command::Convert(args) => convert::convert(args),
         Command::Experiment(ExperimentCommand::TwoView(args)) => experiment_two_view(args),
+        Command::Experiment(ExperimentCommand::Covariance(args)) => experiment_covariance(args),
     };
     match result {
         // Interrupted runs wrote their results; the exit code says they
@@ -686,6 +717,50 @@ fn experiment_two_view(args: ExperimentArgs) -> lieba::Result<()> {
     );
     if let Some(path) = &args.json {
         write_json(path, &rep)?;
+    }
+    Ok(())
+}
+
+fn experiment_covariance(args: CovarianceExperimentArgs) -> lieba::Result<()> {
+    if let Some(path) = &args.json {
+        lieba::io::probe_output(path, false)?;
+    }
+    let options = lieba::paper::accuracy::AccuracyOptions {
+        cameras: args.cameras,
+        points: args.points,
+        sigma: args.sigma,
+        trials: args.trials,
+        seed: args.seed,
+        gauge: lieba::CovarianceGauge::parse(&args.gauge).expect("clap checks the gauge"),
+        threads: args.threads,
+    };
+    let r = lieba::paper::accuracy::run(&options)?;
+    println!(
+        "covariance experiment: {} cameras, {} points, σ {} px, {} trials from seed {}, gauge {}",
+        r.cameras, r.points, r.sigma_px, r.trials, args.seed, r.gauge
+    );
+    let verdict = |nees: f64, se: f64| {
+        let k = (nees - 1.0).abs() / se;
+        format!("{nees:.4} ± {se:.4} (|NEES − 1| = {k:.2} SE)")
+    };
+    println!(
+        "  NEES cameras {}",
+        verdict(r.nees_cameras, r.nees_cameras_se)
+    );
+    println!(
+        "  NEES points  {}",
+        verdict(r.nees_points, r.nees_points_se)
+    );
+    println!(
+        "  trace predicted / empirical: cameras {:.4}, points {:.4}",
+        r.trace_ratio_cameras, r.trace_ratio_points
+    );
+    println!(
+        "  efficiency tr(KCR)/tr(MSE) = {:.4} (tr KCR {:.6e}, tr MSE {:.6e}); mean σ̂ {:.5} px",
+        r.efficiency, r.trace_kcr, r.trace_mse, r.mean_sigma_hat_px
+    );
+    if let Some(path) = &args.json {
+        write_json(path, &r)?;
     }
     Ok(())
 }
