@@ -4,7 +4,12 @@
     bench/.venv-colmap/bin/python bench/covariance.py [--lieba PATH] [--threads 2]
         [--json out.json] [--keep DIR] [--bal FILE] [--synthetic 24x600] [--repeat 3]
 
-Cases: the COLMAP sample model data/colmap-maupertuis (4 images, SIMPLE_PINHOLE) and synthetic
+Cases: the COLMAP sample model data/colmap-maupertuis (4 images, SIMPLE_PINHOLE); the dinosaur
+(data/viff.xy + data/dino_Ps.mat) converted by `lieba convert viff.xy --projections dino_Ps.mat DIR
+--to colmap` (one SIMPLE_PINHOLE = the paper's f, u0, v0 per frame), once with f, u0, v0 refined
+(the paper's problem) and once with COLMAP's defaults (u0, v0 held); the --bal file converted by
+`lieba convert FILE DIR --to colmap` (one RADIAL camera per image: BAL's f, k1, k2, principal point
+held at the invented image centre, which COLMAP's defaults refine exactly as BAL does); and synthetic
 COLMAP models made with bench/colmap.py's synthesize() + perturbed() (one shared SIMPLE_RADIAL
 camera, tracks of 6, seed 0; --synthetic IMAGESxPOINTS,..., default 24x600 and 100x5000). For each:
 
@@ -37,7 +42,14 @@ camera, tracks of 6, seed 0; --synthetic IMAGESxPOINTS,..., default 24x600 and 1
      `--refine points` (poses and intrinsics held), whose point covariance is that same
      conditional one. lieba's marginal point covariance (gauge dependent) has no pycolmap
      counterpart: the table only gives its size against the conditional one.
-5. Seconds (best of --repeat): lieba's covariance = the covariance JSON's `seconds` (the
+5. With pyceres installed: Ceres' Covariance (default CovarianceOptions: SPARSE_QR, SuiteSparse,
+   --threads threads) on the ceres Problem of pycolmap's adjuster (`.problem`, the same blocks,
+   manifolds and held blocks as pycolmap's estimate), diagonal blocks of every free pose, every
+   free camera and up to CERES_MAX_POINTS points, in the tangent space; compared with pycolmap
+   (poses, intrinsics) and lieba (poses, intrinsics, and lieba's *marginal* point covariances,
+   which Ceres also gives). Then the same on the adjuster with BundleAdjustmentGauge.UNSPECIFIED
+   (no gauge): Ceres is expected to refuse the rank deficiency; its glog message is recorded.
+6. Seconds (best of --repeat): lieba's covariance = the covariance JSON's `seconds` (the
    covariance computation alone; when the JSON has none, the wall-clock difference of
    `solve REFINED --max-iterations 0` with and without --covariance), pycolmap the adjuster's
    set-up and the estimate_ba_covariance call (wall clock).
@@ -55,12 +67,15 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "bench"
 LIEBA = ROOT / "target" / "release" / "lieba"
 MAUPERTUIS = ROOT / "data" / "colmap-maupertuis"
+DINO_TRACKS, DINO_PS = ROOT / "data" / "viff.xy", ROOT / "data" / "dino_Ps.mat"
 BAL = Path("/work/shared/data/bal/dubrovnik/problem-16-22106-pre.txt")
 ROT = 0.5  # pycolmap's rotation tangent = ROT x lieba's (Ceres' quaternion manifold: half angle)
 
@@ -165,9 +180,21 @@ class quiet_stderr:
 
 
 # ---------------------------------------------------------------- pycolmap side
-def colmap_covariance(pycolmap, rec, gauge, repeat):
+def ba_setup(pycolmap, rec, gauge, principal_point):
     o = pycolmap.BundleAdjustmentOptions()
-    o.refine_focal_length, o.refine_principal_point, o.refine_extra_params = True, False, True
+    o.refine_focal_length, o.refine_principal_point, o.refine_extra_params = True, principal_point, True
+    o.refine_rig_from_world, o.refine_sensor_from_rig, o.refine_points3D = True, True, True
+    o.print_summary = False
+    config = pycolmap.BundleAdjustmentConfig()
+    for iid in sorted(rec.reg_image_ids()):
+        config.add_image(iid)
+    config.fix_gauge(gauge)
+    return o, config
+
+
+def colmap_covariance(pycolmap, rec, gauge, repeat, principal_point=False):
+    o = pycolmap.BundleAdjustmentOptions()
+    o.refine_focal_length, o.refine_principal_point, o.refine_extra_params = True, principal_point, True
     o.refine_rig_from_world, o.refine_sensor_from_rig, o.refine_points3D = True, True, True
     o.print_summary = False
     config = pycolmap.BundleAdjustmentConfig()
@@ -193,8 +220,92 @@ def colmap_covariance(pycolmap, rec, gauge, repeat):
     return cov, keep[0], min(setup), min(call)
 
 
+# ---------------------------------------------------------------- Ceres' Covariance (pyceres)
+class capture_stderr:
+    """Sends file descriptor 2 (glog) to a temporary file; .text holds it after the block."""
+
+    def __enter__(self):
+        sys.stderr.flush()
+        self.saved = os.dup(2)
+        self.file = tempfile.TemporaryFile()
+        os.dup2(self.file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stderr.flush()
+        os.dup2(self.saved, 2)
+        os.close(self.saved)
+        self.file.seek(0)
+        self.text = self.file.read().decode(errors="replace")
+        self.file.close()
+        return False
+
+
+def glog_errors(text):
+    """The glog lines of severity E/F/W (without their prefix), joined."""
+    out = []
+    for line in text.splitlines():
+        if line[:1] in "EFW" and "] " in line:
+            out.append(line.split("] ", 1)[1].strip())
+    return " | ".join(out) if out else text.strip()[-400:]
+
+
+CERES_MAX_POINTS = 500  # point blocks asked of Ceres: all up to this many, else this many evenly spaced
+
+
+def ceres_covariance(pyceres, pycolmap, refined, gauge, principal_point, images, points, threads, repeat):
+    """Ceres' Covariance (default options: SPARSE_QR, SuiteSparse) on the ceres Problem of pycolmap's
+    adjuster (create_default_ceres_bundle_adjuster(...).problem, never solved), i.e. the same
+    parameter blocks, manifolds and constant blocks as pycolmap's estimate: every non-constant pose
+    block (the frame's 7-vector rig_from_world.params: quaternion xyzw + translation; tangent =
+    EigenQuaternionManifold x (Subset)Euclidean), every non-constant camera's params (tangent = the
+    free ones), and up to CERES_MAX_POINTS points; diagonal blocks only, in the tangent space."""
+    rec = pycolmap.Reconstruction(str(refined))
+    o, config = ba_setup(pycolmap, rec, gauge, principal_point)
+    adjuster = pycolmap.create_default_ceres_bundle_adjuster(o, config, rec)
+    problem = adjuster.problem
+    pose, cams, pts = {}, {}, {}
+    for iid in images:
+        b = rec.frames[rec.images[iid].frame_id].rig_from_world.params
+        if problem.has_parameter_block(b) and not problem.is_parameter_block_constant(b):
+            pose[iid] = b
+        cid = rec.images[iid].camera_id
+        c = rec.cameras[cid].params
+        if cid not in cams and problem.has_parameter_block(c) and not problem.is_parameter_block_constant(c):
+            cams[cid] = c
+    step = max(1, len(points) // CERES_MAX_POINTS) if len(points) > CERES_MAX_POINTS else 1
+    for pid in points[::step][:CERES_MAX_POINTS]:
+        x = rec.points3D[pid].xyz
+        if problem.has_parameter_block(x) and not problem.is_parameter_block_constant(x):
+            pts[pid] = x
+    blocks = [(b, b) for d in (pose, cams, pts) for b in d.values()]
+    co = pyceres.CovarianceOptions()
+    co.num_threads = threads
+    out = dict(algorithm=str(co.algorithm_type), sparse_library=str(co.sparse_linear_algebra_library_type),
+               num_threads=threads, blocks=dict(poses=len(pose), cameras=len(cams), points=len(pts)))
+    walls = []
+    for _ in range(repeat):
+        cov = pyceres.Covariance(co)
+        with capture_stderr() as err:
+            t0 = time.perf_counter()
+            ok = cov.compute(blocks, problem)
+            walls.append(time.perf_counter() - t0)
+        if not ok:
+            out.update(ok=False, seconds=min(walls), error=glog_errors(err.text))
+            del cov, problem, adjuster
+            return out, None
+    tangent = lambda b: np.asarray(cov.get_covariance_block_tangent_space(b, b, problem))  # noqa: E731
+    res = dict(pose={k: tangent(b) for k, b in pose.items()}, camera={k: tangent(b) for k, b in cams.items()},
+               point={k: tangent(b) for k, b in pts.items()})
+    out.update(ok=True, seconds=min(walls))
+    del cov, problem, adjuster
+    return out, res
+
+
 # ---------------------------------------------------------------- one COLMAP case
-def colmap_case(name, source_rec, work, a, pycolmap, np):
+def colmap_case(name, source_rec, work, a, pycolmap, np, pyceres=None, principal_point=False):
+    """principal_point: refine the principal point too (lieba --refine focal,principal-point,extra,
+    poses,points; pycolmap refine_principal_point), else COLMAP's defaults on both sides."""
     work.mkdir(parents=True, exist_ok=True)
     model, refined = work / "model", work / "refined"
     model.mkdir(exist_ok=True)
@@ -204,18 +315,20 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
     sort_model(model)
     L = [a.lieba, "solve"]
     common = ["--threads", a.threads, "--quiet"]
+    refine = ["--refine", "focal,principal-point,extra,poses,points"] if principal_point else []
     # 1. refine with lieba
-    wall_refine, _ = run(L + [model] + common + ["--json", work / "refine.json", "--output", refined,
-                                                 "--gauge", "two-cams-from-world"])
+    wall_refine, _ = run(L + [model] + common + refine + ["--json", work / "refine.json", "--output", refined,
+                                                          "--gauge", "two-cams-from-world"])
     s_refine = json.loads((work / "refine.json").read_text())
     images, points = text_order(refined)
     if text_order(model) != (images, points):
         raise RuntimeError("lieba's written model orders images/points unlike its input")
     # 2. lieba's covariances at REFINED
     at = L + [refined] + common + ["--max-iterations", 0]
-    run(at + ["--json", work / "plain.json"])
-    wall_plain = best_of(a.repeat, at + ["--json", work / "plain.json"])
-    cov_cmd = at + ["--json", work / "tc.json", "--covariance", work / "two-cams.json",
+    at_r = at + refine
+    run(at_r + ["--json", work / "plain.json"])
+    wall_plain = best_of(a.repeat, at_r + ["--json", work / "plain.json"])
+    cov_cmd = at_r + ["--json", work / "tc.json", "--covariance", work / "two-cams.json",
                     "--covariance-gauge", "two-cams-from-world", "--sigma", 1]
     walls_cov, json_cov = [], []
     for _ in range(a.repeat):
@@ -229,11 +342,16 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
     # 3. pycolmap's
     crec = pycolmap.Reconstruction(str(refined))
     cov, crec, c_setup, c_call = colmap_covariance(pycolmap, crec, pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD,
-                                                   a.repeat)
+                                                   a.repeat, principal_point)
     if cov is None:
         raise RuntimeError("pycolmap.estimate_ba_covariance returned None")
     names = lt["parameter_names"]
     row = dict(case=name, images=len(images), points=len(points), dropped_duplicates=dropped,
+               cameras=len({crec.images[i].camera_id for i in images}),
+               camera_models=sorted({str(crec.cameras[crec.images[i].camera_id].model).split(".")[-1]
+                                     for i in images}),
+               refined_intrinsics="focal, principal point, extra" if principal_point else
+               "focal, extra (principal point held)",
                observations=s_refine.get("observations"), lieba_refine_seconds=s_refine["seconds"]["total"],
                lieba_refine_wall=wall_refine, lieba_final_rms=s_refine.get("final_rms_px"),
                parameter_names=names, notes=[])
@@ -275,21 +393,53 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
         if "pose_example" not in row and iid != second:
             row["pose_example"] = dict(image=iid, rel_fro_without_half_angle_map=rel_fro(
                 raw[np.ix_(free, free)], c, np))
+    # A lower bound of the condition number of the gauge-fixed JᵀJ that all three invert (in
+    # Ceres' tangent coordinates): by interlacing, cond(JᵀJ) = cond(C) >= cond of any principal
+    # block of C; here each image's pose + intrinsics block of lieba's covariance.
+    conds = []
+    for cam in lt["cameras"]:
+        iid = images[cam["index"]]
+        if iid == first:
+            continue
+        free = [k for k in range(6) if not (iid == second and k == 3 + k_colmap)]
+        free += [k for k in range(6, len(names)) if names[k] not in cam["held"]]
+        Tn = np.diag([ROT] * 3 + [1.0] * (len(names) - 3))
+        blk = (Tn @ np.asarray(cam["covariance"], float) @ Tn)[np.ix_(free, free)]
+        ev = np.linalg.eigvalsh(blk)
+        conds.append(float(ev[-1] / ev[0]))
+    row["condition_lower_bound"] = max(conds) if conds else None
     if held_c != [first]:
         row["notes"].append(f"pycolmap holds the poses of images {held_c}, expected [{first}]")
     row["pose"] = dict(compared=len(pose_diffs), held_by_both=held_c,
                        median=float(np.median(pose_diffs)) if pose_diffs else None,
                        max=max(pose_diffs) if pose_diffs else None,
                        rotation_block_max=max(rot_diffs) if rot_diffs else None)
-    # --- intrinsics (shared camera: every image's block is the same camera's)
-    cam0 = lt["cameras"][0]
-    intr = [k for k in range(6, len(names)) if names[k] not in cam0["held"]]
-    camera = crec.cameras[crec.images[images[0]].camera_id]
-    ci = cov.get_other_params_cov(camera.params)
-    li = np.asarray(cam0["covariance"], float)[np.ix_(intr, intr)]
-    row["intrinsics"] = dict(names=[names[k] for k in intr], lieba=li.tolist(),
-                             colmap=None if ci is None else np.asarray(ci).tolist(),
-                             rel_fro=None if ci is None or np.asarray(ci).shape != li.shape else rel_fro(li, ci, np))
+    # --- intrinsics: every distinct COLMAP camera, against lieba's block of the first image using it
+    intr_diffs, intr_diag, seen, li_by_cam, first_li, first_ci, intr_names = [], [], {}, {}, None, None, None
+    for cam in lt["cameras"]:
+        cid = crec.images[images[cam["index"]]].camera_id
+        if cid in seen:
+            continue
+        seen[cid] = cam["index"]
+        intr = [k for k in range(6, len(names)) if names[k] not in cam["held"]]
+        li = np.asarray(cam["covariance"], float)[np.ix_(intr, intr)]
+        li_by_cam[cid] = li
+        ci = cov.get_other_params_cov(crec.cameras[cid].params)
+        if ci is None or np.asarray(ci).shape != li.shape:
+            row["notes"].append(f"camera {cid}: pycolmap intrinsics covariance "
+                                f"{None if ci is None else np.asarray(ci).shape}, lieba {li.shape}")
+            continue
+        ci = np.asarray(ci)
+        intr_diffs.append(rel_fro(li, ci, np))
+        intr_diag.append(float(np.max(np.abs(np.diag(li) / np.diag(ci) - 1))))
+        if first_li is None:
+            first_li, first_ci, intr_names = li, ci, [names[k] for k in intr]
+    row["intrinsics"] = dict(names=intr_names, cameras_compared=len(intr_diffs),
+                             lieba=None if first_li is None else first_li.tolist(),
+                             colmap=None if first_ci is None else first_ci.tolist(),
+                             rel_fro=max(intr_diffs) if intr_diffs else None,
+                             rel_fro_median=float(np.median(intr_diffs)) if intr_diffs else None,
+                             diag_max_rel=max(intr_diag) if intr_diag else None)
     # --- points
     cond, marg_vs_cond, missing = [], [], 0
     lpoints = {p["index"]: p["covariance"] for p in lp["points"]}
@@ -305,6 +455,34 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
                                      median=float(np.median(cond)), max=max(cond))
     row["points_marginal_over_conditional_sigma"] = dict(median=float(np.median(marg_vs_cond)),
                                                          max=max(marg_vs_cond))
+    # --- Ceres' Covariance on pycolmap's problem, with COLMAP's gauge and without any
+    if pyceres is not None:
+        G = pycolmap.BundleAdjustmentGauge
+        info, res = ceres_covariance(pyceres, pycolmap, refined, G.TWO_CAMS_FROM_WORLD, principal_point,
+                                     images, points, a.threads, a.repeat)
+        if res is not None:
+            cp = [rel_fro(res["pose"][iid], cov.get_cam_cov_from_world(iid), np) for iid in res["pose"]]
+            cc = [rel_fro(res["camera"][cid], cov.get_other_params_cov(crec.cameras[cid].params), np)
+                  for cid in res["camera"]]
+            cl = [rel_fro(li_by_cam[cid], res["camera"][cid], np) for cid in res["camera"]]
+            lpose = {images[c["index"]]: np.asarray(c["covariance"], float)[:6, :6] for c in lt["cameras"]}
+            lp_pose = []
+            for iid, c in res["pose"].items():
+                free = [k for k in range(6) if not (iid == second and k == 3 + k_colmap)]
+                lp_pose.append(rel_fro((T @ lpose[iid] @ T)[np.ix_(free, free)], c, np))
+            lmarg = {points[p["index"]]: p["covariance"] for p in lt["points"]}
+            pm = [rel_fro(lmarg[pid], c, np) for pid, c in res["point"].items()]
+            info.update(pose_vs_colmap_max=max(cp) if cp else None,
+                        intrinsics_vs_colmap_max=max(cc) if cc else None,
+                        lieba_vs_ceres=dict(intrinsics_max=max(cl) if cl else None,
+                                            pose_median=float(np.median(lp_pose)) if lp_pose else None,
+                                            pose_max=max(lp_pose) if lp_pose else None,
+                                            points_marginal_median=float(np.median(pm)) if pm else None,
+                                            points_marginal_max=max(pm) if pm else None))
+        row["ceres"] = info
+        free_info, _ = ceres_covariance(pyceres, pycolmap, refined, G.UNSPECIFIED, principal_point,
+                                        images, points, a.threads, 1)
+        row["ceres_free_gauge"] = free_info
     have_json = all(v is not None for v in json_cov)
     row["seconds"] = dict(lieba_solve_no_cov=wall_plain, lieba_solve_with_cov=wall_cov,
                           lieba_cov=min(json_cov) if have_json else wall_cov - wall_plain,
@@ -315,8 +493,16 @@ def colmap_case(name, source_rec, work, a, pycolmap, np):
     try:
         free_cov, _, _, free_call = colmap_covariance(pycolmap, pycolmap.Reconstruction(str(refined)),
                                                       pycolmap.BundleAdjustmentGauge.UNSPECIFIED, 1)
-        row["colmap_free_gauge"] = ("returned None" if free_cov is None else
-                                    f"returned covariances ({free_call:.3f} s)")
+        if free_cov is None:
+            row["colmap_free_gauge"] = "returned None"
+        else:
+            # the free problem has a 7-dimensional null space: compare the size of what it returned
+            last = images[-1]
+            fc, gc = free_cov.get_cam_cov_from_world(last), cov.get_cam_cov_from_world(last)
+            ratio = (float(np.trace(np.asarray(fc)) / np.trace(np.asarray(gc)))
+                     if fc is not None and gc is not None else None)
+            row["colmap_free_gauge"] = (f"returned covariances ({free_call:.3f} s; image {last}'s pose "
+                                        f"covariance trace {fmt(ratio)} x the gauge-fixed one)")
     except Exception as e:  # noqa: BLE001
         row["colmap_free_gauge"] = f"failed: {e}"
     return row
@@ -368,30 +554,68 @@ def main():
           f"lieba {a.lieba}; threads {a.threads} (lieba --threads {a.threads}; pycolmap's estimator "
           f"runs on one thread, Eigen); best of {a.repeat} runs")
     try:
-        import pyceres  # noqa: F401
-        print("pyceres importable (Ceres' Covariance not wired in this script)")
-        pyceres_note = "importable, not used"
-    except ImportError:
-        print("pyceres: not installed in this venv; Ceres' Covariance skipped")
+        import pyceres
+        print(f"pyceres {getattr(pyceres, '__version__', '?')} (Ceres {getattr(pyceres, '__ceres_version__', '?')}): "
+              "Ceres' Covariance on pycolmap's adjuster problem")
+        pyceres_note = f"pyceres {getattr(pyceres, '__version__', '?')}"
+    except ImportError as e:
+        pyceres = None
+        print(f"pyceres: not importable ({e}); Ceres' Covariance skipped")
         pyceres_note = "not installed: skipped"
     load = os.getloadavg()
-    cases = []
+    cases, failures = [], []  # (name, reconstruction, refine the principal point, notes)
     tmp = tempfile.TemporaryDirectory(prefix="lieba-covbench-")
     root = a.keep.resolve() if a.keep else Path(tmp.name)
+    root.mkdir(parents=True, exist_ok=True)
     if MAUPERTUIS.is_dir():
-        cases.append(("maupertuis", pycolmap.Reconstruction(str(MAUPERTUIS))))
+        cases.append(("maupertuis", pycolmap.Reconstruction(str(MAUPERTUIS)), False, []))
     else:
         print(f"note: {MAUPERTUIS} missing, skipped")
+    # The dinosaur, converted by lieba (VGG tracks + projection matrices -> COLMAP, one
+    # SIMPLE_PINHOLE camera f, cx, cy per frame: the paper's camera). Twice: with the paper's
+    # parameter set (f, u0, v0 refined) and with COLMAP's defaults (principal point held).
+    try:
+        conv = root / "dino-colmap"
+        _, log = run([a.lieba, "convert", DINO_TRACKS, "--projections", DINO_PS, conv, "--to", "colmap"])
+        notes = [f"converted by `lieba convert {DINO_TRACKS.name} --projections {DINO_PS.name} DIR --to colmap` "
+                 "(initial reconstruction of Appendix A/B, one SIMPLE_PINHOLE per frame)"]
+        drec = pycolmap.Reconstruction(str(conv))
+        cases.append(("dinosaur (f, u0, v0)", drec, True, notes))
+        cases.append(("dinosaur (f; u0, v0 held)", drec, False, notes))
+    except Exception as e:  # noqa: BLE001
+        failures.append(("dinosaur conversion", str(e)))
+    # The BAL file, converted by lieba (one RADIAL camera f, cx, cy, k1, k2 per image, cx, cy at the
+    # invented image centre; BAL's f, k1, k2 = RADIAL's f, k1, k2: COLMAP's defaults refine exactly
+    # those, the principal point is held at 0 offset as in BAL).
+    if a.bal and Path(a.bal).is_file():
+        try:
+            conv = root / "bal-colmap"
+            run([a.lieba, "convert", a.bal, conv, "--to", "colmap"])
+            brec = pycolmap.Reconstruction(str(conv))
+            # the conversion keeps the problem: lieba's initial cost on the BAL file and on the model
+            c1, c2 = root / "bal-init.json", root / "balc-init.json"
+            run([a.lieba, "solve", a.bal, "--quiet", "--max-iterations", 0, "--json", c1])
+            run([a.lieba, "solve", conv, "--quiet", "--max-iterations", 0, "--json", c2])
+            e1 = json.loads(c1.read_text())["initial_cost_px2"]
+            e2 = json.loads(c2.read_text())["initial_cost_px2"]
+            cases.append((f"{Path(a.bal).parent.name} {Path(a.bal).stem} (BAL -> COLMAP)", brec, False,
+                          [f"converted by `lieba convert FILE DIR --to colmap` (RADIAL per image); initial "
+                           f"½Σρ² {e1:.10e} px² on the BAL file, {e2:.10e} on the model "
+                           f"(rel. {abs(e1 - e2) / e1:.1e})"]))
+        except Exception as e:  # noqa: BLE001
+            failures.append(("BAL conversion", str(e)))
     for size in filter(None, a.synthetic.split(",")):
         n_img, n_pts = (int(v) for v in size.lower().split("x"))
         colbench.SIZES["cov"] = (n_img, n_pts)
         truth = colbench.synthesize(pycolmap, "cov", "SIMPLE_RADIAL", "shared", 0)
         cases.append((f"synthetic {n_img}x{n_pts} SIMPLE_RADIAL",
-                      colbench.perturbed(pycolmap, np, truth, 0)))
-    rows, failures = [], []
-    for name, rec in cases:
+                      colbench.perturbed(pycolmap, np, truth, 0), False, []))
+    rows = []
+    for k, (name, rec, pp, notes) in enumerate(cases):
         try:
-            rows.append(colmap_case(name, rec, root / "_".join(name.split()[:2]), a, pycolmap, np))
+            row = colmap_case(name, rec, root / f"case{k}", a, pycolmap, np, pyceres, pp)
+            row["notes"] = notes + row["notes"]
+            rows.append(row)
         except Exception as e:  # noqa: BLE001
             failures.append((name, str(e)))
     bal = None
@@ -428,6 +652,28 @@ def main():
         print(f"{r['case']:<34} | {r['lieba_refine_seconds']:>12.4f} | {s['lieba_solve_no_cov']:>12.4f} "
               f"{s['lieba_solve_with_cov']:>9.4f} {s['lieba_cov']:>8.4f} | {s['colmap_setup']:>12.4f} "
               f"{s['colmap_estimate']:>9.4f}")
+    print("\nCeres' Covariance (pyceres; default CovarianceOptions: SPARSE_QR, SuiteSparse) on pycolmap's adjuster "
+          "problem, TWO_CAMS_FROM_WORLD, diagonal blocks in the tangent space; then the same with no gauge")
+    head = (f"{'case':<34} | {'blocks p/c/x':>14} | {'poses vs colmap':>15} {'intr vs colmap':>14} | "
+            f"{'lieba pose max':>14} {'lieba intr':>10} {'lieba pts(marg) max':>19} | {'ceres s':>8} | no gauge")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        c = r.get("ceres")
+        if c is None:
+            continue
+        b = c["blocks"]
+        fg = r["ceres_free_gauge"]
+        free = "succeeded (!)" if fg["ok"] else f"FAILED: {fg['error']}"
+        if c["ok"]:
+            lv = c["lieba_vs_ceres"]
+            print(f"{r['case']:<34} | {b['poses']:>4}/{b['cameras']:>3}/{b['points']:>5} | "
+                  f"{fmt(c['pose_vs_colmap_max']):>15} {fmt(c['intrinsics_vs_colmap_max']):>14} | "
+                  f"{fmt(lv['pose_max']):>14} {fmt(lv['intrinsics_max']):>10} {fmt(lv['points_marginal_max']):>19} | "
+                  f"{c['seconds']:>8.4f} | {free}")
+        else:
+            print(f"{r['case']:<34} | {b['poses']:>4}/{b['cameras']:>3}/{b['points']:>5} | FAILED: {c['error']} "
+                  f"({c['seconds']:.3f} s) | {free}")
     for r in rows:
         ex = r.get("pose_example")
         g = r["gauge"]
@@ -440,8 +686,14 @@ def main():
               + (f"; without the half-angle map image {ex['image']}'s pose differs by "
                  f"{ex['rel_fro_without_half_angle_map']:.2f}" if ex else "")
               + f"; pycolmap with gauge UNSPECIFIED: {r['colmap_free_gauge']}")
+        print(f"note {r['case']}: condition number of the gauge-fixed JᵀJ >= {fmt(r['condition_lower_bound'])} "
+              "(largest over images of cond(pose + intrinsics block of the covariance))")
+        print(f"note {r['case']}: {r['cameras']} camera(s) {r['camera_models']}, refined: {r['refined_intrinsics']}; "
+              f"intrinsics compared on {r['intrinsics']['cameras_compared']} camera(s), rel. Frobenius median "
+              f"{fmt(r['intrinsics']['rel_fro_median'])} max {fmt(r['intrinsics']['rel_fro'])}, largest relative "
+              f"variance difference {fmt(r['intrinsics']['diag_max_rel'])}; lieba final RMS {r['lieba_final_rms']:.4f} px")
         if r["intrinsics"]["colmap"] is not None:
-            print(f"note {r['case']}: intrinsics {r['intrinsics']['names']} variance lieba "
+            print(f"note {r['case']}: intrinsics {r['intrinsics']['names']} (first camera) variance lieba "
                   f"{np.diag(r['intrinsics']['lieba']).tolist()} pycolmap {np.diag(r['intrinsics']['colmap']).tolist()}")
         for n in r["notes"]:
             print(f"note {r['case']}: {n}")
@@ -465,4 +717,9 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    rc = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # os._exit: pycolmap's and pyceres' modules tear down in an order that crashes (glog check
+    # failure in a Ceres destructor at interpreter exit) once a ceres Problem has been shared.
+    os._exit(rc)

@@ -448,7 +448,14 @@ fn solve_reported<C: lieba::GaugeParams>(
         }
     }
     if let (Some(path), Some(initial)) = (&args.report, &initial) {
-        write_report(path, initial, problem, &summary, verbosity)?;
+        write_report(
+            path,
+            initial,
+            problem,
+            &summary,
+            covariance.as_ref(),
+            verbosity,
+        )?;
     }
     Ok(summary)
 }
@@ -553,6 +560,7 @@ fn write_report<C: CameraModel>(
     initial: &lieba::Problem<C>,
     solved: &lieba::Problem<C>,
     summary: &Summary,
+    covariance: Option<&lieba::Covariance>,
     verbosity: Verbosity,
 ) -> lieba::Result<()> {
     let _phase = Phase::start("writing the report", verbosity);
@@ -562,7 +570,7 @@ fn write_report<C: CameraModel>(
         lieba::counted(summary.num_points, "point"),
         lieba::counted(summary.num_observations, "observation")
     );
-    lieba::report::write_report(path, &title, initial, solved, summary)?;
+    lieba::report::write_report(path, &title, initial, solved, summary, covariance)?;
     if verbosity != Verbosity::Quiet {
         println!("wrote {}", path.display());
     }

@@ -117,12 +117,22 @@ fn tag_of<'a>(dom: &'a str, id: &str) -> &'a str {
 }
 
 fn check_report(report: &Path, summary: &serde_json::Value) {
+    check_report_with(report, summary, &[]);
+}
+
+/// As check_report, with more figures than the standard ones.
+fn check_report_with(report: &Path, summary: &serde_json::Value, extra: &[&str]) {
+    let ids: Vec<&str> = lieba::report::FIGURE_IDS
+        .iter()
+        .copied()
+        .chain(extra.iter().copied())
+        .collect();
     let html = std::fs::read_to_string(report).unwrap();
     // Self-contained: no external script, style sheet, image or frame.
     for bad in ["<script src", "<link", "<img", "<iframe"] {
         assert!(!html.contains(bad), "report references {bad}");
     }
-    for id in lieba::report::FIGURE_IDS {
+    for id in &ids {
         assert!(html.contains(&format!("<div id=\"{id}\"")), "no {id}");
     }
     // The summary table carries the JSON's figures.
@@ -151,14 +161,11 @@ fn check_report(report: &Path, summary: &serde_json::Value) {
     let b = &dom[dom.find("<body").unwrap()..];
     let body_tag = &b[..b.find('>').unwrap()];
     assert!(
-        body_tag.contains(&format!(
-            "data-rendered=\"{}\"",
-            lieba::report::FIGURE_IDS.len()
-        )),
+        body_tag.contains(&format!("data-rendered=\"{}\"", ids.len())),
         "not every figure rendered: {body_tag}"
     );
     assert!(body_tag.contains("data-errors=\"0\""), "{body_tag}");
-    for id in lieba::report::FIGURE_IDS {
+    for id in &ids {
         let tag = tag_of(&dom, id);
         assert!(tag.contains("js-plotly-plot"), "{id} was not drawn: {tag}");
     }
@@ -173,6 +180,37 @@ fn dinosaur_report_renders_every_figure() {
     let dir = scratch("dino");
     let (report, summary) = solve_with_report(&dir, &["--max-iterations", "15"]);
     check_report(&report, &summary);
+}
+
+/// With --covariance the report draws the uncertainty ellipsoids and lists
+/// the least determined directions (the dinosaur's: focal lengths).
+#[test]
+fn a_report_with_the_covariance_shows_the_uncertainty() {
+    let dir = scratch("dino-cov");
+    let cov = dir.join("cov.json");
+    let (report, summary) = solve_with_report(
+        &dir,
+        &[
+            "--max-iterations",
+            "15",
+            "--covariance",
+            cov.to_str().unwrap(),
+            "--covariance-gauge",
+            "lieba",
+        ],
+    );
+    check_report_with(&report, &summary, &["fig-uncertainty"]);
+    let html = std::fs::read_to_string(&report).unwrap();
+    assert!(html.contains("3σ ellipsoids of every camera centre"));
+    let table = &html[html
+        .find("Least determined directions</h3>")
+        .expect("no directions")..];
+    let table = &table[..table.find("</table>").unwrap()];
+    assert_eq!(table.matches("<tr>").count(), 1 + 5, "{table}");
+    assert!(
+        table.contains(" f "),
+        "the focal lengths are the least determined: {table}"
+    );
 }
 
 #[test]

@@ -501,10 +501,10 @@ fn solve(
         );
         py.detach(|| match (&problem.inner, &out.inner) {
             (Inner::Kanatani(a), Inner::Kanatani(b)) => {
-                lieba::report::write_report(path, &title, a, b, &summary)
+                lieba::report::write_report(path, &title, a, b, &summary, None)
             }
             (Inner::Bal(a), Inner::Bal(b)) => {
-                lieba::report::write_report(path, &title, a, b, &summary)
+                lieba::report::write_report(path, &title, a, b, &summary, None)
             }
             _ => unreachable!("the solve keeps the camera model"),
         })

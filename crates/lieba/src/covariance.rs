@@ -157,9 +157,32 @@ pub struct Covariance {
     /// The largest relative residual of the similarity generators,
     /// ‖J N‖/‖J_p N_p‖, for `minimum-trace` (0 otherwise).
     pub null_space_residual: f64,
+    /// The least determined directions of the cameras' joint covariance:
+    /// its largest eigenvalues with their eigenvectors' largest components
+    /// (camera, parameter, weight). Empty beyond [`MAX_DIRECTIONS_UNKNOWNS`]
+    /// camera unknowns.
+    pub directions: Vec<Direction>,
     /// Wall-clock seconds of the computation.
     pub seconds: f64,
 }
+
+/// One least determined direction ([`Covariance::directions`]).
+#[derive(Clone, Debug)]
+pub struct Direction {
+    /// The variance along it (σ² × eigenvalue), in the mixed units of the
+    /// parameters.
+    pub variance: f64,
+    /// Its largest components: (camera, parameter name, weight of the unit
+    /// eigenvector).
+    pub components: Vec<(usize, &'static str, f64)>,
+}
+
+/// Above this many camera unknowns the directions (an eigendecomposition of
+/// the cameras' whole covariance) are not computed.
+pub const MAX_DIRECTIONS_UNKNOWNS: usize = 2000;
+/// How many directions, and how many components of each, are kept.
+const DIRECTIONS: usize = 5;
+const COMPONENTS: usize = 6;
 
 impl Covariance {
     /// (median, worst) σ of the seen cameras' optical centres and of the
@@ -234,6 +257,12 @@ impl Covariance {
             "point_sigma": { "median": pm, "worst": pw },
             "null_space_residual": self.null_space_residual,
             "seconds": self.seconds,
+            "least_determined": self.directions.iter().map(|d| json!({
+                "variance": d.variance,
+                "components": d.components.iter().map(|(c, p, w)| json!({
+                    "camera": c, "parameter": p, "weight": w,
+                })).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
             "cameras": self.cameras.iter().enumerate().map(|(c, m)| json!({
                 "index": c,
                 "held": names(self.held[c]),
@@ -727,6 +756,50 @@ impl Engine {
         out
     }
 
+    /// The cameras' joint covariance in the requested gauge (nu × nu), its
+    /// largest eigenvalues and their eigenvectors' largest components.
+    fn directions<C: CameraModel>(&self) -> Vec<Direction> {
+        let nu = self.nu;
+        if nu > MAX_DIRECTIONS_UNKNOWNS || nu == 0 {
+            return Vec::new();
+        }
+        let mut m = self.inv.clone();
+        if let Some(t) = &self.trace {
+            for i in 0..nu {
+                let nm = mul7(&t.n_u[i], &t.m);
+                let km = mul7(&t.k_u[i], &t.m);
+                let nmtm = mul7(&t.n_u[i], &t.mtm);
+                for j in 0..nu {
+                    m[(i, j)] +=
+                        -dot7(&nm, &t.k_u[j]) - dot7(&km, &t.n_u[j]) + dot7(&nmtm, &t.n_u[j]);
+                }
+            }
+        }
+        let Ok(evd) = m.self_adjoint_eigen(faer::Side::Lower) else {
+            return Vec::new();
+        };
+        let (s, u) = (evd.S(), evd.U());
+        // Per unknown, a camera and parameter that has it.
+        let mut name = vec![(0usize, ""); nu];
+        for (i, &x) in self.unknown.iter().enumerate().rev() {
+            name[x as usize] = (i / self.dim, C::PARAM_NAMES[i % self.dim]);
+        }
+        (0..DIRECTIONS.min(nu))
+            .map(|r| {
+                let e = nu - 1 - r;
+                let mut comps: Vec<(usize, &'static str, f64)> =
+                    (0..nu).map(|i| (name[i].0, name[i].1, u[(i, e)])).collect();
+                comps.sort_by(|a, b| b.2.abs().total_cmp(&a.2.abs()));
+                comps.truncate(COMPONENTS);
+                Direction {
+                    variance: s[e],
+                    components: comps,
+                }
+            })
+            .filter(|d| d.variance > 0.0)
+            .collect()
+    }
+
     /// N (the similarity generators in the parameters) and K = G N.
     fn minimum_trace<C: GaugeParams>(&self, problem: &Problem<C>) -> Result<MinimumTrace> {
         let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
@@ -1029,6 +1102,7 @@ impl Engine {
                     .into(),
             ));
         }
+        let directions = self.directions::<C>();
         // Minimum-trace holds nothing (the lieba gauge it starts from is
         // projected out).
         let gauge_held = if self.trace.is_some() {
@@ -1049,6 +1123,7 @@ impl Engine {
             centres,
             cross,
             null_space_residual: self.trace.as_ref().map_or(0.0, |t| t.residual),
+            directions,
             seconds: 0.0,
         })
     }

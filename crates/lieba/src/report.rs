@@ -22,6 +22,7 @@
 //! fails).
 
 use crate::camera::CameraModel;
+use crate::covariance::{symmetric_eigen, worst_sigma, Covariance};
 use crate::error::Result;
 use crate::problem::Problem;
 use crate::summary::Summary;
@@ -50,14 +51,17 @@ pub const FIGURE_IDS: [&str; 5] = [
 
 /// Writes the report of a solve that went from `initial` to `solved`
 /// (the same problem, in the same frame) to `path`, atomically.
+/// With `covariance` (of `solved`), the report also has an "Uncertainty"
+/// section: 3σ ellipsoids and the least determined directions.
 pub fn write_report<C: CameraModel>(
     path: &Path,
     title: &str,
     initial: &Problem<C>,
     solved: &Problem<C>,
     summary: &Summary,
+    covariance: Option<&Covariance>,
 ) -> Result<()> {
-    let html = report_html(title, initial, solved, summary);
+    let html = report_html(title, initial, solved, summary, covariance);
     crate::io::write_atomic(path, html.as_bytes())
 }
 
@@ -67,19 +71,32 @@ pub fn report_html<C: CameraModel>(
     initial: &Problem<C>,
     solved: &Problem<C>,
     summary: &Summary,
+    covariance: Option<&Covariance>,
 ) -> String {
     let before = residual_norms(initial);
     let after = residual_norms(solved);
     let (sparsity, sparsity_note) = sparsity(solved);
     let (scene, scene_note) = scene(initial, solved);
     let (hist, per_camera, range_note) = histograms(solved, &before, &after);
-    let figures = json!({
+    let mut figures = json!({
         "fig-convergence": convergence(summary),
         "fig-sparsity": sparsity,
         "fig-scene": scene,
         "fig-residuals": hist,
         "fig-residuals-per-camera": per_camera,
     });
+    let uncertainty = match covariance {
+        Some(cov) => {
+            let (figure, note) = ellipsoids(solved, cov);
+            figures["fig-uncertainty"] = figure;
+            format!(
+                "<h2>Uncertainty</h2>\n<p class=\"note\">{}</p>\n<div id=\"fig-uncertainty\" class=\"fig\"></div>\n{}",
+                escape(&note),
+                directions_table(cov)
+            )
+        }
+        None => String::new(),
+    };
     let mut html = String::with_capacity(PLOTLY_JS.len() + (1 << 20));
     let title = escape(title);
     let _ = write!(
@@ -130,6 +147,7 @@ e {:.6} → {:.6} px in {} iterations ({}).</p>
 <div id="fig-residuals-per-camera" class="fig"></div>
 <h3>Worst observations (final)</h3>
 {}
+{uncertainty}
 <h2>Summary</h2>
 {}
 <script>
@@ -164,6 +182,129 @@ Promise.all(ids.map(function (id) {{
         script_json(&figures),
     );
     html
+}
+
+/// Camera centres and points drawn at most, with their ellipsoids.
+const MAX_ELLIPSOIDS: usize = 300;
+
+/// The final scene with the 3σ ellipsoid of every seen camera centre and of
+/// a sample of points, each drawn as its three principal ellipses; all
+/// magnified by one factor so that the median is visible.
+fn ellipsoids<C: CameraModel>(p: &Problem<C>, cov: &Covariance) -> (Value, String) {
+    let centre: [f64; 3] = std::array::from_fn(|k| median(p.points.iter().map(|q| q[k]).collect()));
+    let radius = percentile(p.points.iter().map(|q| distance(q, &centre)), 0.98)
+        .unwrap_or(1.0)
+        .max(1e-12);
+    let stride = p.num_points().div_ceil(MAX_ELLIPSOIDS).max(1);
+    let mut items: Vec<([f64; 3], [f64; 9], bool)> = Vec::new();
+    for (k, cam) in p.cameras.iter().enumerate() {
+        if cov.cameras[k].iter().any(|&v| v != 0.0) {
+            items.push((cam.centre(), cov.centres[k], true));
+        }
+    }
+    for (a, q) in p.points.iter().enumerate().step_by(stride) {
+        if cov.points[a].iter().any(|&v| v != 0.0) && distance(q, &centre) <= 3.0 * radius {
+            items.push((*q, cov.points[a], false));
+        }
+    }
+    let mut sizes: Vec<f64> = items.iter().map(|(_, m, _)| 3.0 * worst_sigma(m)).collect();
+    sizes.retain(|v| v.is_finite() && *v > 0.0);
+    let typical = if sizes.is_empty() { 0.0 } else { median(sizes) };
+    // Magnified so that the median 3σ ellipsoid is 2 % of the scene (never
+    // shrunk).
+    let magnify = if typical > 0.0 {
+        (0.02 * radius / typical).max(1.0)
+    } else {
+        1.0
+    };
+    let decimals = (5.0 - radius.log10().floor()).clamp(0.0, 15.0) as usize;
+    let mut traces = Vec::new();
+    for (cameras, colour, label) in [
+        (true, "#1f77b4", "camera centres"),
+        (false, "#d62728", "points"),
+    ] {
+        let (mut x, mut y, mut z) = (Vec::<Option<f64>>::new(), Vec::new(), Vec::new());
+        for (c, m, is_camera) in &items {
+            if *is_camera != cameras {
+                continue;
+            }
+            let (values, vectors) = symmetric_eigen(m, 3);
+            let axis = |e: usize| -> [f64; 3] {
+                let s = 3.0 * magnify * values[e].max(0.0).sqrt();
+                std::array::from_fn(|i| s * vectors[i * 3 + e])
+            };
+            let axes = [axis(0), axis(1), axis(2)];
+            for (a, b) in [(0, 1), (1, 2), (0, 2)] {
+                for step in 0..=24 {
+                    let t = std::f64::consts::TAU * step as f64 / 24.0;
+                    let (ct, st) = (t.cos(), t.sin());
+                    x.push(Some(round(
+                        c[0] + ct * axes[a][0] + st * axes[b][0],
+                        decimals,
+                    )));
+                    y.push(Some(round(
+                        c[1] + ct * axes[a][1] + st * axes[b][1],
+                        decimals,
+                    )));
+                    z.push(Some(round(
+                        c[2] + ct * axes[a][2] + st * axes[b][2],
+                        decimals,
+                    )));
+                }
+                x.push(None);
+                y.push(None);
+                z.push(None);
+            }
+        }
+        traces.push(json!({"type": "scatter3d", "mode": "lines", "name": label,
+            "x": x, "y": y, "z": z, "line": {"color": colour, "width": 2}, "hoverinfo": "skip"}));
+    }
+    let ((cm, cw), (pm, pw)) = cov.sigma_figures();
+    let note = format!(
+        "3σ ellipsoids of every camera centre and of {} points (gauge {}, σ {:.4} px{}), magnified ×{:.3} so that the median one is visible. σ along the least determined direction: camera centres median {:.3e}, worst {:.3e}; points median {:.3e}, worst {:.3e}.",
+        items.iter().filter(|i| !i.2).count(),
+        cov.gauge,
+        cov.sigma,
+        if cov.sigma_estimated { " = e" } else { ", given" },
+        magnify,
+        cm,
+        cw,
+        pm,
+        pw
+    );
+    let figure = json!({"data": traces, "layout": {"margin": {"l": 0, "r": 0, "t": 30, "b": 0},
+        "scene": {"aspectmode": "data"}, "legend": {"y": 0.9}}});
+    (figure, note)
+}
+
+/// The least determined directions of the cameras' covariance, named by
+/// parameter.
+fn directions_table(cov: &Covariance) -> String {
+    if cov.directions.is_empty() {
+        return format!(
+            "<p class=\"note\">Least determined directions: not computed (more than {} camera unknowns).</p>",
+            crate::covariance::MAX_DIRECTIONS_UNKNOWNS
+        );
+    }
+    let mut t = String::from(
+        "<h3>Least determined directions</h3>\n<p class=\"note\">The eigenvectors of the cameras' joint covariance with the largest eigenvalues (mixed units: radians, scene lengths, pixels), by their largest components.</p>\n<table><tr><th>variance</th><th>σ</th><th>largest components (camera parameter weight)</th></tr>\n",
+    );
+    for d in &cov.directions {
+        let comps: Vec<String> = d
+            .components
+            .iter()
+            .map(|(c, p, w)| format!("camera {c} {p} {w:+.2}"))
+            .collect();
+        let _ = writeln!(
+            t,
+            "<tr><td class=\"num\">{:.4e}</td><td class=\"num\">{:.4e}</td><td>{}</td></tr>",
+            d.variance,
+            d.variance.sqrt(),
+            escape(&comps.join(", "))
+        );
+    }
+    t.push_str("</table>");
+    t
 }
 
 /// JSON safe inside a `<script>` element.
