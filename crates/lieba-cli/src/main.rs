@@ -92,7 +92,8 @@ struct SolveArgs {
     #[arg(long)]
     report: Option<PathBuf>,
     /// Write the covariance of every camera's and every point's parameters
-    /// at the solution (JSON; docs/method.md §10), in --covariance-gauge,
+    /// at the solution (JSON, or NumPy's .npz when PATH ends in .npz;
+    /// docs/method.md §10), in --covariance-gauge,
     /// scaled by σ̂ = e of Eq. 33 or by --sigma.
     #[arg(long)]
     covariance: Option<PathBuf>,
@@ -442,7 +443,14 @@ fn solve_reported<C: lieba::GaugeParams>(
     finish(args, &summary)?;
     if let (Some(path), Some(cov)) = (&args.covariance, &covariance) {
         println!("{}", cov.summary_line());
-        write_json(path, &cov.to_json())?;
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("npz"))
+        {
+            cov.write_npz(path)?;
+        } else {
+            write_json(path, &cov.to_json())?;
+        }
         if verbosity != Verbosity::Quiet {
             println!("wrote {}", path.display());
         }

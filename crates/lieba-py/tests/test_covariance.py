@@ -47,6 +47,14 @@ def test_result_covariance_is_the_clis(tmp_path):
     c = json.loads(out.read_text())
     assert rel(cov.cameras, [x["covariance"] for x in c["cameras"]]) < 1e-9
     assert rel(cov.points, [x["covariance"] for x in c["points"]]) < 1e-9
+    npz = tmp_path / "cov.npz"
+    subprocess.run([cli(), "solve", "--quiet", "--threads", "1", "--covariance", str(npz),
+                    "--covariance-gauge", "lieba", "--cross", "c1:p5"], check=True, capture_output=True)
+    z = np.load(npz)
+    assert str(z["gauge"][0]) == "lieba" and list(z["parameter_names"]) == cov.parameter_names
+    assert rel(z["points"], cov.points) < 1e-9 and rel(z["cameras"], cov.cameras) < 1e-9
+    assert rel(z["cross_c1_p5"], cov.cross[("c1", "p5")]) < 1e-9
+    assert float(z["sigma_px"]) == pytest.approx(cov.sigma, rel=1e-12)
     with pytest.raises(ValueError, match="gauge"):
         result.covariance("nonsense")
     with pytest.raises(ValueError, match="cross block"):

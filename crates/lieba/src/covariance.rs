@@ -283,6 +283,67 @@ impl Covariance {
     }
 }
 
+impl Covariance {
+    /// Writes the covariance as NumPy's `.npz` (atomically): `cameras`
+    /// (M, D, D), `centres` (M, 3, 3), `points` (N, 3, 3), `held` and
+    /// `gauge_held` (M, D; 1 where held), `parameter_names`, `gauge`,
+    /// `sigma_px`, `sigma_estimated`, `dof`, `least_determined_variance`,
+    /// and `cross_A_B` for each cross block (e.g. `cross_c0_p3`).
+    pub fn write_npz(&self, path: &std::path::Path) -> Result<()> {
+        use crate::io::NpyArray;
+        let dim = self.parameter_names.len();
+        let (m, n) = (self.cameras.len(), self.points.len());
+        let cameras: Vec<f64> = self.cameras.iter().flatten().copied().collect();
+        let centres: Vec<f64> = self.centres.iter().flatten().copied().collect();
+        let points: Vec<f64> = self.points.iter().flatten().copied().collect();
+        let bits = |masks: &[u32]| -> Vec<f64> {
+            masks
+                .iter()
+                .flat_map(|&x| (0..dim).map(move |k| f64::from((x >> k) & 1)))
+                .collect()
+        };
+        let (held, gauge_held) = (bits(&self.held), bits(&self.gauge_held));
+        let scalars = [
+            self.sigma,
+            f64::from(u8::from(self.sigma_estimated)),
+            self.dof as f64,
+        ];
+        let variances: Vec<f64> = self.directions.iter().map(|d| d.variance).collect();
+        let name = |b: Block| match b {
+            Block::Camera(c) => format!("c{c}"),
+            Block::Point(p) => format!("p{p}"),
+        };
+        let mut arrays = vec![
+            ("cameras", NpyArray::F64(vec![m, dim, dim], &cameras)),
+            ("centres", NpyArray::F64(vec![m, 3, 3], &centres)),
+            ("points", NpyArray::F64(vec![n, 3, 3], &points)),
+            ("held", NpyArray::F64(vec![m, dim], &held)),
+            ("gauge_held", NpyArray::F64(vec![m, dim], &gauge_held)),
+            (
+                "parameter_names",
+                NpyArray::Strings(self.parameter_names.iter().map(|s| s.to_string()).collect()),
+            ),
+            ("gauge", NpyArray::Strings(vec![self.gauge.to_string()])),
+            ("sigma_px", NpyArray::F64(vec![], &scalars[0..1])),
+            ("sigma_estimated", NpyArray::F64(vec![], &scalars[1..2])),
+            ("dof", NpyArray::F64(vec![], &scalars[2..3])),
+            (
+                "least_determined_variance",
+                NpyArray::F64(vec![variances.len()], &variances),
+            ),
+        ];
+        let names: Vec<String> = self
+            .cross
+            .iter()
+            .map(|x| format!("cross_{}_{}", name(x.a), name(x.b)))
+            .collect();
+        for (x, key) in self.cross.iter().zip(&names) {
+            arrays.push((key.as_str(), NpyArray::F64(vec![x.rows, x.cols], &x.values)));
+        }
+        crate::io::write_npz(path, &arrays)
+    }
+}
+
 /// Parses a cross-covariance block: `c3` or `camera:3`, `p7` or `point:7`
 /// (0-based).
 pub fn parse_block(text: &str) -> Option<Block> {

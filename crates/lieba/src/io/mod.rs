@@ -10,6 +10,7 @@ pub(crate) mod format;
 pub mod fuzzing;
 pub(crate) mod mat;
 pub(crate) mod matches;
+pub(crate) mod npz;
 pub(crate) mod output;
 pub mod rigs;
 pub(crate) mod scene;
@@ -26,6 +27,7 @@ pub use colmap::{
 pub use colmap_problem::{refine_scene, scene_model, ColmapProblem, ImageCamera, SolveColmap};
 pub use format::{conversion_warnings, read_scene, write_ply, write_scene, Format};
 pub use matches::{parse_matches, read_matches};
+pub use npz::{write_npz, NpyArray};
 pub use output::write_reconstruction;
 pub use scene::{
     matrix_to_quaternion, quaternion_to_matrix, BalMapping, ColmapModel, Invented, Keypoint,
