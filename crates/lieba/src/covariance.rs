@@ -787,6 +787,49 @@ impl Engine {
         }
     }
 
+    /// A point's own block in the gauge, E⁻¹σ² + Σ_i Σ_j Y_i Σ[c_i, c_j] Y_jᵀ,
+    /// each unordered pair of views once (the block is symmetric).
+    fn point_diagonal<C: CameraModel>(&self, problem: &Problem<C>, a: usize) -> [f64; 9] {
+        let dim = self.dim;
+        let s2 = self.sigma * self.sigma;
+        let (views, einv) = self.loadings(problem, a);
+        let mut out = [0.0; 9];
+        if !problem.fixed_points[a] {
+            for i in 0..9 {
+                out[i] = s2 * einv[i];
+            }
+        }
+        let mut t = vec![0.0; 3 * dim];
+        for (i, (ci, yi)) in views.iter().enumerate() {
+            let ui = &self.unknown[ci * dim..(ci + 1) * dim];
+            for (cj, yj) in &views[i..] {
+                let uj = &self.unknown[cj * dim..(cj + 1) * dim];
+                // t = Y_i Σ[c_i, c_j] (3×D), column by column of Σ.
+                for (l, &ul) in uj.iter().enumerate() {
+                    let col = self.inv.col_as_slice(ul as usize);
+                    for r in 0..3 {
+                        let y = &yi[r * dim..(r + 1) * dim];
+                        t[r * dim + l] =
+                            y.iter().zip(ui).map(|(v, &uk)| v * col[uk as usize]).sum();
+                    }
+                }
+                let same = std::ptr::eq(ci, cj) && std::ptr::eq(yi, yj);
+                for r in 0..3 {
+                    for q in 0..3 {
+                        let v: f64 = (0..dim).map(|l| t[r * dim + l] * yj[q * dim + l]).sum();
+                        if same {
+                            out[r * 3 + q] += v;
+                        } else {
+                            out[r * 3 + q] += v;
+                            out[q * 3 + r] += v;
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// The rows of N (or K) of a block.
     fn rows(&self, rows_u: &[[f64; 7]], rows_p: &[[f64; 7]], b: Block) -> Vec<[f64; 7]> {
         match b {
@@ -799,7 +842,12 @@ impl Engine {
 
     /// The covariance of blocks (a, b) in the requested gauge.
     fn block<C: CameraModel>(&self, problem: &Problem<C>, a: Block, b: Block) -> Vec<f64> {
-        let mut out = self.gauge_block(problem, a, b);
+        let mut out = match (a, b) {
+            (Block::Point(p), Block::Point(q)) if p == q => {
+                self.point_diagonal(problem, p).to_vec()
+            }
+            _ => self.gauge_block(problem, a, b),
+        };
         if let Some(t) = &self.trace {
             let (na, ka) = (self.rows(&t.n_u, &t.n_p, a), self.rows(&t.k_u, &t.k_p, a));
             let (nb, kb) = (self.rows(&t.n_u, &t.n_p, b), self.rows(&t.k_u, &t.k_p, b));
