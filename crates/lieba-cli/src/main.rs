@@ -435,6 +435,7 @@ fn solve_reported<C: lieba::GaugeParams>(
                     cross,
                     loss: options.loss,
                     threads: options.resolved_threads(),
+                    selected_inverse: None,
                 },
             )?)
         }

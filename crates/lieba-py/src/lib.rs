@@ -558,6 +558,7 @@ fn covariance(
         cross,
         loss,
         threads,
+        selected_inverse: None,
     };
     let cov = py
         .detach(|| match &problem.inner {

@@ -355,6 +355,17 @@ impl Chunk {
     }
 }
 
+/// A pool of `threads` worker threads.
+pub(crate) fn thread_pool(threads: usize) -> crate::error::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| crate::error::Error::Threads {
+            threads,
+            message: e.to_string(),
+        })
+}
+
 /// Runs `f` on every chunk in parallel in `pool`.
 pub(crate) fn for_each_chunk(
     pool: &rayon::ThreadPool,

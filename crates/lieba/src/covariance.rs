@@ -103,6 +103,10 @@ pub struct CovarianceOptions {
     pub loss: Loss,
     /// 0: all cores.
     pub threads: usize,
+    /// S⁻¹ by Takahashi's selected inverse on the sparse factor (`Some(true)`)
+    /// or whole (`Some(false)`); `None`: selected beyond
+    /// [`MAX_DENSE_UNKNOWNS`] camera unknowns.
+    pub selected_inverse: Option<bool>,
 }
 
 impl Default for CovarianceOptions {
@@ -113,6 +117,7 @@ impl Default for CovarianceOptions {
             cross: Vec::new(),
             loss: Loss::Trivial,
             threads: 0,
+            selected_inverse: None,
         }
     }
 }
@@ -409,13 +414,7 @@ pub fn covariance<C: GaugeParams>(
     } else {
         options.threads
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Threads {
-            threads,
-            message: e.to_string(),
-        })?;
+    let pool = crate::blocks::thread_pool(threads)?;
     let start = std::time::Instant::now();
     let mut out =
         pool.install(|| Engine::new(problem, options, threads, &pool)?.finish(problem, options))?;
@@ -431,8 +430,9 @@ struct Engine {
     unknown: Vec<u32>,
     nu: usize,
     chunks: Vec<Chunk>,
-    /// σ² S⁻¹ in the unknowns, held rows and columns 0.
-    inv: Mat<f64>,
+    /// σ² S⁻¹ in the unknowns, held rows and columns 0: whole, or on the
+    /// sparse factor's pattern.
+    inv: Inverse,
     sigma: f64,
     sigma_estimated: bool,
     dof: i64,
@@ -440,6 +440,111 @@ struct Engine {
     gauge_held: Vec<u32>,
     held: Vec<u32>,
     trace: Option<MinimumTrace>,
+}
+
+/// Above this many camera unknowns S⁻¹ is not formed whole: Takahashi's
+/// selected inverse on the sparse factor gives the entries the covariances
+/// read ([`SelectedInverse`]).
+pub const MAX_DENSE_UNKNOWNS: usize = 3000;
+
+/// σ² S⁻¹ (see [`Engine::inv`]).
+enum Inverse {
+    /// Whole, scaled, held rows and columns 0.
+    Dense(Mat<f64>),
+    /// On the factor's pattern, unscaled; σ² and the held unknowns applied
+    /// on reading.
+    Selected {
+        s: SelectedInverse,
+        s2: f64,
+        constant: Vec<bool>,
+    },
+}
+
+impl Inverse {
+    /// Entry (i, j), or `None` off the selected inverse's pattern.
+    fn at(&self, i: usize, j: usize) -> Option<f64> {
+        match self {
+            Inverse::Dense(m) => Some(m[(i, j)]),
+            Inverse::Selected { s, s2, constant } => {
+                if constant[i] || constant[j] {
+                    Some(0.0)
+                } else {
+                    s.get(i, j).map(|v| s2 * v)
+                }
+            }
+        }
+    }
+
+    /// The block of rows × cols from solves with the factor (any entry).
+    fn block_by_solves(&self, rows: &[u32], cols: &[u32], out: &mut [f64]) {
+        let Inverse::Selected { s, s2, constant } = self else {
+            for (k, &r) in rows.iter().enumerate() {
+                for (l, &c) in cols.iter().enumerate() {
+                    out[k * cols.len() + l] = self.at(r as usize, c as usize).unwrap_or(0.0);
+                }
+            }
+            return;
+        };
+        let n = constant.len();
+        let mut x = Mat::<f64>::zeros(n, cols.len());
+        for (l, &c) in cols.iter().enumerate() {
+            if !constant[c as usize] {
+                x[(c as usize, l)] = 1.0;
+            }
+        }
+        s.solve(&mut x);
+        for (k, &r) in rows.iter().enumerate() {
+            for l in 0..cols.len() {
+                let held = constant[r as usize] || constant[cols[l] as usize];
+                out[k * cols.len() + l] = if held { 0.0 } else { s2 * x[(r as usize, l)] };
+            }
+        }
+    }
+
+    /// σ² S⁻¹ r for 7 right-hand sides, held rows 0.
+    fn apply7(&self, r: &[[f64; 7]]) -> Vec<[f64; 7]> {
+        match self {
+            Inverse::Dense(m) => {
+                let n = r.len();
+                (0..n)
+                    .into_par_iter()
+                    .map(|i| {
+                        let mut v = [0.0; 7];
+                        for (j, rj) in r.iter().enumerate() {
+                            let s = m[(i, j)];
+                            if s != 0.0 {
+                                for g in 0..7 {
+                                    v[g] += s * rj[g];
+                                }
+                            }
+                        }
+                        v
+                    })
+                    .collect()
+            }
+            Inverse::Selected { s, s2, constant } => {
+                let n = r.len();
+                let mut x = Mat::<f64>::zeros(n, 7);
+                for (i, ri) in r.iter().enumerate() {
+                    if !constant[i] {
+                        for g in 0..7 {
+                            x[(i, g)] = ri[g];
+                        }
+                    }
+                }
+                s.solve(&mut x);
+                (0..n)
+                    .map(|i| {
+                        if constant[i] {
+                            [0.0; 7]
+                        } else {
+                            std::array::from_fn(|g| s2 * x[(i, g)])
+                        }
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// P G P = G − N M Kᵀ − K M Nᵀ + N M T M Nᵀ with M = (NᵀN)⁻¹, T = NᵀK.
@@ -594,19 +699,18 @@ impl Engine {
                 }
             }
         }
-        let mut s = Mat::<f64>::zeros(nu, nu);
+        // The lower triangle of S in the unknowns, as (row, column, value):
+        // the held unknowns' rows and columns those of the identity.
+        let mut lower: Vec<(usize, usize, f64)> = Vec::new();
         let u = |c: usize, k: usize| unknown[c * dim + k] as usize;
+        let mut push = |x: usize, y: usize, v: f64| lower.push((x.max(y), x.min(y), v));
         for c in 0..nc {
             for k in 0..dim {
                 for l in 0..=k {
                     if is_held(c, k) || is_held(c, l) {
                         continue;
                     }
-                    let v = blocks.diagonal(c, k, l);
-                    s[(u(c, k), u(c, l))] += v;
-                    if k != l {
-                        s[(u(c, l), u(c, k))] += v;
-                    }
+                    push(u(c, k), u(c, l), blocks.diagonal(c, k, l));
                 }
             }
         }
@@ -618,17 +722,21 @@ impl Engine {
                         continue;
                     }
                     let v = blocks.pair(p, a, b, k, l);
-                    s[(u(a, k), u(b, l))] += v;
-                    s[(u(b, l), u(a, k))] += v;
+                    push(u(a, k), u(b, l), v);
+                    // Both copies of one shared unknown: the element and its
+                    // mirror are both on the diagonal.
+                    if u(a, k) == u(b, l) {
+                        push(u(a, k), u(b, l), v);
+                    }
                 }
             }
         }
         for (i, &h) in constant.iter().enumerate() {
             if h {
-                s[(i, i)] = 1.0;
+                push(i, i, 1.0);
             }
         }
-        let mut inv = spd_inverse(s, threads).map_err(|index| {
+        let undetermined = |index: usize| {
             let (c, k) = (0..nc * dim)
                 .find(|&i| unknown[i] as usize == index)
                 .map(|i| (i / dim, i % dim))
@@ -639,17 +747,35 @@ impl Engine {
                  sees too few points, or parameters that need holding",
                 C::PARAM_NAMES[k]
             ))
-        })?;
+        };
         let s2 = sigma * sigma;
-        for j in 0..nu {
-            for i in 0..nu {
-                inv[(i, j)] = if constant[i] || constant[j] {
-                    0.0
-                } else {
-                    s2 * inv[(i, j)]
-                };
+        let selected = options.selected_inverse.unwrap_or(nu > MAX_DENSE_UNKNOWNS);
+        let inv = if selected {
+            Inverse::Selected {
+                s: SelectedInverse::new(nu, lower).map_err(undetermined)?,
+                s2,
+                constant: constant.clone(),
             }
-        }
+        } else {
+            let mut s = Mat::<f64>::zeros(nu, nu);
+            for &(r, c, v) in &lower {
+                s[(r, c)] += v;
+                if r != c {
+                    s[(c, r)] += v;
+                }
+            }
+            let mut inv = spd_inverse(s, threads).map_err(undetermined)?;
+            for j in 0..nu {
+                for i in 0..nu {
+                    inv[(i, j)] = if constant[i] || constant[j] {
+                        0.0
+                    } else {
+                        s2 * inv[(i, j)]
+                    };
+                }
+            }
+            Inverse::Dense(inv)
+        };
         let mut engine = Engine {
             dim,
             unknown,
@@ -673,12 +799,19 @@ impl Engine {
     /// σ² S⁻¹ block of cameras (c, c′), DIM×DIM.
     fn camera_camera(&self, c: usize, d: usize, out: &mut [f64]) {
         let dim = self.dim;
+        let rows = &self.unknown[c * dim..(c + 1) * dim];
+        let cols = &self.unknown[d * dim..(d + 1) * dim];
         for k in 0..dim {
             for l in 0..dim {
-                out[k * dim + l] = self.inv[(
-                    self.unknown[c * dim + k] as usize,
-                    self.unknown[d * dim + l] as usize,
-                )];
+                match self.inv.at(rows[k] as usize, cols[l] as usize) {
+                    Some(v) => out[k * dim + l] = v,
+                    None => {
+                        // Two cameras that see no point together: off the
+                        // factor's pattern, from solves.
+                        self.inv.block_by_solves(rows, cols, out);
+                        return;
+                    }
+                }
             }
         }
     }
@@ -800,17 +933,15 @@ impl Engine {
             }
         }
         let mut t = vec![0.0; 3 * dim];
+        let mut sc = vec![0.0; dim * dim];
         for (i, (ci, yi)) in views.iter().enumerate() {
-            let ui = &self.unknown[ci * dim..(ci + 1) * dim];
             for (cj, yj) in &views[i..] {
-                let uj = &self.unknown[cj * dim..(cj + 1) * dim];
                 // t = Y_i Σ[c_i, c_j] (3×D), column by column of Σ.
-                for (l, &ul) in uj.iter().enumerate() {
-                    let col = self.inv.col_as_slice(ul as usize);
+                self.camera_camera(*ci, *cj, &mut sc);
+                for l in 0..dim {
                     for r in 0..3 {
                         let y = &yi[r * dim..(r + 1) * dim];
-                        t[r * dim + l] =
-                            y.iter().zip(ui).map(|(v, &uk)| v * col[uk as usize]).sum();
+                        t[r * dim + l] = (0..dim).map(|k| y[k] * sc[k * dim + l]).sum();
                     }
                 }
                 let same = std::ptr::eq(ci, cj) && std::ptr::eq(yi, yj);
@@ -872,7 +1003,10 @@ impl Engine {
         if nu > MAX_DIRECTIONS_UNKNOWNS || nu == 0 {
             return Vec::new();
         }
-        let mut m = self.inv.clone();
+        let Inverse::Dense(m) = &self.inv else {
+            return Vec::new();
+        };
+        let mut m = m.clone();
         if let Some(t) = &self.trace {
             for i in 0..nu {
                 let nm = mul7(&t.n_u[i], &t.m);
@@ -909,6 +1043,30 @@ impl Engine {
             .collect()
     }
 
+    /// Calls `f(point, camera, J_c, J_p)` for every observation (J_c 2×D,
+    /// J_p 2×3, row-major).
+    fn each_view<C: CameraModel>(
+        &self,
+        problem: &Problem<C>,
+        mut f: impl FnMut(usize, usize, &[f64], &[f64]),
+    ) {
+        let dim = self.dim;
+        let ranges = problem.point_ranges();
+        for ch in &self.chunks {
+            for a in ch.points.clone() {
+                for oi in ranges[a]..ranges[a + 1] {
+                    let lo = oi - ch.obs.start;
+                    f(
+                        a,
+                        problem.observations[oi].camera as usize,
+                        &ch.jc[lo * 2 * dim..(lo + 1) * 2 * dim],
+                        &ch.jp[lo * 6..lo * 6 + 6],
+                    );
+                }
+            }
+        }
+    }
+
     /// N (the similarity generators in the parameters) and K = G N.
     fn minimum_trace<C: GaugeParams>(&self, problem: &Problem<C>) -> Result<MinimumTrace> {
         let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
@@ -941,25 +1099,17 @@ impl Engine {
         // least-squares sense over its observations (exact for a similarity).
         let mut rhs = vec![[0.0; 7]; nc * dim];
         let ranges = problem.point_ranges();
-        for ch in &self.chunks {
-            for a in ch.points.clone() {
-                for oi in ranges[a]..ranges[a + 1] {
-                    let cam = problem.observations[oi].camera as usize;
-                    let lo = oi - ch.obs.start;
-                    let jc = &ch.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-                    let jp = &ch.jp[lo * 6..lo * 6 + 6];
-                    for g in 0..7 {
-                        let v: [f64; 2] = [
-                            (0..3).map(|i| jp[i] * n_p[a * 3 + i][g]).sum(),
-                            (0..3).map(|i| jp[3 + i] * n_p[a * 3 + i][g]).sum(),
-                        ];
-                        for k in 0..dim {
-                            rhs[cam * dim + k][g] -= jc[k] * v[0] + jc[dim + k] * v[1];
-                        }
-                    }
+        self.each_view(problem, |a, cam, jc, jp| {
+            for g in 0..7 {
+                let v: [f64; 2] = [
+                    (0..3).map(|i| jp[i] * n_p[a * 3 + i][g]).sum(),
+                    (0..3).map(|i| jp[3 + i] * n_p[a * 3 + i][g]).sum(),
+                ];
+                for k in 0..dim {
+                    rhs[cam * dim + k][g] -= jc[k] * v[0] + jc[dim + k] * v[1];
                 }
             }
-        }
+        });
         let mut g = vec![0.0; dim * dim * nc];
         for ch in &self.chunks {
             for (a, b) in g.iter_mut().zip(&ch.g) {
@@ -996,29 +1146,21 @@ impl Engine {
         }
         // How exactly is J N = 0?
         let mut worst = 0.0f64;
-        for ch in &self.chunks {
-            for a in ch.points.clone() {
-                for oi in ranges[a]..ranges[a + 1] {
-                    let cam = problem.observations[oi].camera as usize;
-                    let lo = oi - ch.obs.start;
-                    let jc = &ch.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-                    let jp = &ch.jp[lo * 6..lo * 6 + 6];
-                    for gen in 0..7 {
-                        for r in 0..2 {
-                            let p: f64 = (0..3).map(|i| jp[r * 3 + i] * n_p[a * 3 + i][gen]).sum();
-                            let q: f64 = (0..dim)
-                                .map(|k| jc[r * dim + k] * n_cam[cam * dim + k][gen])
-                                .sum();
-                            let scale = (0..3).map(|i| jp[r * 3 + i].abs()).sum::<f64>()
-                                * (0..3).map(|i| n_p[a * 3 + i][gen].abs()).sum::<f64>();
-                            if scale > 0.0 {
-                                worst = worst.max((p + q).abs() / scale);
-                            }
-                        }
+        self.each_view(problem, |a, cam, jc, jp| {
+            for gen in 0..7 {
+                for r in 0..2 {
+                    let p: f64 = (0..3).map(|i| jp[r * 3 + i] * n_p[a * 3 + i][gen]).sum();
+                    let q: f64 = (0..dim)
+                        .map(|k| jc[r * dim + k] * n_cam[cam * dim + k][gen])
+                        .sum();
+                    let scale = (0..3).map(|i| jp[r * 3 + i].abs()).sum::<f64>()
+                        * (0..3).map(|i| n_p[a * 3 + i][gen].abs()).sum::<f64>();
+                    if scale > 0.0 {
+                        worst = worst.max((p + q).abs() / scale);
                     }
                 }
             }
-        }
+        });
         if !(worst < 1e-6) {
             return Err(Error::Covariance(format!(
                 "the similarity transformations are not a null space of this problem's \
@@ -1065,20 +1207,11 @@ impl Engine {
                 }
             }
         }
-        let k_u: Vec<[f64; 7]> = (0..self.nu)
-            .into_par_iter()
-            .map(|i| {
-                let mut v = [0.0; 7];
-                for (j, rj) in r.iter().enumerate() {
-                    let s = self.inv[(i, j)];
-                    if s != 0.0 {
-                        for gen in 0..7 {
-                            v[gen] += s * rj[gen];
-                        }
-                    }
-                }
-                v.map(|x| x / s2)
-            })
+        let k_u: Vec<[f64; 7]> = self
+            .inv
+            .apply7(&r)
+            .iter()
+            .map(|v| v.map(|x| x / s2))
             .collect();
         let mut k_p = vec![[0.0; 7]; 3 * np];
         for ch in &self.chunks {
@@ -1561,5 +1694,226 @@ mod tests {
         assert_eq!(parse_block("c3"), Some(Block::Camera(3)));
         assert_eq!(parse_block("point:7"), Some(Block::Point(7)));
         assert_eq!(parse_block("x1"), None);
+    }
+}
+
+/// S⁻¹ on the pattern of S's sparse Cholesky factor, by Takahashi's
+/// recursion: with S = L Lᵀ (after the fill-reducing permutation) and R_j
+/// the rows below the diagonal of L's column j, from the last column to the
+/// first,
+///
+/// ```text
+///     Z_ij = −(1/L_jj) Σ_{k∈R_j} L_kj Z_ik     (i ∈ R_j)
+///     Z_jj = 1/L_jj² − (1/L_jj) Σ_{k∈R_j} L_kj Z_kj
+/// ```
+///
+/// Every Z_ik needed lies on L's pattern (the filled graph is chordal), and
+/// that pattern holds every block of S: all that the cameras' and points'
+/// covariances read. The work is Σ_j |R_j|², not n³.
+pub(crate) struct SelectedInverse {
+    n: usize,
+    /// L's columns, rows sorted (diagonal first), in the permuted order.
+    col_ptr: Vec<usize>,
+    rows: Vec<usize>,
+    l: Vec<f64>,
+    z: Vec<f64>,
+    /// Permuted index of each original index.
+    to_permuted: Vec<usize>,
+    symbolic: faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+}
+
+impl SelectedInverse {
+    /// From the lower triangle of S as (row, column, value), row ≥ column
+    /// (repeats are added). Err(pivot) when S is not positive definite.
+    pub fn new(n: usize, mut lower: Vec<(usize, usize, f64)>) -> std::result::Result<Self, usize> {
+        use faer::sparse::linalg::cholesky::{
+            factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw,
+            SymmetricOrdering,
+        };
+        use faer::sparse::linalg::SupernodalThreshold;
+        use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+        lower.sort_by_key(|&(r, c, _)| (c, r));
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row_idx = Vec::with_capacity(lower.len());
+        let mut values: Vec<f64> = Vec::with_capacity(lower.len());
+        let mut last = (usize::MAX, usize::MAX);
+        for &(r, c, v) in &lower {
+            if (r, c) == last {
+                *values.last_mut().unwrap() += v;
+                continue;
+            }
+            last = (r, c);
+            row_idx.push(r);
+            values.push(v);
+            col_ptr[c + 1] += 1;
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+            ..Default::default()
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(pattern, faer::Side::Lower, SymmetricOrdering::Amd, params)
+                .map_err(|_| 0usize)?;
+        let par = Par::Seq;
+        let req = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+        let mut buffer = MemBuffer::new(req);
+        let mut l_values = vec![0.0; symbolic.len_val()];
+        let a = SparseColMatRef::new(pattern, &values);
+        symbolic
+            .factorize_numeric_llt(
+                &mut l_values,
+                a,
+                faer::Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            )
+            .map_err(|e| match e {
+                LltError::NonPositivePivot { index } => index,
+            })?;
+        let SymbolicCholeskyRaw::Simplicial(simplicial) = symbolic.raw() else {
+            return Err(0);
+        };
+        let (lp, li) = (simplicial.col_ptr(), simplicial.row_idx());
+        let mut out_ptr = vec![0usize; n + 1];
+        let (mut rows, mut l) = (Vec::with_capacity(li.len()), Vec::with_capacity(li.len()));
+        for j in 0..n {
+            let mut col: Vec<(usize, f64)> =
+                (lp[j]..lp[j + 1]).map(|p| (li[p], l_values[p])).collect();
+            col.sort_by_key(|x| x.0);
+            if col.first().map(|x| x.0) != Some(j) || !(col[0].1 > 0.0) {
+                return Err(j);
+            }
+            rows.extend(col.iter().map(|x| x.0));
+            l.extend(col.iter().map(|x| x.1));
+            out_ptr[j + 1] = rows.len();
+        }
+        let mut to_permuted: Vec<usize> = (0..n).collect();
+        if let Some(perm) = symbolic.perm() {
+            let (fwd, _) = perm.arrays();
+            for (p, &o) in fwd.iter().enumerate() {
+                to_permuted[o] = p;
+            }
+        }
+        let mut s = SelectedInverse {
+            n,
+            col_ptr: out_ptr,
+            z: vec![0.0; rows.len()],
+            rows,
+            l,
+            to_permuted,
+            symbolic,
+            l_values,
+        };
+        s.recurse();
+        if !s.z.iter().all(|v| v.is_finite()) {
+            return Err(0);
+        }
+        Ok(s)
+    }
+
+    /// Position of (r, c), r ≥ c (permuted), on the pattern.
+    fn position(&self, r: usize, c: usize) -> Option<usize> {
+        let (a, b) = (self.col_ptr[c], self.col_ptr[c + 1]);
+        self.rows[a..b].binary_search(&r).ok().map(|k| a + k)
+    }
+
+    fn recurse(&mut self) {
+        for j in (0..self.n).rev() {
+            let (a, b) = (self.col_ptr[j], self.col_ptr[j + 1]);
+            let d = self.l[a];
+            // Off-diagonal entries of column j first (they need only later
+            // columns), then the diagonal.
+            for t in a + 1..b {
+                let i = self.rows[t];
+                let mut sum = 0.0;
+                for q in a + 1..b {
+                    let k = self.rows[q];
+                    let (r, c) = (i.max(k), i.min(k));
+                    let at = self.position(r, c).expect("the filled pattern is closed");
+                    sum += self.l[q] * self.z[at];
+                }
+                self.z[t] = -sum / d;
+            }
+            let mut sum = 0.0;
+            for q in a + 1..b {
+                sum += self.l[q] * self.z[q];
+            }
+            self.z[a] = 1.0 / (d * d) - sum / d;
+        }
+    }
+
+    /// (S⁻¹)_ij in the original order, if it is on the pattern.
+    pub fn get(&self, i: usize, j: usize) -> Option<f64> {
+        let (p, q) = (self.to_permuted[i], self.to_permuted[j]);
+        self.position(p.max(q), p.min(q)).map(|at| self.z[at])
+    }
+
+    /// Overwrites `x` (n × k, column-major) with S⁻¹ x.
+    pub fn solve(&self, x: &mut Mat<f64>) {
+        let llt = faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.l_values);
+        let req = self
+            .symbolic
+            .solve_in_place_scratch::<f64>(x.ncols(), Par::Seq);
+        let mut buffer = MemBuffer::new(req);
+        llt.solve_in_place_with_conj(Conj::No, x.as_mut(), Par::Seq, MemStack::new(&mut buffer));
+    }
+}
+
+#[cfg(test)]
+mod selected_inverse_tests {
+    use super::*;
+
+    /// Takahashi's entries equal the dense inverse's on the pattern, and
+    /// solves agree with it, for a banded-plus-arrow matrix.
+    #[test]
+    fn takahashi_equals_the_dense_inverse_on_the_pattern() {
+        let n = 30;
+        let mut lower = Vec::new();
+        let mut dense = Mat::<f64>::zeros(n, n);
+        let mut add = |r: usize, c: usize, v: f64, lower: &mut Vec<(usize, usize, f64)>| {
+            lower.push((r.max(c), r.min(c), v));
+            dense[(r, c)] += v;
+            if r != c {
+                dense[(c, r)] += v;
+            }
+        };
+        for i in 0..n {
+            add(i, i, 10.0 + i as f64 * 0.1, &mut lower);
+            if i + 1 < n {
+                add(i + 1, i, -1.0 + 0.01 * i as f64, &mut lower);
+            }
+            if i + 7 < n && i % 3 == 0 {
+                add(i + 7, i, 0.5, &mut lower);
+            }
+            if i > 0 && i % 5 == 0 {
+                add(n - 1, i, 0.3, &mut lower);
+            }
+        }
+        let sel = SelectedInverse::new(n, lower.clone()).unwrap();
+        let inv = spd_inverse(dense.clone(), 1).unwrap();
+        let mut checked = 0;
+        for &(r, c, _) in &lower {
+            let z = sel.get(r, c).expect("S's pattern is on L's");
+            assert!(
+                (z - inv[(r, c)]).abs() <= 1e-12 * inv[(r, r)].abs(),
+                "({r}, {c})"
+            );
+            checked += 1;
+        }
+        assert!(checked > n);
+        let mut x = Mat::<f64>::identity(n, n);
+        sel.solve(&mut x);
+        for i in 0..n {
+            for j in 0..n {
+                assert!((x[(i, j)] - inv[(i, j)]).abs() <= 1e-12);
+            }
+        }
     }
 }

@@ -285,3 +285,56 @@ fn refusals_say_what_is_wrong() {
     );
     assert!(bad.unwrap_err().to_string().contains("sigma"));
 }
+
+/// Takahashi's selected inverse on the sparse factor gives what the whole
+/// S⁻¹ gives: cameras, points and a cross block of two cameras that see no
+/// point together (read by solves), in both kinds of gauge.
+#[test]
+fn the_selected_inverse_equals_the_dense_one() {
+    use lieba::paper::synthetic::{synthetic_bal, SyntheticOptions};
+    let (mut problem, _, _) = synthetic_bal(&SyntheticOptions {
+        cameras: 12,
+        points: 300,
+        views: 3,
+        noise_px: 0.5,
+        seed: 4,
+    })
+    .unwrap();
+    lieba::solve(
+        &mut problem,
+        &Options {
+            threads: 1,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    for gauge in [CovarianceGauge::Lieba, CovarianceGauge::MinimumTrace] {
+        let run = |selected: bool| {
+            covariance(
+                &problem,
+                &CovarianceOptions {
+                    gauge,
+                    cross: vec![
+                        (Block::Camera(0), Block::Camera(6)),
+                        (Block::Camera(1), Block::Point(7)),
+                    ],
+                    threads: 1,
+                    selected_inverse: Some(selected),
+                    ..CovarianceOptions::default()
+                },
+            )
+            .unwrap()
+        };
+        let (dense, sparse) = (run(false), run(true));
+        let flat = |c: &lieba::Covariance| -> Vec<f64> {
+            c.cameras
+                .iter()
+                .flatten()
+                .chain(c.points.iter().flatten())
+                .chain(c.cross.iter().flat_map(|x| x.values.iter()))
+                .copied()
+                .collect()
+        };
+        assert_close(&flat(&sparse), &flat(&dense), gauge.word());
+    }
+}

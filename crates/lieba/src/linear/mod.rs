@@ -40,14 +40,11 @@ impl CameraBlocks<'_> {
     /// G + λ·diag − Σ Wᵀ E⁻¹ W.
     #[inline]
     pub fn diagonal(&self, c: usize, k: usize, l: usize) -> f64 {
+        let mut v = self.damped_gauss_newton(c, k, l);
         if self.is_fixed(c, k) || self.is_fixed(c, l) {
-            return if k == l { 1.0 } else { 0.0 };
+            return v;
         }
         let (dim, dd) = (self.dim, self.dim * self.dim);
-        let mut v = self.g[c * dd + k * dim + l];
-        if k == l {
-            v += self.lambda * self.g_diag_gn[c * dim + k];
-        }
         for ch in self.chunks {
             v += ch.s_diag[c * dd + k * dim + l];
         }

@@ -53,13 +53,7 @@ pub fn solve_with_callback<C: GaugeParams>(
 ) -> Result<Summary> {
     options.validate()?;
     let threads = options.resolved_threads();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Threads {
-            threads,
-            message: e.to_string(),
-        })?;
+    let pool = crate::blocks::thread_pool(threads)?;
     // The whole LM loop runs inside the pool, so that its parallel stages
     // start without waking threads from outside (the callback therefore
     // runs on a pool thread; it must be Send).
