@@ -646,3 +646,27 @@ fn solve_refuses_to_write_over_its_input() {
     assert_eq!(std::fs::read(&bundle).unwrap(), before);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An observation too large for a COLMAP keypoint (x plus half the image
+/// would overflow) is left out with a warning, and what is written is
+/// finite and reads back.
+#[test]
+fn bal_observations_beyond_1e300_px_are_left_out_of_a_colmap_model() {
+    let d = scratch("bal-huge");
+    let text = std::fs::read_to_string(data("bal/dubrovnik-3-7-pre.txt")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let first = lines.iter().position(|l| l.starts_with("0 0")).unwrap();
+    lines[first] = "0 0     -1.7e308 3.871200e+02".into();
+    let bal = d.join("huge.txt");
+    std::fs::write(&bal, lines.join("\n") + "\n").unwrap();
+    let model = d.join("model");
+    let o = ok(lieba(&[p("convert"), &bal, &model, p("--to"), p("colmap")]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("beyond ±1e300 px is left out"), "{err}");
+    let images = std::fs::read_to_string(model.join("images.txt")).unwrap();
+    let cameras = std::fs::read_to_string(model.join("cameras.txt")).unwrap();
+    for t in [&images, &cameras] {
+        assert!(!t.contains("inf") && !t.contains("NaN"), "{t}");
+    }
+    ok(lieba(&[p("convert"), &model, &d.join("back.txt")]));
+}

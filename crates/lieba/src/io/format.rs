@@ -117,7 +117,10 @@ pub fn read_scene(path: &Path, format: Format) -> Result<(Scene, Vec<String>)> {
     match format {
         Format::Bal => {
             let (problem, warnings) = bal::read_bal(path)?;
-            Ok((Scene::from_bal(&problem), warnings))
+            let (scene, more) = Scene::from_bal_with_warnings(&problem);
+            let mut warnings = warnings;
+            warnings.extend(more);
+            Ok((scene, warnings))
         }
         Format::Colmap => {
             let mut scene = colmap::read_colmap_text(path)?;

@@ -899,7 +899,15 @@ impl Scene {
         // number of keypoint slots (the largest key + 1).
         let mut extent = vec![[1.0f64; 2]; cameras.len()];
         let mut slots = vec![0usize; cameras.len()];
+        // A keypoint is x + the half-extent: beyond this the sum would
+        // overflow (or the image size would not be a number); such views are
+        // left out, with a warning.
+        const LARGEST: f64 = 1e300;
+        let fits = |o: &Observation| o.xy[0].abs() <= LARGEST && o.xy[1].abs() <= LARGEST;
         for (i, o) in observations.iter().enumerate() {
+            if !fits(o) {
+                continue;
+            }
             let e = &mut extent[o.camera as usize];
             e[0] = e[0].max(o.xy[0].abs().ceil());
             e[1] = e[1].max(o.xy[1].abs().ceil());
@@ -950,7 +958,15 @@ impl Scene {
             })
             .collect();
         let mut reused = Vec::new();
+        let mut too_large = Vec::new();
         for (i, o) in observations.iter().enumerate() {
+            if !fits(o) {
+                too_large.push(format!(
+                    "camera {} point {} at ({:e}, {:e}) px",
+                    o.camera, o.point, o.xy[0], o.xy[1]
+                ));
+                continue;
+            }
             let ii = image_index[o.camera as usize];
             let Some(image) = scene.images.get_mut(ii) else {
                 continue;
@@ -995,6 +1011,16 @@ impl Scene {
             }
         }
         let mut warnings = Vec::new();
+        if !too_large.is_empty() {
+            let n = too_large.len();
+            warnings.push(format!(
+                "{} beyond ±1e300 px {} left out: a COLMAP keypoint (x plus half the image) \
+                 would not be a finite number: {}",
+                count(n, "observation", "observations"),
+                agree(n, "is", "are"),
+                examples(&too_large)
+            ));
+        }
         if !reused.is_empty() {
             let n = reused.len();
             warnings.push(format!(
@@ -1109,6 +1135,12 @@ impl Scene {
 
     /// The scene of a BAL problem; see the module documentation.
     pub fn from_bal(problem: &Problem<BalCamera>) -> Scene {
+        Scene::from_bal_with_warnings(problem).0
+    }
+
+    /// As [`Scene::from_bal`], with what was left out (observations too
+    /// large for a keypoint).
+    pub fn from_bal_with_warnings(problem: &Problem<BalCamera>) -> (Scene, Vec<String>) {
         let cameras: Vec<Option<BalCamera>> = problem.cameras.iter().copied().map(Some).collect();
         Scene::from_bal_parts(
             "a BAL file",
@@ -1118,7 +1150,6 @@ impl Scene {
             problem.observations(),
             None,
         )
-        .0
     }
 }
 
