@@ -104,7 +104,7 @@ struct SolveArgs {
           value_parser = ["minimum-trace", "lieba", "two-cams-from-world"])]
     covariance_gauge: String,
     /// The pixel noise σ that scales --covariance (default: σ̂ = e).
-    #[arg(long, requires = "covariance")]
+    #[arg(long, requires = "covariance", allow_negative_numbers = true)]
     sigma: Option<f64>,
     /// Cross-covariances for --covariance, comma separated pairs A:B of
     /// blocks cN (camera N) or pN (point N), 0-based: e.g. c0:c1,c0:p12.
@@ -417,7 +417,32 @@ fn solve_reported<C: lieba::GaugeParams>(
     let verbosity = args.verbosity();
     fix_all(problem, &args.fix)?;
     let initial = args.report.is_some().then(|| problem.clone());
+    // --covariance's own arguments are checked before the solve is spent.
     let cross = covariance_cross(&args.cross)?;
+    if let Some(s) = args.sigma {
+        if !(s > 0.0) || !s.is_finite() {
+            return Err(lieba::Error::Option {
+                name: "sigma",
+                value: s.to_string(),
+                expected: "a positive number of pixels".into(),
+            });
+        }
+    }
+    for &(a, b) in &cross {
+        for x in [a, b] {
+            let (kind, i, n) = match x {
+                lieba::covariance::Block::Camera(c) => ("camera", c, problem.num_cameras()),
+                lieba::covariance::Block::Point(p) => ("point", p, problem.num_points()),
+            };
+            if i >= n {
+                return Err(lieba::Error::Option {
+                    name: "cross",
+                    value: format!("{kind} {i}"),
+                    expected: format!("{kind}s 0 to {} (the problem has {n})", n.saturating_sub(1)),
+                });
+            }
+        }
+    }
     let mut summary = run_solve(problem, options, verbosity)?;
     summary.initialisation = initialisation;
     summary.held = held;
