@@ -284,6 +284,23 @@ fn refusals_say_what_is_wrong() {
         },
     );
     assert!(bad.unwrap_err().to_string().contains("sigma"));
+    // A non-finite parameter is named, not reported as an undetermined point.
+    let (mut cams, pts) = accuracy::scene(4, 12, 2);
+    let obs = accuracy::observe(&cams, &pts, 0.3, 1).unwrap();
+    cams[2].f = f64::NAN;
+    let problem = Problem::new(cams.clone(), pts.clone(), obs.clone()).unwrap();
+    let e = covariance(&problem, &CovarianceOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("camera 2") && e.contains("not finite"), "{e}");
+    // A camera nobody sees has no information: held, its block zero.
+    cams[2].f = 600.0;
+    let mut with_unseen = cams.clone();
+    with_unseen.push(cams[0]);
+    let problem = Problem::new(with_unseen, pts, obs).unwrap();
+    let c = covariance(&problem, &CovarianceOptions::default()).unwrap();
+    assert!(c.cameras[4].iter().all(|&v| v == 0.0));
+    assert!(c.cameras[1].iter().any(|&v| v != 0.0));
 }
 
 /// Takahashi's selected inverse on the sparse factor gives what the whole

@@ -404,7 +404,6 @@ impl Engine {
             ),
             None => ((0..(nc * dim) as u32).collect(), nc * dim),
         };
-        check_dense_size(nc, nu)?;
         let pattern = Pattern::new(problem);
         let mut chunks = Chunk::split(
             problem,
@@ -427,6 +426,28 @@ impl Engine {
                 "point {} is behind camera {} at the solution",
                 b.point, b.camera
             )));
+        }
+        // Non-finite parameters make non-finite residuals or Jacobians:
+        // refused by name rather than reported as an undetermined point.
+        for ch in &chunks {
+            let bad_obs = (0..ch.obs.len()).find(|&lo| {
+                let dim2 = 2 * dim;
+                !ch.residual[2 * lo..2 * lo + 2]
+                    .iter()
+                    .all(|v| v.is_finite())
+                    || !ch.jc[lo * dim2..(lo + 1) * dim2]
+                        .iter()
+                        .all(|v| v.is_finite())
+                    || !ch.jp[lo * 6..lo * 6 + 6].iter().all(|v| v.is_finite())
+            });
+            if let Some(lo) = bad_obs {
+                let o = &problem.observations[ch.obs.start + lo];
+                return Err(Error::Covariance(format!(
+                    "the residual of point {} in camera {} or its derivatives are not finite at \
+                     the solution: a parameter of that camera or point is not a finite number",
+                    o.point, o.camera
+                )));
+            }
         }
         let bad = std::sync::Mutex::new(None);
         for_each_chunk(pool, &mut chunks, |c| {
@@ -555,6 +576,7 @@ impl Engine {
                 constant: constant.clone(),
             }
         } else {
+            check_dense_size(nc, nu)?;
             let mut s = Mat::<f64>::zeros(nu, nu);
             for &(r, c, v) in &lower {
                 s[(r, c)] += v;
