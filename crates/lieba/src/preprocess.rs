@@ -87,7 +87,10 @@ impl Preprocessed {
 }
 
 /// Step 2 above.
-fn check_observability<C: CameraModel>(problem: &Problem<C>, fixed: &[u32]) -> Result<()> {
+pub(crate) fn check_observability<C: CameraModel>(
+    problem: &Problem<C>,
+    fixed: &[u32],
+) -> Result<()> {
     let all = (1u32 << C::DIM) - 1;
     let mut seen = vec![0usize; problem.num_cameras()];
     for o in &problem.observations {

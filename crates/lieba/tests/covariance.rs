@@ -121,7 +121,7 @@ fn assert_close(a: &[f64], b: &[f64], what: &str) {
 
 #[test]
 fn the_gauges_are_related_by_the_gauge_transformation() {
-    let problem = solved(4, 16, 3);
+    let problem = solved(6, 30, 3);
     let gen = accuracy::similarity_generators(&problem.cameras, &problem.points);
     let (lieba_gauge, n, cl) = full(&problem, CovarianceGauge::Lieba);
     let (colmap, _, cc) = full(&problem, CovarianceGauge::TwoCamsFromWorld);
@@ -182,7 +182,7 @@ fn the_gauges_are_related_by_the_gauge_transformation() {
 
 #[test]
 fn a_given_sigma_scales_the_covariance() {
-    let problem = solved(4, 16, 5);
+    let problem = solved(6, 30, 5);
     let est = covariance(&problem, &CovarianceOptions::default()).unwrap();
     assert!(
         est.sigma_estimated && est.sigma > 0.3 && est.sigma < 0.8,
@@ -295,6 +295,22 @@ fn refusals_say_what_is_wrong() {
     assert!(e.contains("camera 2") && e.contains("not finite"), "{e}");
     // A camera nobody sees has no information: held, its block zero.
     cams[2].f = 600.0;
+    // Constants that fix only part of the frame (camera 1's pose: the scale
+    // is still free) leave S singular: refused, not huge numbers.
+    let mut partial = Problem::new(cams.clone(), pts.clone(), obs.clone()).unwrap();
+    for k in 3..9 {
+        partial.fix(0, k).unwrap();
+    }
+    let e = covariance(
+        &partial,
+        &CovarianceOptions {
+            sigma: Some(1.0),
+            ..CovarianceOptions::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("not determined"), "{e}");
     let mut with_unseen = cams.clone();
     with_unseen.push(cams[0]);
     let problem = Problem::new(with_unseen, pts, obs).unwrap();

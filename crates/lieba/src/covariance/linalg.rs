@@ -9,6 +9,13 @@ use faer::{Conj, Mat, Par};
 
 /// The inverse of a symmetric positive definite matrix (full storage), by
 /// faer's Cholesky; Err(pivot) when it is not positive definite.
+/// The smallest pivot of the unit-diagonal-scaled S taken as information.
+/// An exactly singular direction (camera 1's pose held and the scale left
+/// free) leaves 1.2e-13 after the elimination's rounding; the weakest
+/// determined direction of the bench problems is the dinosaur's, 8.6e-8
+/// (dubrovnik 3.8e-3, Maupertuis 3.4e-4).
+pub(super) const MIN_PIVOT: f64 = 1e-10;
+
 pub(super) fn spd_inverse(mut s: Mat<f64>, threads: usize) -> std::result::Result<Mat<f64>, usize> {
     let n = s.nrows();
     // Scaled to a unit diagonal first (D^-½ S D^-½): the parameters' units
@@ -45,6 +52,12 @@ pub(super) fn spd_inverse(mut s: Mat<f64>, threads: usize) -> std::result::Resul
     .map_err(|e| match e {
         LltError::NonPositivePivot { index } => index,
     })?;
+    // A pivot that is rounding, not information: the matrix is singular in
+    // that direction (a freedom the gauge or the constants leave open), and
+    // its inverse would be huge numbers rather than an error.
+    if let Some(j) = (0..n).find(|&j| !(s[(j, j)] * s[(j, j)] > MIN_PIVOT)) {
+        return Err(j);
+    }
     let mut inv = Mat::<f64>::identity(n, n);
     llt::solve::solve_in_place_with_conj(
         s.as_ref(),

@@ -415,13 +415,14 @@ impl Engine {
         // The blocks at the solution, with the caller's constants only (the
         // gauge's parameters keep their Jacobian columns: the similarity
         // generators need them).
-        let failed = std::sync::Mutex::new(None);
+        // A free point seen once has no depth, and its block would be
+        // rounding rather than an error.
+        crate::preprocess::check_observability(problem, &held)?;
         for_each_chunk(pool, &mut chunks, |c| {
-            if let Err(b) = c.evaluate(problem, &held, &options.loss, false) {
-                *failed.lock().unwrap() = Some(b);
-            }
+            c.behind = c.evaluate(problem, &held, &options.loss, false).err();
         });
-        if let Some(b) = failed.into_inner().unwrap() {
+        // The first in point order, whatever the threads' timing.
+        if let Some(b) = chunks.iter().find_map(|c| c.behind) {
             return Err(Error::Covariance(format!(
                 "point {} is behind camera {} at the solution",
                 b.point, b.camera

@@ -28,9 +28,18 @@ impl Covariance {
     /// The terminal summary's line.
     pub fn summary_line(&self) -> String {
         let ((cm, cw), (pm, pw)) = self.sigma_figures();
+        // No free points (or cameras): no figure, said as n/a, not NaN.
+        let f = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.3e}")
+            } else {
+                "n/a".into()
+            }
+        };
+        let (cm, cw, pm, pw) = (f(cm), f(cw), f(pm), f(pw));
         format!(
-            "covariance   gauge {}, σ {:.6} px ({}); σ of camera centres median {:.3e}, worst \
-             {:.3e}; of points median {:.3e}, worst {:.3e} (scene units, along the least \
+            "covariance   gauge {}, σ {:.6} px ({}); σ of camera centres median {}, worst \
+             {}; of points median {}, worst {} (scene units, along the least \
              determined direction); {:.3} s",
             self.gauge,
             self.sigma,

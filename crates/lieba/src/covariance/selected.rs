@@ -1,6 +1,7 @@
 //! Takahashi's selected inverse of S on its sparse Cholesky factor's
 //! pattern, for camera systems too large to invert whole.
 
+use super::linalg::MIN_PIVOT;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError;
 use faer::{Conj, Mat, Par};
@@ -27,6 +28,9 @@ pub(crate) struct SelectedInverse {
     z: Vec<f64>,
     /// Permuted index of each original index.
     to_permuted: Vec<usize>,
+    /// The scaling of S to a unit diagonal (original order): S⁻¹ =
+    /// D Z̃ D with D = diag(d).
+    d: Vec<f64>,
     symbolic: faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
     l_values: Vec<f64>,
 }
@@ -41,6 +45,21 @@ impl SelectedInverse {
         };
         use faer::sparse::linalg::SupernodalThreshold;
         use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+        // Scaled to a unit diagonal (as the dense inverse is), so that a
+        // pivot of rounding size means a singular direction.
+        let mut diag = vec![0.0; n];
+        for &(r, c, v) in &lower {
+            if r == c {
+                diag[r] += v;
+            }
+        }
+        if let Some(i) = diag.iter().position(|&v| !(v > 0.0) || !v.is_finite()) {
+            return Err(i);
+        }
+        let d: Vec<f64> = diag.iter().map(|v| 1.0 / v.sqrt()).collect();
+        for t in lower.iter_mut() {
+            t.2 *= d[t.0] * d[t.1];
+        }
         lower.sort_by_key(|&(r, c, _)| (c, r));
         let mut col_ptr = vec![0usize; n + 1];
         let mut row_idx = Vec::with_capacity(lower.len());
@@ -83,7 +102,11 @@ impl SelectedInverse {
                 Default::default(),
             )
             .map_err(|e| match e {
-                LltError::NonPositivePivot { index } => index,
+                // faer's index is the permuted column + 1.
+                LltError::NonPositivePivot { index } => {
+                    let k = index.saturating_sub(1).min(n.saturating_sub(1));
+                    symbolic.perm().map_or(k, |p| p.arrays().0[k])
+                }
             })?;
         let SymbolicCholeskyRaw::Simplicial(simplicial) = symbolic.raw() else {
             return Err(0);
@@ -95,8 +118,8 @@ impl SelectedInverse {
             let mut col: Vec<(usize, f64)> =
                 (lp[j]..lp[j + 1]).map(|p| (li[p], l_values[p])).collect();
             col.sort_by_key(|x| x.0);
-            if col.first().map(|x| x.0) != Some(j) || !(col[0].1 > 0.0) {
-                return Err(j);
+            if col.first().map(|x| x.0) != Some(j) || !(col[0].1 * col[0].1 > MIN_PIVOT) {
+                return Err(symbolic.perm().map_or(j, |p| p.arrays().0[j]));
             }
             rows.extend(col.iter().map(|x| x.0));
             l.extend(col.iter().map(|x| x.1));
@@ -116,6 +139,7 @@ impl SelectedInverse {
             rows,
             l,
             to_permuted,
+            d,
             symbolic,
             l_values,
         };
@@ -160,7 +184,8 @@ impl SelectedInverse {
     /// (S⁻¹)_ij in the original order, if it is on the pattern.
     pub fn get(&self, i: usize, j: usize) -> Option<f64> {
         let (p, q) = (self.to_permuted[i], self.to_permuted[j]);
-        self.position(p.max(q), p.min(q)).map(|at| self.z[at])
+        self.position(p.max(q), p.min(q))
+            .map(|at| self.d[i] * self.d[j] * self.z[at])
     }
 
     /// Overwrites `x` (n × k, column-major) with S⁻¹ x.
@@ -170,7 +195,17 @@ impl SelectedInverse {
             .symbolic
             .solve_in_place_scratch::<f64>(x.ncols(), Par::Seq);
         let mut buffer = MemBuffer::new(req);
+        for j in 0..x.ncols() {
+            for i in 0..self.n {
+                x[(i, j)] *= self.d[i];
+            }
+        }
         llt.solve_in_place_with_conj(Conj::No, x.as_mut(), Par::Seq, MemStack::new(&mut buffer));
+        for j in 0..x.ncols() {
+            for i in 0..self.n {
+                x[(i, j)] *= self.d[i];
+            }
+        }
     }
 }
 
