@@ -76,7 +76,10 @@ BENCH = ROOT / "bench"
 LIEBA = ROOT / "target" / "release" / "lieba"
 MAUPERTUIS = ROOT / "data" / "colmap-maupertuis"
 DINO_TRACKS, DINO_PS = ROOT / "data" / "viff.xy", ROOT / "data" / "dino_Ps.mat"
-BAL = Path("/work/shared/data/bal/dubrovnik/problem-16-22106-pre.txt")
+# The published BAL files are not in the repository: LIEBA_BAL_DIR names the
+# folder that holds them (as for scripts/test), or --bal a file.
+BAL = (Path(os.environ["LIEBA_BAL_DIR"]) / "dubrovnik" / "problem-16-22106-pre.txt"
+       if os.environ.get("LIEBA_BAL_DIR") else "")
 ROT = 0.5  # pycolmap's rotation tangent = ROT x lieba's (Ceres' quaternion manifold: half angle)
 
 
@@ -86,7 +89,8 @@ def parse_args():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--keep", type=Path, default=None, help="keep the models and lieba's JSON here")
-    ap.add_argument("--bal", default=str(BAL), help="BAL file for the timing row ('' = skip)")
+    ap.add_argument("--bal", default=str(BAL), help="BAL file for the timing row and the converted case (default: "
+                         "$LIEBA_BAL_DIR/dubrovnik/problem-16-22106-pre.txt; '' = skip)")
     ap.add_argument("--synthetic", default="24x600,100x5000",
                     help="comma list of IMAGESxPOINTS, one synthetic case each ('' = none)")
     ap.add_argument("--repeat", type=int, default=3, help="timed runs; the best is reported")
@@ -627,6 +631,8 @@ def main():
             failures.append(("bal", str(e)))
     elif a.bal:
         failures.append(("bal", f"{a.bal} missing"))
+    else:
+        print("skipped: the BAL timing row and the converted BAL case (no --bal and no LIEBA_BAL_DIR)")
 
     print("\nlieba vs pycolmap.estimate_ba_covariance, at the same (lieba-refined) parameters, σ = 1, "
           "relative Frobenius differences (pycolmap's as reference)")

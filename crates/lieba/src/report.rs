@@ -259,15 +259,7 @@ fn ellipsoids<C: CameraModel>(p: &Problem<C>, cov: &Covariance) -> (Value, Strin
         traces.push(json!({"type": "scatter3d", "mode": "lines", "name": label,
             "x": x, "y": y, "z": z, "line": {"color": colour, "width": 2}, "hoverinfo": "skip"}));
     }
-    let ((cm, cw), (pm, pw)) = cov.sigma_figures();
-    let f = |v: f64| {
-        if v.is_finite() {
-            format!("{v:.3e}")
-        } else {
-            "n/a".into()
-        }
-    };
-    let (cm, cw, pm, pw) = (f(cm), f(cw), f(pm), f(pw));
+    let [cm, cw, pm, pw] = cov.sigma_texts();
     let note = format!(
         "3σ ellipsoids of every camera centre and of {} points (gauge {}, σ {:.4} px{}), magnified ×{:.3} so that the median one is visible. σ along the least determined direction: camera centres median {}, worst {}; points median {}, worst {}.",
         items.iter().filter(|i| !i.2).count(),

@@ -25,18 +25,23 @@ impl Covariance {
         (sigma_figures(&centres), sigma_figures(&points))
     }
 
-    /// The terminal summary's line.
-    pub fn summary_line(&self) -> String {
+    /// [`Covariance::sigma_figures`] as text (centres' median and worst,
+    /// points' median and worst): "n/a" where there is no figure (no free
+    /// points or cameras), never NaN.
+    pub fn sigma_texts(&self) -> [String; 4] {
         let ((cm, cw), (pm, pw)) = self.sigma_figures();
-        // No free points (or cameras): no figure, said as n/a, not NaN.
-        let f = |v: f64| {
+        [cm, cw, pm, pw].map(|v| {
             if v.is_finite() {
                 format!("{v:.3e}")
             } else {
                 "n/a".into()
             }
-        };
-        let (cm, cw, pm, pw) = (f(cm), f(cw), f(pm), f(pw));
+        })
+    }
+
+    /// The terminal summary's line.
+    pub fn summary_line(&self) -> String {
+        let [cm, cw, pm, pw] = self.sigma_texts();
         format!(
             "covariance   gauge {}, σ {:.6} px ({}); σ of camera centres median {}, worst \
              {}; of points median {}, worst {} (scene units, along the least \
