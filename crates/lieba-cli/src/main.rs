@@ -1,8 +1,13 @@
 //! The `lieba` command: argument parsing and printing only; the work is in
 //! the `lieba` crate.
 
+mod alloc;
 mod convert;
 mod options;
+
+/// A failed allocation is an error message and exit status 1 (alloc.rs).
+#[global_allocator]
+static ALLOCATOR: alloc::Reporting = alloc::Reporting;
 
 use clap::{Args, Parser, Subcommand};
 use lieba::init::Sequence;

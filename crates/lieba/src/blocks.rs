@@ -355,15 +355,70 @@ impl Chunk {
     }
 }
 
-/// A pool of `threads` worker threads.
-pub(crate) fn thread_pool(threads: usize) -> crate::error::Result<rayon::ThreadPool> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| crate::error::Error::Threads {
-            threads,
-            message: e.to_string(),
-        })
+/// A pool of `threads` worker threads, lent for one solve. Pools are kept
+/// when their solve ends and lent again to the next solve of the same
+/// thread count, so that a process running many solves (Python, the
+/// benches) starts no new threads, and each thread's scratch memory (faer's
+/// matrix-multiply packing buffer is per thread and kept for the thread's
+/// life: vendor/README.md) is reserved once. Solves running at the same
+/// time each get their own pool, as before: a pool is never shared, so one
+/// solve's callback (Python's, which takes the GIL) cannot hold up another.
+pub(crate) fn thread_pool(threads: usize) -> crate::error::Result<PoolLease> {
+    let idle = IDLE_POOLS.lock().ok().and_then(|mut pools| {
+        let at = pools
+            .iter()
+            .position(|p| p.current_num_threads() == threads)?;
+        Some(pools.swap_remove(at))
+    });
+    let pool = match idle {
+        Some(pool) => pool,
+        None => std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| crate::error::Error::Threads {
+                    threads,
+                    message: e.to_string(),
+                })?,
+        ),
+    };
+    Ok(PoolLease { pool: Some(pool) })
+}
+
+/// The pools no solve is using; at most [`MAX_IDLE_POOLS`] are kept.
+static IDLE_POOLS: std::sync::Mutex<Vec<std::sync::Arc<rayon::ThreadPool>>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// Idle pools kept beyond this many are dropped (their threads end).
+const MAX_IDLE_POOLS: usize = 4;
+
+/// A lent pool: dereferences to it, and goes back to the idle pools when
+/// dropped (unless a clone of its `Arc` is still held, or enough are kept).
+pub(crate) struct PoolLease {
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+}
+
+impl std::ops::Deref for PoolLease {
+    type Target = std::sync::Arc<rayon::ThreadPool>;
+    fn deref(&self) -> &Self::Target {
+        self.pool
+            .as_ref()
+            .expect("a lease holds its pool until dropped")
+    }
+}
+
+impl Drop for PoolLease {
+    fn drop(&mut self) {
+        let Some(pool) = self.pool.take() else { return };
+        if std::sync::Arc::strong_count(&pool) != 1 {
+            return;
+        }
+        if let Ok(mut pools) = IDLE_POOLS.lock() {
+            if pools.len() < MAX_IDLE_POOLS {
+                pools.push(pool);
+            }
+        }
+    }
 }
 
 /// Runs `f` on every chunk in parallel in `pool`.

@@ -57,8 +57,7 @@ pub fn solve_with_callback<C: GaugeParams>(
     // The whole LM loop runs inside the pool, so that its parallel stages
     // start without waking threads from outside (the callback therefore
     // runs on a pool thread; it must be Send).
-    let pool = std::sync::Arc::new(pool);
-    let inner = pool.clone();
+    let inner = std::sync::Arc::clone(&pool);
     pool.install(move || run(problem, options, threads, inner, callback))
 }
 
