@@ -95,15 +95,15 @@ fn observe(
             image_id: id,
             keypoint: keypoints.len() as u32,
         });
-        keypoints.push(Keypoint {
-            xy: Some([px[0] + 0.5 * rng.normal(), px[1] + 0.5 * rng.normal()]),
-            point3d: Some(j as u64 + 1),
-        });
+        keypoints.push(Keypoint::new(
+            Some([px[0] + 0.5 * rng.normal(), px[1] + 0.5 * rng.normal()]),
+            Some(j as u64 + 1),
+        ));
         if j % 7 == 0 {
-            keypoints.push(Keypoint {
-                xy: Some([rng.uniform() * 1000.0, rng.uniform() * 800.0]),
-                point3d: None,
-            });
+            keypoints.push(Keypoint::new(
+                Some([rng.uniform() * 1000.0, rng.uniform() * 800.0]),
+                None,
+            ));
         }
     }
     keypoints

@@ -229,10 +229,9 @@ fn random_scene(seed: u64, kind: Kind) -> Scene {
                 Kind::Colmap => [rng.any_f64(), rng.any_f64()],
                 Kind::Bal => [rng.range(0.0, 800.0), rng.range(0.0, 600.0)],
             };
-            scene.images[ii].keypoints.push(Keypoint {
-                xy: Some(xy),
-                point3d: on.map(|pi| scene.points[pi].id),
-            });
+            scene.images[ii]
+                .keypoints
+                .push(Keypoint::new(Some(xy), on.map(|pi| scene.points[pi].id)));
             if let Some(pi) = on {
                 let image_id = scene.images[ii].id;
                 let track = &mut scene.points[pi].track;
@@ -265,7 +264,7 @@ fn as_colmap_holds(s: &Scene) -> Scene {
     s.invented = Default::default();
     for im in &mut s.images {
         for kp in &mut im.keypoints {
-            kp.xy.get_or_insert([0.0, 0.0]);
+            kp.set_xy(Some(kp.xy().unwrap_or([0.0, 0.0])));
         }
     }
     for p in &mut s.points {
@@ -295,7 +294,7 @@ fn colmap_round_trip(scene: &Scene, name: &str) -> Scene {
         for im in &s.images {
             v.extend(im.q.iter().chain(&im.t).map(|p| p.to_bits()));
             for kp in &im.keypoints {
-                v.extend(kp.xy.unwrap().iter().map(|p| p.to_bits()));
+                v.extend(kp.xy().unwrap().iter().map(|p| p.to_bits()));
             }
         }
         for p in &s.points {
@@ -463,8 +462,8 @@ fn bundler_random_scenes_read_back() {
         let mut rng = Rng(seed ^ 0xB0B);
         for im in &mut scene.images {
             for kp in &mut im.keypoints {
-                if kp.point3d.is_none() && rng.chance(0.5) {
-                    kp.xy = None;
+                if kp.point3d().is_none() && rng.chance(0.5) {
+                    kp.set_xy(None);
                 }
             }
         }
@@ -540,13 +539,13 @@ fn colmap_point2d_idx_survive_a_bundle_file() {
         assert!(b.keypoints.len() <= a.keypoints.len());
         for (k, (x, y)) in a.keypoints.iter().zip(&b.keypoints).enumerate() {
             assert_eq!(
-                x.point3d.is_some(),
-                y.point3d.is_some(),
+                x.point3d().is_some(),
+                y.point3d().is_some(),
                 "image {} kp {k}",
                 a.id
             );
-            if y.point3d.is_none() {
-                assert_eq!(y.xy, Some([0.0, 0.0]));
+            if y.point3d().is_none() {
+                assert_eq!(y.xy(), Some([0.0, 0.0]));
             }
         }
     }

@@ -79,14 +79,9 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
     let mut candidates: Vec<(usize, [f64; 3])> = Vec::new();
     let mut views = Vec::new();
     let mut pv = Vec::new();
-    for (row, track) in tracks.rows.iter().enumerate() {
+    for (row, track) in tracks.rows().enumerate() {
         views.clear();
-        views.extend(
-            track
-                .iter()
-                .enumerate()
-                .filter_map(|(k, xy)| xy.map(|xy| (k, xy))),
-        );
+        views.extend(track.enumerate().filter_map(|(k, xy)| xy.map(|xy| (k, xy))));
         if views.len() < 2 {
             report.skipped_single_view_tracks += 1;
             continue;
@@ -108,7 +103,7 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
     // the origin).
     let (mut front, mut back) = (0usize, 0usize);
     for &(row, x) in &candidates {
-        for (k, xy) in tracks.rows[row].iter().enumerate() {
+        for (k, xy) in tracks.row(row).enumerate() {
             if xy.is_some() {
                 if cameras[k].to_camera(&x)[2] > 0.0 {
                     front += 1;
@@ -141,9 +136,9 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
         );
     }
     for (row, x) in candidates {
-        let track = &tracks.rows[row];
+        let track = tracks.row(row);
         if track
-            .iter()
+            .clone()
             .enumerate()
             .any(|(k, xy)| xy.is_some() && cameras[k].project(&x).is_none())
         {
@@ -157,12 +152,12 @@ pub fn from_vgg(tracks: &Tracks, projections: &[[[f64; 4]; 3]], f0: f64) -> Resu
         points.push(x);
         track_rows.push(row);
         track_lines.push(tracks.lines[row]);
-        for (k, xy) in track.iter().enumerate() {
+        for (k, xy) in track.enumerate() {
             if let Some(xy) = xy {
                 observations.push(Observation {
                     camera: k as u32,
                     point: id,
-                    xy: *xy,
+                    xy,
                 });
             }
         }
@@ -255,15 +250,11 @@ mod tests {
             [0.0, 0.1, 5.5],
             [0.2, 0.2, -5.0],
         ];
-        let rows = pts
+        let rows: Vec<Vec<_>> = pts
             .iter()
             .map(|&x| cams.iter().map(|c| Some(project(c, x))).collect())
             .collect();
-        let tracks = Tracks {
-            num_frames: 2,
-            rows,
-            lines: vec![1, 2, 3, 4],
-        };
+        let tracks = Tracks::new(2, &rows, vec![1, 2, 3, 4]);
         let ps: Vec<_> = cams.iter().map(|c| c.projection_matrix(1.0)).collect();
         let seq = from_vgg(&tracks, &ps, f0).unwrap();
         assert_eq!(seq.report.skipped_points_behind, 1);
@@ -282,11 +273,7 @@ mod tests {
 
     #[test]
     fn a_bad_projection_names_its_frame_and_why() {
-        let tracks = Tracks {
-            num_frames: 3,
-            rows: vec![vec![Some([1.0, 2.0]); 3]],
-            lines: vec![1],
-        };
+        let tracks = Tracks::new(3, &[vec![Some([1.0, 2.0]); 3]], vec![1]);
         let good = KanataniCamera {
             f: 600.0,
             u0: 300.0,

@@ -189,7 +189,11 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
     let mut points = Vec::with_capacity(np);
     let mut colours = Vec::with_capacity(np);
     let mut observations = Vec::new();
-    let mut keys: Vec<u64> = Vec::new();
+    // Each view's key, saturated to 32 bits: kept only when every key is
+    // below 2^32 - 1 (the slots test below), so nothing is lost then.
+    let mut keys: Vec<u32> = Vec::new();
+    // The keypoint slots the keys need: each camera's largest key + 1.
+    let mut largest = vec![None::<u64>; nc];
     for j in 0..np {
         let what = |c: &str| format!("{c} of point {j}");
         let x = [
@@ -202,8 +206,12 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
             tokens.int(&what("green (0 to 255)"))?,
             tokens.int(&what("blue (0 to 255)"))?,
         ];
-        // Not preallocated: a hostile n fails at the end of the file.
+        // Reserved at most as many as the file can hold (a view takes at
+        // least 8 bytes): a hostile n fails at the end of the file.
         let n: u64 = tokens.int(&what("the view count"))?;
+        let room = n.min(content.len() as u64 / 8) as usize;
+        observations.reserve(room);
+        keys.reserve(room);
         for v in 0..n {
             let cam: u64 = tokens.int(&format!("the camera of view {v} of point {j}"))?;
             let line = tokens.line;
@@ -249,7 +257,9 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
                 point: j as u32,
                 xy,
             });
-            keys.push(key);
+            keys.push(u32::try_from(key).unwrap_or(u32::MAX));
+            let l = &mut largest[cam as usize];
+            *l = Some(l.map_or(key, |l| l.max(key)));
         }
         points.push(x);
         colours.push(rgb);
@@ -276,19 +286,13 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
             unregistered
         ));
     }
-    // The keypoint slots the keys need: each camera's largest key + 1.
-    let mut largest = vec![None::<u64>; nc];
-    for (o, &k) in observations.iter().zip(&keys) {
-        let l = &mut largest[o.camera as usize];
-        *l = Some(l.map_or(k, |l| l.max(k)));
-    }
     let slots = largest
         .iter()
         .flatten()
         .fold(0u64, |a, &k| a.saturating_add(k.saturating_add(1)));
     let allowed = content.len() / BYTES_PER_SLOT + FREE_SLOTS;
-    let keys: Option<Vec<u32>> = (slots <= allowed as u64 && slots <= u32::MAX as u64)
-        .then(|| keys.iter().map(|&k| k as u32).collect());
+    let keys: Option<Vec<u32>> =
+        (slots <= allowed as u64 && slots <= u32::MAX as u64).then_some(keys);
     if keys.is_none() {
         let top = largest.iter().flatten().max().copied().unwrap_or(0);
         warnings.push(format!(
@@ -442,7 +446,7 @@ pub fn write_bundler(path: &Path, scene: &Scene) -> Result<()> {
                     count(im.keypoints.len(), "keypoint", "keypoints")
                 ))
             })?;
-            let xy = kp.xy.ok_or_else(|| {
+            let xy = kp.xy().ok_or_else(|| {
                 Error::InvalidProblem(format!(
                     "point {}: keypoint {} of image {} has no position",
                     p.id, el.keypoint, im.id
@@ -510,8 +514,8 @@ mod tests {
         // The view's key 5 is the keypoint's index; keys 0 to 4 have no
         // position.
         assert_eq!(s.images[0].keypoints.len(), 6);
-        assert_eq!(s.images[0].keypoints[5].xy, Some([3.5, 5.5]));
-        assert!(s.images[0].keypoints[..5].iter().all(|k| k.xy.is_none()));
+        assert_eq!(s.images[0].keypoints[5].xy(), Some([3.5, 5.5]));
+        assert!(s.images[0].keypoints[..5].iter().all(|k| k.xy().is_none()));
         assert_eq!(s.points[0].track[0].keypoint, 5);
     }
 
@@ -591,9 +595,9 @@ mod tests {
         assert_eq!(w.len(), 1, "{w:?}");
         let im = &s.images[0];
         assert_eq!(im.keypoints.len(), 8);
-        assert_eq!(im.keypoints[7].point3d, Some(1));
-        assert_eq!(im.keypoints[2].point3d, Some(2));
-        assert_eq!(im.keypoints.iter().filter(|k| k.xy.is_none()).count(), 6);
+        assert_eq!(im.keypoints[7].point3d(), Some(1));
+        assert_eq!(im.keypoints[2].point3d(), Some(2));
+        assert_eq!(im.keypoints.iter().filter(|k| k.xy().is_none()).count(), 6);
         assert_eq!(s.invented.keypoint_ids, None);
         assert!(s.invented.image_sizes.is_some() && s.invented.image_names.is_some());
     }
@@ -612,8 +616,8 @@ mod tests {
         );
         let im = &s.images[0];
         assert_eq!(im.keypoints.len(), 5);
-        assert_eq!(im.keypoints[3].point3d, Some(1));
-        assert_eq!(im.keypoints[4].point3d, Some(2));
+        assert_eq!(im.keypoints[3].point3d(), Some(1));
+        assert_eq!(im.keypoints[4].point3d(), Some(2));
         assert_eq!(s.points[1].track[0].keypoint, 4);
     }
 

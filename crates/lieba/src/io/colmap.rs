@@ -183,7 +183,7 @@ pub fn write_colmap_text(dir: &Path, scene: &Scene) -> Result<()> {
     let num_obs: usize = scene
         .images
         .iter()
-        .map(|i| i.keypoints.iter().filter(|k| k.point3d.is_some()).count())
+        .map(|i| i.keypoints.iter().filter(|k| k.point3d().is_some()).count())
         .sum();
     let mut images = format!(
         "# Image list with two lines of data per image:\n\
@@ -203,8 +203,8 @@ pub fn write_colmap_text(dir: &Path, scene: &Scene) -> Result<()> {
             if k > 0 {
                 images.push(' ');
             }
-            let id = kp.point3d.map_or(-1i128, |p| p as i128);
-            let [x, y] = kp.xy.unwrap_or(UNPLACED);
+            let id = kp.point3d().map_or(-1i128, |p| p as i128);
+            let [x, y] = kp.xy().unwrap_or(UNPLACED);
             let _ = write!(images, "{} {} {id}", num(x), num(y));
         }
         images.push('\n');
@@ -278,10 +278,10 @@ pub fn write_colmap_binary(dir: &Path, scene: &Scene) -> Result<()> {
         images.push(0);
         put_u64(&mut images, im.keypoints.len() as u64);
         for kp in &im.keypoints {
-            let [x, y] = kp.xy.unwrap_or(UNPLACED);
+            let [x, y] = kp.xy().unwrap_or(UNPLACED);
             images.extend_from_slice(&x.to_le_bytes());
             images.extend_from_slice(&y.to_le_bytes());
-            let id = kp.point3d.map_or(-1i64, |p| p as i64);
+            let id = kp.point3d().map_or(-1i64, |p| p as i64);
             images.extend_from_slice(&id.to_le_bytes());
         }
     }
@@ -388,14 +388,17 @@ type Noun = (&'static str, &'static str);
 /// file declares, or the fields to the end of the line in a text file.
 enum List {
     Count(usize),
-    ToLineEnd,
+    /// With the number of elements the line's fields make, as a capacity.
+    ToLineEnd(usize),
 }
 
 impl List {
+    /// The elements to allocate for: exactly the list's length when it is
+    /// well-formed, so that a long list is allocated once (a `Vec` grown
+    /// by doubling held up to twice its size: issue 15).
     fn capacity(&self) -> usize {
         match self {
-            List::Count(n) => *n,
-            List::ToLineEnd => 0,
+            List::Count(n) | List::ToLineEnd(n) => *n,
         }
     }
 }
@@ -425,10 +428,11 @@ trait Reader {
     fn model_key(&mut self, field: &Field) -> Result<ModelKey<'_>>;
     /// The image name: the rest of the line (text), NUL-terminated (binary).
     fn name(&mut self, field: &Field) -> Result<String>;
-    /// Starts a list of `what` whose elements take at least `min_bytes`;
-    /// in text the list is the rest of the line, or all of the next line
-    /// when `own_line`.
-    fn list(&mut self, what: Noun, min_bytes: usize, own_line: bool) -> Result<List>;
+    /// Starts a list of `what` whose elements take at least `min_bytes`
+    /// (binary) or `fields` fields (text); in text the list is the rest of
+    /// the line, or all of the next line when `own_line`.
+    fn list(&mut self, what: Noun, min_bytes: usize, fields: usize, own_line: bool)
+        -> Result<List>;
     /// Whether the list has another element (and counts it off).
     fn more(&mut self, list: &mut List) -> bool;
     /// Nothing may follow the record on its line (text).
@@ -540,17 +544,14 @@ impl Record for SceneImage {
         let camera_id = r.value(&Column("CAMERA_ID"))?;
         let name = r.name(&Column("NAME"))?;
         // In text the keypoints are all of the next line.
-        let mut list = r.list(("keypoint", "keypoints"), 8 + 8 + 8, true)?;
+        let mut list = r.list(("keypoint", "keypoints"), 8 + 8 + 8, 3, true)?;
         let mut keypoints = Vec::with_capacity(list.capacity());
         while r.more(&mut list) {
             let j = keypoints.len();
             let x = r.f64(&Element("X", "keypoint", j))?;
             let y = r.f64(&Element("Y", "keypoint", j))?;
             let point3d = r.point3d(&Element("POINT3D_ID", "keypoint", j))?;
-            keypoints.push(Keypoint {
-                xy: Some([x, y]),
-                point3d,
-            });
+            keypoints.push(Keypoint::new(Some([x, y]), point3d));
         }
         Ok(SceneImage {
             id,
@@ -583,7 +584,7 @@ impl Record for ScenePoint {
             *v = r.value(&Column(name))?;
         }
         let error = r.f64(&Column("ERROR"))?;
-        let mut list = r.list(("track element", "track elements"), 4 + 4, false)?;
+        let mut list = r.list(("track element", "track elements"), 4 + 4, 2, false)?;
         let mut track = Vec::with_capacity(list.capacity());
         while r.more(&mut list) {
             let j = track.len();
@@ -678,13 +679,15 @@ impl Reader for Text<'_> {
         Ok(name.to_string())
     }
 
-    fn list(&mut self, _: Noun, _: usize, own_line: bool) -> Result<List> {
+    fn list(&mut self, _: Noun, _: usize, fields: usize, own_line: bool) -> Result<List> {
         if own_line {
             // None at the end of the file: no keypoints.
             let (i, line) = self.lines.next().unwrap_or((self.line - 1, ""));
             (self.line, self.rest) = (i + 1, line);
         }
-        Ok(List::ToLineEnd)
+        Ok(List::ToLineEnd(
+            self.rest.split_ascii_whitespace().count() / fields,
+        ))
     }
 
     fn more(&mut self, _: &mut List) -> bool {
@@ -871,7 +874,7 @@ impl Reader for Bytes<'_> {
         Ok(s.to_string())
     }
 
-    fn list(&mut self, (one, many): Noun, min_bytes: usize, _: bool) -> Result<List> {
+    fn list(&mut self, (one, many): Noun, min_bytes: usize, _: usize, _: bool) -> Result<List> {
         let n = self.count(
             &|b, n| format!("{} of {}", agree(n, one, many), b.current()),
             min_bytes,
@@ -969,7 +972,7 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
             ));
         }
         for (k, kp) in im.keypoints.iter().enumerate() {
-            if let Some(p) = kp.point3d {
+            if let Some(p) = kp.point3d() {
                 if !points.contains_key(&p) {
                     return Err(at.image(
                         i,
@@ -1017,7 +1020,7 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
                     ),
                 ));
             };
-            if kp.point3d != Some(p.id) {
+            if kp.point3d() != Some(p.id) {
                 return Err(at.point(
                     i,
                     format!(
@@ -1026,7 +1029,7 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
                         p.id,
                         el.keypoint,
                         im.id,
-                        kp.point3d
+                        kp.point3d()
                             .map_or("no 3-D point".to_string(), |q| format!("point {q}")),
                         at.paths[1].display()
                     ),
@@ -1047,7 +1050,7 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
     }
     for (ii, im) in scene.images.iter().enumerate() {
         for (k, kp) in im.keypoints.iter().enumerate() {
-            if let (Some(p), false) = (kp.point3d, claimed[ii][k]) {
+            if let (Some(p), false) = (kp.point3d(), claimed[ii][k]) {
                 return Err(at.image(
                     ii,
                     format!(
@@ -1114,10 +1117,7 @@ mod tests {
         assert!(s.images[1].keypoints.is_empty());
         assert_eq!(
             s.images[0].keypoints[1],
-            Keypoint {
-                xy: Some([300.0, 100.0]),
-                point3d: None
-            }
+            Keypoint::new(Some([300.0, 100.0]), None)
         );
         assert_eq!(s.points[1].rgb, Some([1, 2, 3]));
         assert_eq!(

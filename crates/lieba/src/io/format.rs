@@ -203,7 +203,7 @@ pub fn conversion_warnings(scene: &Scene, format: Format) -> Vec<String> {
     let unplaced: usize = scene
         .images
         .iter()
-        .map(|im| im.keypoints.iter().filter(|k| k.xy.is_none()).count())
+        .map(|im| im.keypoints.iter().filter(|k| k.xy().is_none()).count())
         .sum();
     // Keypoints whose position the scene has but no 3-D point: a bundle
     // file lists only views.
@@ -213,7 +213,7 @@ pub fn conversion_warnings(scene: &Scene, format: Format) -> Vec<String> {
         .map(|im| {
             im.keypoints
                 .iter()
-                .filter(|k| k.xy.is_some() && k.point3d.is_none())
+                .filter(|k| k.xy().is_some() && k.point3d().is_none())
                 .count()
         })
         .sum();

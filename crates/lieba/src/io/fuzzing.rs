@@ -75,7 +75,7 @@ fn check_scene(scene: &Scene, read: bool) {
         finite(i.q.iter().chain(&i.t).copied(), "image pose");
         if read {
             for k in &i.keypoints {
-                finite(k.xy.into_iter().flatten(), "keypoint");
+                finite(k.xy().into_iter().flatten(), "keypoint");
             }
         }
     }
@@ -155,8 +155,8 @@ pub fn bundler(data: &[u8]) -> Result<()> {
 pub fn tracks(data: &[u8]) -> Result<()> {
     let content = decode(input(), data)?;
     let tracks = vgg::parse_tracks(input(), &content)?;
-    assert_eq!(tracks.rows.len(), tracks.lines.len());
-    for row in &tracks.rows {
+    for row in tracks.rows() {
+        let row: Vec<_> = row.collect();
         assert_eq!(row.len(), tracks.num_frames, "a row of another width");
         finite(row.iter().flatten().flatten().copied(), "track");
     }

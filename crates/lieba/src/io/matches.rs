@@ -13,12 +13,20 @@ pub fn read_matches(path: &Path) -> Result<(Vec<[f64; 4]>, Vec<usize>)> {
 
 /// Parses the text of a matches file; `path` names it in errors.
 pub fn parse_matches(path: &Path, content: &str) -> Result<(Vec<[f64; 4]>, Vec<usize>)> {
-    let rows = text::fixed_rows::<4>(path, content, "a correspondence is x y x' y'")?;
+    // Counted first: each array is allocated once, at its size.
+    let n = text::data_lines(content).count();
+    let (mut rows, mut lines) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    text::for_each_row::<4>(
+        path,
+        content,
+        "a correspondence is x y x' y'",
+        |line, row| {
+            rows.push(row);
+            lines.push(line);
+        },
+    )?;
     if rows.is_empty() {
         return Err(Error::parse(path, Location::File, "no correspondences"));
     }
-    Ok((
-        rows.iter().map(|r| r.1).collect(),
-        rows.iter().map(|r| r.0).collect(),
-    ))
+    Ok((rows, lines))
 }

@@ -77,14 +77,83 @@ pub struct SceneCamera {
 /// A 2-D keypoint of an image, in pixels, and the 3-D point it observes.
 /// Its index (COLMAP's POINT2D_IDX, Bundler's key) is its position in the
 /// image's list.
-#[derive(Clone, Copy, Debug, PartialEq)]
+///
+/// 24 bytes: a keypoint is one of a model's most numerous records, and a
+/// COLMAP keypoint or Bundler view takes as little as 7 bytes of text
+/// (issue 15's memory bound: options took 40).
+#[derive(Clone, Copy)]
 pub struct Keypoint {
-    /// `None` when the source gives the index but not the position: a
-    /// bundle file lists only the keys its views use, so the keys between
-    /// them (in the image's `.key` file) have no position here, and no 3-D
-    /// point.
-    pub xy: Option<[f64; 2]>,
-    pub point3d: Option<u64>,
+    /// NaN when not placed (see [`Keypoint::xy`]); readers refuse
+    /// non-finite pixels, so NaN marks only that.
+    xy: [f64; 2],
+    /// [`NO_POINT`] when it observes none.
+    point3d: u64,
+}
+
+/// COLMAP's invalid 3-D point id (`kInvalidPoint3DId`, written −1): a
+/// keypoint that observes no 3-D point. No reader returns it as an id.
+const NO_POINT: u64 = u64::MAX;
+
+impl Keypoint {
+    /// A keypoint at `xy` (`None`: not placed) observing `point3d`. Panics
+    /// if `xy` is not finite or `point3d` is `u64::MAX` (COLMAP's "none").
+    pub fn new(xy: Option<[f64; 2]>, point3d: Option<u64>) -> Keypoint {
+        let mut kp = Keypoint {
+            xy: [f64::NAN; 2],
+            point3d: NO_POINT,
+        };
+        kp.set_xy(xy);
+        kp.set_point3d(point3d);
+        kp
+    }
+
+    /// Its pixel; `None` when the source gives the index but not the
+    /// position: a bundle file lists only the keys its views use, so the
+    /// keys between them (in the image's `.key` file) have no position
+    /// here, and no 3-D point.
+    pub fn xy(&self) -> Option<[f64; 2]> {
+        (!self.xy[0].is_nan()).then_some(self.xy)
+    }
+
+    /// The 3-D point it observes.
+    pub fn point3d(&self) -> Option<u64> {
+        (self.point3d != NO_POINT).then_some(self.point3d)
+    }
+
+    pub fn set_xy(&mut self, xy: Option<[f64; 2]>) {
+        self.xy = match xy {
+            Some(xy) => {
+                assert!(xy.iter().all(|v| v.is_finite()), "a non-finite keypoint");
+                xy
+            }
+            None => [f64::NAN; 2],
+        };
+    }
+
+    pub fn set_point3d(&mut self, point3d: Option<u64>) {
+        self.point3d = match point3d {
+            Some(p) => {
+                assert_ne!(p, NO_POINT, "u64::MAX is COLMAP's invalid point id");
+                p
+            }
+            None => NO_POINT,
+        };
+    }
+}
+
+impl PartialEq for Keypoint {
+    fn eq(&self, other: &Keypoint) -> bool {
+        self.xy() == other.xy() && self.point3d() == other.point3d()
+    }
+}
+
+impl std::fmt::Debug for Keypoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Keypoint")
+            .field("xy", &self.xy())
+            .field("point3d", &self.point3d())
+            .finish()
+    }
 }
 
 /// An image: its pose (world to camera) and keypoints.
@@ -399,6 +468,34 @@ fn unplaced(image: &SceneImage, point: u64) -> Error {
 /// How many examples a warning lists.
 const MAX_EXAMPLES: usize = 5;
 
+/// The cases a warning counts, keeping only the first [`MAX_EXAMPLES`]
+/// described: a hostile file can have millions (issue 15: a string per
+/// case made a Bundler file of repeated views cost 15x its size).
+#[derive(Default)]
+struct Examples {
+    count: usize,
+    first: Vec<String>,
+}
+
+impl Examples {
+    fn push(&mut self, describe: impl FnOnce() -> String) {
+        if self.first.len() < MAX_EXAMPLES {
+            self.first.push(describe());
+        }
+        self.count += 1;
+    }
+
+    /// "a, b, c, d, e, …".
+    fn text(&self) -> String {
+        let more = if self.count > self.first.len() {
+            ", …"
+        } else {
+            ""
+        };
+        format!("{}{more}", self.first.join(", "))
+    }
+}
+
 fn examples<T: std::fmt::Display>(items: &[T]) -> String {
     let list: Vec<String> = items
         .iter()
@@ -477,8 +574,16 @@ impl Scene {
         let cam_of = self.camera_index();
         let point_of = self.point_index();
         let mut warnings = Vec::new();
-        // Per image: its BAL camera and observations (scene point, BAL xy).
-        let mut per_image: Vec<(C, Vec<(usize, [f64; 2])>)> = Vec::with_capacity(self.images.len());
+        if u32::try_from(self.points.len()).is_err() {
+            return Err(Error::InvalidProblem(format!(
+                "{} 3-D points: lieba's problems number points in 32 bits",
+                self.points.len()
+            )));
+        }
+        // Per image: its BAL camera and observations (scene point, how many
+        // keypoints were merged, BAL xy).
+        let mut per_image: Vec<(C, Vec<(u32, u32, [f64; 2])>)> =
+            Vec::with_capacity(self.images.len());
         let mut behind = Vec::new();
         let mut merged = Vec::new();
         let mut num_behind = 0usize;
@@ -491,10 +596,18 @@ impl Scene {
                 ))
             })?;
             let (bal, px) = camera(image, &self.cameras[ci])?;
-            // (scene point, sum of xy, count)
-            let mut obs: Vec<(usize, [f64; 2], usize)> = Vec::new();
-            for kp in &image.keypoints {
-                let Some(pid) = kp.point3d else { continue };
+            // (scene point, keypoint index, pixel), allocated once at its
+            // size and then merged and filtered in place (issue 15: the
+            // copies made a hostile model cost 16x its size).
+            let mut obs: Vec<(u32, u32, [f64; 2])> = Vec::with_capacity(
+                image
+                    .keypoints
+                    .iter()
+                    .filter(|kp| kp.point3d().is_some())
+                    .count(),
+            );
+            for (k, kp) in image.keypoints.iter().enumerate() {
+                let Some(pid) = kp.point3d() else { continue };
                 let pi = *point_of.get(&pid).ok_or_else(|| {
                     Error::InvalidProblem(format!(
                         "image {} ({}) has a keypoint on 3-D point {pid}, which the model does \
@@ -502,24 +615,30 @@ impl Scene {
                         image.id, image.name
                     ))
                 })?;
-                let xy = kp.xy.ok_or_else(|| unplaced(image, pid))?;
-                obs.push((pi, px.of(xy), 1));
+                let xy = kp.xy().ok_or_else(|| unplaced(image, pid))?;
+                obs.push((pi as u32, k as u32, px.of(xy)));
             }
-            obs.sort_by_key(|o| o.0);
-            let mut kept: Vec<(usize, [f64; 2], usize)> = Vec::with_capacity(obs.len());
-            for (pi, xy, _) in obs {
-                match kept.last_mut() {
-                    Some(last) if last.0 == pi => {
-                        last.1[0] += xy[0];
-                        last.1[1] += xy[1];
-                        last.2 += 1;
-                    }
-                    _ => kept.push((pi, xy, 1)),
+            // By point, and within a point by keypoint: a merged point's
+            // pixels are summed in keypoint order.
+            obs.sort_unstable_by_key(|o| (o.0, o.1));
+            // Runs of one point become one (point, count, sum of pixels).
+            let mut kept = 0;
+            for r in 0..obs.len() {
+                let (pi, _, xy) = obs[r];
+                if kept > 0 && obs[kept - 1].0 == pi {
+                    let last = &mut obs[kept - 1];
+                    last.2[0] += xy[0];
+                    last.2[1] += xy[1];
+                    last.1 += 1;
+                } else {
+                    obs[kept] = (pi, 1, xy);
+                    kept += 1;
                 }
             }
-            let mut usable = Vec::with_capacity(kept.len());
-            for (pi, xy, n) in kept {
-                let xy = if n > 1 {
+            obs.truncate(kept);
+            obs.retain_mut(|(pi, n, xy)| {
+                let pi = *pi as usize;
+                if *n > 1 {
                     num_merged += 1;
                     if merged.len() < MAX_EXAMPLES {
                         merged.push(format!(
@@ -527,20 +646,18 @@ impl Scene {
                             image.id, self.points[pi].id
                         ));
                     }
-                    [xy[0] / n as f64, xy[1] / n as f64]
-                } else {
-                    xy
-                };
+                    *xy = [xy[0] / *n as f64, xy[1] / *n as f64];
+                }
                 if bal.project(&self.points[pi].xyz).is_none() {
                     num_behind += 1;
                     if behind.len() < MAX_EXAMPLES {
                         behind.push(format!("image {} point {}", image.id, self.points[pi].id));
                     }
-                    continue;
+                    return false;
                 }
-                usable.push((pi, xy));
-            }
-            per_image.push((bal, usable));
+                true
+            });
+            per_image.push((bal, obs));
         }
         if num_merged > 0 {
             warnings.push(format!(
@@ -573,8 +690,8 @@ impl Scene {
         // solver would refuse the whole problem): such points are left out.
         let mut views = vec![0usize; self.points.len()];
         for (_, obs) in &per_image {
-            for (pi, _) in obs {
-                views[*pi] += 1;
+            for (pi, _, _) in obs {
+                views[*pi as usize] += 1;
             }
         }
         let single: Vec<u64> = (0..self.points.len())
@@ -583,7 +700,7 @@ impl Scene {
             .collect();
         if !single.is_empty() {
             for (_, obs) in &mut per_image {
-                obs.retain(|(pi, _)| views[*pi] >= 2);
+                obs.retain(|(pi, _, _)| views[*pi as usize] >= 2);
             }
             let n = single.len();
             warnings.push(format!(
@@ -599,8 +716,8 @@ impl Scene {
         // Number the images and points that keep an observation.
         let mut point_new = vec![u32::MAX; self.points.len()];
         for (_, obs) in &per_image {
-            for (pi, _) in obs {
-                point_new[*pi] = 0;
+            for (pi, _, _) in obs {
+                point_new[*pi as usize] = 0;
             }
         }
         let mut mapping = BalMapping {
@@ -631,7 +748,7 @@ impl Scene {
             ));
         }
         let mut cameras = Vec::new();
-        let mut observations = Vec::new();
+        let mut observations = Vec::with_capacity(per_image.iter().map(|(_, o)| o.len()).sum());
         let mut unused_images = Vec::new();
         for (ii, (bal, obs)) in per_image.into_iter().enumerate() {
             if obs.is_empty() {
@@ -641,10 +758,10 @@ impl Scene {
             let camera = cameras.len() as u32;
             cameras.push(bal);
             mapping.image_of_camera.push(ii);
-            for (pi, xy) in obs {
+            for (pi, _, xy) in obs {
                 observations.push(Observation {
                     camera,
-                    point: point_new[pi],
+                    point: point_new[pi as usize],
                     xy,
                 });
             }
@@ -839,7 +956,7 @@ impl Scene {
                     cache[ii] = Some((quaternion_to_matrix(&image.q), ci));
                 }
                 let Some((r, ci)) = &cache[ii] else { continue };
-                let xy = kp.xy.ok_or_else(|| unplaced(image, p.id))?;
+                let xy = kp.xy().ok_or_else(|| unplaced(image, p.id))?;
                 let camera = &self.cameras[*ci];
                 if camera.params.len() < camera.model.num_params() {
                     return Err(Error::InvalidProblem(format!(
@@ -899,6 +1016,11 @@ impl Scene {
         // number of keypoint slots (the largest key + 1).
         let mut extent = vec![[1.0f64; 2]; cameras.len()];
         let mut slots = vec![0usize; cameras.len()];
+        // Views per camera and per point, so that keypoints and tracks are
+        // allocated at their size (a Vec grown by doubling holds up to
+        // twice it: issue 15).
+        let mut per_camera = vec![0usize; cameras.len()];
+        let mut per_point = vec![0u32; points.len()];
         // A keypoint is x + the half-extent: beyond this the sum would
         // overflow (or the image size would not be a number); such views are
         // left out, with a warning.
@@ -908,6 +1030,8 @@ impl Scene {
             if !fits(o) {
                 continue;
             }
+            per_camera[o.camera as usize] += 1;
+            per_point[o.point as usize] += 1;
             let e = &mut extent[o.camera as usize];
             e[0] = e[0].max(o.xy[0].abs().ceil());
             e[1] = e[1].max(o.xy[1].abs().ceil());
@@ -937,13 +1061,17 @@ impl Scene {
                 camera_id: id,
                 q: matrix_to_quaternion(&flip_rows(&cam.r)),
                 t: flip_vec(&cam.t),
-                keypoints: vec![
-                    Keypoint {
-                        xy: None,
-                        point3d: None,
-                    };
-                    slots[k]
-                ],
+                keypoints: {
+                    // With keys, views go to their key's slot and only a
+                    // reused key adds one (room is made then); without,
+                    // every view adds one.
+                    let mut kps = Vec::with_capacity(match keys {
+                        Some(_) => slots[k],
+                        None => per_camera[k],
+                    });
+                    kps.resize(slots[k], Keypoint::new(None, None));
+                    kps
+                },
             });
         }
         scene.points = points
@@ -954,43 +1082,52 @@ impl Scene {
                 xyz: *x,
                 rgb: colours.and_then(|c| c.get(j).copied()),
                 error: -1.0,
-                track: Vec::new(),
+                track: Vec::with_capacity(per_point[j] as usize),
             })
             .collect();
-        let mut reused = Vec::new();
-        let mut too_large = Vec::new();
+        let mut reused = Examples::default();
+        let mut too_large = Examples::default();
         for (i, o) in observations.iter().enumerate() {
             if !fits(o) {
-                too_large.push(format!(
-                    "camera {} point {} at ({:e}, {:e}) px",
-                    o.camera, o.point, o.xy[0], o.xy[1]
-                ));
+                too_large.push(|| {
+                    format!(
+                        "camera {} point {} at ({:e}, {:e}) px",
+                        o.camera, o.point, o.xy[0], o.xy[1]
+                    )
+                });
                 continue;
             }
             let ii = image_index[o.camera as usize];
             let Some(image) = scene.images.get_mut(ii) else {
                 continue;
             };
+            // This view and the camera's views after it.
+            per_camera[o.camera as usize] -= 1;
             let [ex, ey] = extent[o.camera as usize];
             let point = &mut scene.points[o.point as usize];
-            let kp = Keypoint {
-                xy: Some([o.xy[0] + ex, ey - o.xy[1]]),
-                point3d: Some(point.id),
-            };
+            let kp = Keypoint::new(Some([o.xy[0] + ex, ey - o.xy[1]]), Some(point.id));
             let key = keys.map(|k| k[i] as usize);
             let index = match key {
-                Some(k) if image.keypoints[k].point3d.is_none() => {
+                Some(k) if image.keypoints[k].point3d().is_none() => {
                     image.keypoints[k] = kp;
                     k
                 }
                 _ => {
                     if let Some(k) = key {
-                        reused.push(format!(
-                            "camera {} key {k} (point {} → keypoint {})",
-                            o.camera,
-                            o.point,
-                            image.keypoints.len()
-                        ));
+                        let next = image.keypoints.len();
+                        reused.push(|| {
+                            format!(
+                                "camera {} key {k} (point {} → keypoint {next})",
+                                o.camera, o.point
+                            )
+                        });
+                    }
+                    if image.keypoints.len() == image.keypoints.capacity() {
+                        // Room for every view of this camera still to
+                        // come, at most: never more than twice the views.
+                        image
+                            .keypoints
+                            .reserve_exact(per_camera[o.camera as usize] + 1);
                     }
                     image.keypoints.push(kp);
                     image.keypoints.len() - 1
@@ -1011,25 +1148,25 @@ impl Scene {
             }
         }
         let mut warnings = Vec::new();
-        if !too_large.is_empty() {
-            let n = too_large.len();
+        if too_large.count > 0 {
+            let n = too_large.count;
             warnings.push(format!(
                 "{} beyond ±1e300 px {} left out: a COLMAP keypoint (x plus half the image) \
                  would not be a finite number: {}",
                 count(n, "observation", "observations"),
                 agree(n, "is", "are"),
-                examples(&too_large)
+                too_large.text()
             ));
         }
-        if !reused.is_empty() {
-            let n = reused.len();
+        if reused.count > 0 {
+            let n = reused.count;
             warnings.push(format!(
                 "{} {} a key that an earlier view of the same camera puts on another 3-D point \
                  (a keypoint observes one 3-D point): each is given a new keypoint index after \
                  its camera's last key: {}",
                 count(n, "view", "views"),
                 agree(n, "uses", "use"),
-                examples(&reused)
+                reused.text()
             ));
         }
         scene.invented = Invented {
@@ -1109,10 +1246,9 @@ impl Scene {
                 image_id: image.id,
                 keypoint: image.keypoints.len() as u32,
             });
-            image.keypoints.push(Keypoint {
-                xy: Some(o.xy),
-                point3d: Some(o.point as u64 + 1),
-            });
+            image
+                .keypoints
+                .push(Keypoint::new(Some(o.xy), Some(o.point as u64 + 1)));
         }
         scene.invented = Invented {
             source: "a VGG sequence".into(),
@@ -1308,10 +1444,7 @@ mod tests {
                 camera_id,
                 q,
                 t: [0.1 * k as f64, 0.0, 0.0],
-                keypoints: vec![Keypoint {
-                    xy: Some([1.0, 2.0]),
-                    point3d: None,
-                }],
+                keypoints: vec![Keypoint::new(Some([1.0, 2.0]), None)],
             };
             let ci = (camera_id - 1) as usize;
             for (j, x) in xs.iter().enumerate() {
@@ -1323,19 +1456,15 @@ mod tests {
                 } else {
                     [5.0, 5.0]
                 };
-                im.keypoints.push(Keypoint {
-                    xy: Some(px),
-                    point3d: Some(100 + j as u64),
-                });
+                im.keypoints
+                    .push(Keypoint::new(Some(px), Some(100 + j as u64)));
             }
             // Image 10 sees point 100 twice, at ±0.5 px about the first.
             if k == 0 {
-                let xy = im.keypoints[1].xy.unwrap();
-                im.keypoints[1].xy = Some([xy[0] + 0.5, xy[1]]);
-                im.keypoints.push(Keypoint {
-                    xy: Some([xy[0] - 0.5, xy[1]]),
-                    point3d: Some(100),
-                });
+                let xy = im.keypoints[1].xy().unwrap();
+                im.keypoints[1].set_xy(Some([xy[0] + 0.5, xy[1]]));
+                im.keypoints
+                    .push(Keypoint::new(Some([xy[0] - 0.5, xy[1]]), Some(100)));
             }
             scene.images.push(im);
         }
@@ -1348,7 +1477,7 @@ mod tests {
                     im.keypoints
                         .iter()
                         .enumerate()
-                        .filter(move |(_, kp)| kp.point3d == Some(id))
+                        .filter(move |(_, kp)| kp.point3d() == Some(id))
                         .map(move |(k, _)| TrackElement {
                             image_id: im.id,
                             keypoint: k as u32,
@@ -1395,7 +1524,7 @@ mod tests {
         // The merged observation is the mean of the two keypoints.
         let o = problem.observations()[0];
         assert_eq!((o.camera, o.point), (0, 0));
-        let want = scene.images[0].keypoints[1].xy.unwrap()[0] - 0.5 - 320.0;
+        let want = scene.images[0].keypoints[1].xy().unwrap()[0] - 0.5 - 320.0;
         assert!((o.xy[0] - want).abs() < 1e-12, "{o:?} vs {want}");
     }
 
@@ -1408,8 +1537,8 @@ mod tests {
         for im in &mut scene.images {
             if im.id != keep {
                 for kp in &mut im.keypoints {
-                    if kp.point3d == Some(101) {
-                        kp.point3d = None;
+                    if kp.point3d() == Some(101) {
+                        kp.set_point3d(None);
                     }
                 }
             }

@@ -49,28 +49,29 @@ pub fn numbers(path: &Path, line_no: usize, line: &str, out: &mut Vec<f64>) -> R
     Ok(())
 }
 
-/// Every data line as exactly `N` finite numbers, with its line number;
-/// `expected` completes the error "K numbers: …" (e.g. "a correspondence
-/// is x y x' y'").
-pub fn fixed_rows<const N: usize>(
+/// Calls `row` with (line number, numbers) of every data line, each
+/// exactly `N` finite numbers; `expected` completes the error "K numbers:
+/// …" (e.g. "a correspondence is x y x' y'"). Callers build their result
+/// as they go, so no intermediate copy of the rows is held.
+pub fn for_each_row<const N: usize>(
     path: &Path,
     content: &str,
     expected: &str,
-) -> Result<Vec<(usize, [f64; N])>> {
-    let mut out = Vec::new();
+    mut row: impl FnMut(usize, [f64; N]),
+) -> Result<()> {
     let mut buf = Vec::with_capacity(N);
     for (line_no, line) in data_lines(content) {
         numbers(path, line_no, line, &mut buf)?;
-        let row: [f64; N] = buf.as_slice().try_into().map_err(|_| {
+        let values: [f64; N] = buf.as_slice().try_into().map_err(|_| {
             Error::parse(
                 path,
                 Location::Line(line_no),
                 format!("{}: {expected}", count(buf.len(), "number", "numbers")),
             )
         })?;
-        out.push((line_no, row));
+        row(line_no, values);
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The data lines of a text read as a stream: `next` yields (1-based line

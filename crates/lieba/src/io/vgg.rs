@@ -11,15 +11,66 @@ use super::{mat, text};
 use crate::error::{Error, Location, Result};
 use std::path::{Path, PathBuf};
 
-/// The tracks of a VGG sequence.
+/// The tracks of a VGG sequence: per point, per frame, the pixel or
+/// nothing where the point is not seen.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tracks {
     pub num_frames: usize,
-    /// Per point, per frame: the pixel, or `None` where not seen.
-    pub rows: Vec<Vec<Option<[f64; 2]>>>,
+    /// Point by frame, row-major; `[NaN, NaN]` where not seen. One flat
+    /// array (16 bytes a pair) rather than a vector per row, so that a file
+    /// of short rows does not cost many times its size (issue 15: 15x for
+    /// rows `1 2`, now 7x with the text). Readers refuse non-finite
+    /// numbers, so NaN only ever marks a gap.
+    cells: Vec<[f64; 2]>,
     /// The line of the file each row came from.
     pub lines: Vec<usize>,
 }
+
+impl Tracks {
+    /// Tracks from rows of `num_frames` pixels (`None`: not seen), each
+    /// from the given line. Panics if a row has another width, a pixel is
+    /// not finite, or `lines` is not one per row.
+    pub fn new(num_frames: usize, rows: &[Vec<Option<[f64; 2]>>], lines: Vec<usize>) -> Tracks {
+        assert_eq!(rows.len(), lines.len(), "one line number per row");
+        let mut cells = Vec::with_capacity(rows.len() * num_frames);
+        for row in rows {
+            assert_eq!(row.len(), num_frames, "a row of another width");
+            cells.extend(row.iter().map(|xy| match xy {
+                Some(xy) => {
+                    assert!(xy.iter().all(|v| v.is_finite()), "a non-finite pixel");
+                    *xy
+                }
+                None => GAP,
+            }));
+        }
+        Tracks {
+            num_frames,
+            cells,
+            lines,
+        }
+    }
+
+    /// The number of tracks (points).
+    pub fn num_points(&self) -> usize {
+        self.lines.len()
+    }
+
+    /// Track `point`'s pixel in each frame, `None` where not seen.
+    pub fn row(&self, point: usize) -> impl Iterator<Item = Option<[f64; 2]>> + Clone + '_ {
+        let at = point * self.num_frames;
+        self.cells[at..at + self.num_frames]
+            .iter()
+            .map(|xy| (!xy[0].is_nan()).then_some(*xy))
+    }
+
+    /// Every track, in order.
+    pub fn rows(&self) -> impl Iterator<Item = impl Iterator<Item = Option<[f64; 2]>> + '_> {
+        (0..self.num_points()).map(|p| self.row(p))
+    }
+}
+
+/// The mark of a frame where a track is not seen.
+const GAP: [f64; 2] = [f64::NAN, f64::NAN];
 
 /// Reads a tracks file. Every line must have the same even number of
 /// fields; a pair is missing only when both are −1.
@@ -30,13 +81,27 @@ pub fn read_tracks(path: &Path) -> Result<Tracks> {
 
 /// Parses the text of a tracks file; `path` names it in errors.
 pub fn parse_tracks(path: &Path, content: &str) -> Result<Tracks> {
-    let mut rows = Vec::new();
-    let mut lines = Vec::new();
+    // Rows are counted first so that the arrays are allocated once, at
+    // their size.
+    let num_rows = text::data_lines(content).count();
+    let mut cells = Vec::new();
+    let mut lines = Vec::with_capacity(num_rows);
     let mut width = None;
     let mut buf = Vec::new();
-    for (line_no, line) in text::data_lines(&content) {
+    for (line_no, line) in text::data_lines(content) {
         text::numbers(path, line_no, line, &mut buf)?;
-        let w = *width.get_or_insert(buf.len());
+        let w = match width {
+            Some(w) => w,
+            None => {
+                width = Some(buf.len());
+                // A row of w fields takes at least 2w bytes, so a file
+                // holds at most (len + 1) / 4 pairs whatever its first
+                // line claims.
+                let pairs = num_rows.saturating_mul(buf.len() / 2);
+                cells.reserve_exact(pairs.min((content.len() + 1) / 4));
+                buf.len()
+            }
+        };
         if buf.len() != w {
             return Err(Error::parse(
                 path,
@@ -57,12 +122,11 @@ pub fn parse_tracks(path: &Path, content: &str) -> Result<Tracks> {
                 ),
             ));
         }
-        let mut row = Vec::with_capacity(w / 2);
         for (frame, xy) in buf.chunks_exact(2).enumerate() {
             let missing = (xy[0] == -1.0, xy[1] == -1.0);
-            row.push(match missing {
-                (true, true) => None,
-                (false, false) => Some([xy[0], xy[1]]),
+            cells.push(match missing {
+                (true, true) => GAP,
+                (false, false) => [xy[0], xy[1]],
                 _ => {
                     return Err(Error::parse(
                         path,
@@ -77,16 +141,15 @@ pub fn parse_tracks(path: &Path, content: &str) -> Result<Tracks> {
                 }
             });
         }
-        rows.push(row);
         lines.push(line_no);
     }
     let num_frames = width.unwrap_or(0) / 2;
-    if rows.is_empty() || num_frames == 0 {
+    if lines.is_empty() || num_frames == 0 {
         return Err(Error::parse(path, Location::File, "no tracks in the file"));
     }
     Ok(Tracks {
         num_frames,
-        rows,
+        cells,
         lines,
     })
 }
@@ -114,20 +177,24 @@ pub fn parse_projections(path: &Path, bytes: &[u8]) -> Result<Vec<[[f64; 4]; 3]>
 
 /// Stacked 3×4 matrices: 3M data lines of 4 numbers.
 fn read_projection_text(path: &Path, content: &str) -> Result<Vec<[[f64; 4]; 3]>> {
-    let rows = text::fixed_rows::<4>(path, content, "a projection-matrix row has 4")?;
-    let mut out = Vec::with_capacity(rows.len() / 3);
+    let mut out = Vec::with_capacity(text::data_lines(content).count() / 3);
     let mut current = [[0.0; 4]; 3];
     let mut row = 0;
     let mut last_line = 0;
-    for (line_no, values) in rows {
-        current[row] = values;
-        row += 1;
-        if row == 3 {
-            out.push(current);
-            row = 0;
-        }
-        last_line = line_no;
-    }
+    text::for_each_row::<4>(
+        path,
+        content,
+        "a projection-matrix row has 4",
+        |line_no, values| {
+            current[row] = values;
+            row += 1;
+            if row == 3 {
+                out.push(current);
+                row = 0;
+            }
+            last_line = line_no;
+        },
+    )?;
     if row != 0 {
         return Err(Error::parse(
             path,
