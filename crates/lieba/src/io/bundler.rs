@@ -72,23 +72,59 @@ pub fn looks_like_bundler(content: &str) -> bool {
 }
 
 /// Reads a bundle file into a [`Scene`]; returns warnings (unregistered
-/// cameras) with it.
+/// cameras) with it. The file is streamed, never held whole.
 pub fn read_bundler(path: &Path) -> Result<(Scene, Vec<String>)> {
-    let content = text::read_to_string(path)?;
-    parse_bundler(path, &content)
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    read_bundler_from(path, std::io::BufReader::with_capacity(1 << 20, file), len)
 }
 
 /// Parses bundle-file text; `path` names it in errors.
 pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)> {
-    let first = content.lines().next().unwrap_or("");
-    if content.trim().is_empty() {
-        return Err(Error::parse(
-            path,
-            Location::File,
-            "empty file: expected the header '# Bundle file v0.3'",
-        ));
+    read_bundler_from(path, content.as_bytes(), content.len() as u64)
+}
+
+/// Reads a bundle file from `reader`, line by line (issue 15: a file of
+/// short views held whole beside its scene cost 8.5x its size). `len` is
+/// the input's size in bytes, which bounds the header's counts before
+/// anything is allocated for them; `path` names the input in errors.
+pub fn read_bundler_from(
+    path: &Path,
+    mut reader: impl std::io::BufRead,
+    len: u64,
+) -> Result<(Scene, Vec<String>)> {
+    let not_utf8 = |line: usize| Error::parse(path, Location::Line(line), "not UTF-8 text");
+    let read_line = |reader: &mut dyn std::io::BufRead, line: &mut String, no: usize| {
+        line.clear();
+        reader.read_line(line).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::InvalidData {
+                not_utf8(no)
+            } else {
+                Error::io(path, e)
+            }
+        })
+    };
+    let mut first = String::new();
+    read_line(&mut reader, &mut first, 1)?;
+    let mut skipped = 1;
+    if first.trim().is_empty() {
+        // Blank to the end: an empty file.
+        let mut next = String::new();
+        loop {
+            skipped += 1;
+            if read_line(&mut reader, &mut next, skipped)? == 0 {
+                return Err(Error::parse(
+                    path,
+                    Location::File,
+                    "empty file: expected the header '# Bundle file v0.3'",
+                ));
+            }
+            if !next.trim().is_empty() {
+                break;
+            }
+        }
     }
-    if !looks_like_bundler(first) {
+    if !looks_like_bundler(&first) {
         return Err(Error::parse(
             path,
             Location::Line(1),
@@ -107,9 +143,9 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
     }
     let mut tokens = Tokens {
         path,
-        it: Box::new(
-            text::data_lines(content).flat_map(|(n, l)| l.split_whitespace().map(move |t| (n, t))),
-        ),
+        lines: text::DataLines::after(path, reader, skipped),
+        current: String::new(),
+        pos: 0,
         line: 1,
     };
     let nc: u64 = tokens.int("num_cameras")?;
@@ -121,8 +157,7 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
                 .and_then(|b| a.checked_add(b))
         })
         .and_then(|n| n.checked_mul(MIN_TOKEN_BYTES));
-    if need.is_none_or(|n| n > content.len() as u64) || nc > u32::MAX as u64 || np > u32::MAX as u64
-    {
+    if need.is_none_or(|n| n > len) || nc > u32::MAX as u64 || np > u32::MAX as u64 {
         return Err(Error::parse(
             path,
             Location::Line(tokens.line),
@@ -134,7 +169,7 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
                     "cameras"
                 ),
                 count(usize::try_from(np).unwrap_or(usize::MAX), "point", "points"),
-                count(content.len(), "byte", "bytes")
+                count(usize::try_from(len).unwrap_or(usize::MAX), "byte", "bytes")
             ),
         ));
     }
@@ -209,7 +244,7 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
         // Reserved at most as many as the file can hold (a view takes at
         // least 8 bytes): a hostile n fails at the end of the file.
         let n: u64 = tokens.int(&what("the view count"))?;
-        let room = n.min(content.len() as u64 / 8) as usize;
+        let room = n.min(len / 8) as usize;
         observations.reserve(room);
         keys.reserve(room);
         for v in 0..n {
@@ -264,13 +299,13 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
         points.push(x);
         colours.push(rgb);
     }
-    if let Some((line, t)) = tokens.it.next() {
+    if let Some(r) = tokens.next_token()? {
         return Err(Error::parse(
             path,
-            Location::Line(line),
+            Location::Line(tokens.line),
             format!(
                 "extra field '{}' after the {nc} cameras and {np} points the header declares",
-                truncate(t)
+                truncate(&tokens.current[r])
             ),
         ));
     }
@@ -290,7 +325,8 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
         .iter()
         .flatten()
         .fold(0u64, |a, &k| a.saturating_add(k.saturating_add(1)));
-    let allowed = content.len() / BYTES_PER_SLOT + FREE_SLOTS;
+    let len = usize::try_from(len).unwrap_or(usize::MAX);
+    let allowed = len / BYTES_PER_SLOT + FREE_SLOTS;
     let keys: Option<Vec<u32>> =
         (slots <= allowed as u64 && slots <= u32::MAX as u64).then_some(keys);
     if keys.is_none() {
@@ -299,7 +335,7 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
             "the keys (up to {top}) would need {slots} keypoint slots, more than the {allowed} \
              a file of {} may have: the keys are not kept, each image's keypoints are numbered \
              from 0 in the order of their 3-D points",
-            count(content.len(), "byte", "bytes")
+            count(len, "byte", "bytes")
         ));
     }
     let (scene, more) = Scene::from_bal_parts(
@@ -314,20 +350,46 @@ pub fn parse_bundler(path: &Path, content: &str) -> Result<(Scene, Vec<String>)>
     Ok((scene, warnings))
 }
 
-/// The numbers of the file in order, with their line numbers.
-struct Tokens<'a> {
+/// The numbers of the file in order, with their line numbers, read one
+/// line at a time.
+struct Tokens<'a, R> {
     path: &'a Path,
-    it: Box<dyn Iterator<Item = (usize, &'a str)> + 'a>,
+    lines: text::DataLines<'a, R>,
+    /// The current line, and where its next token starts.
+    current: String,
+    pos: usize,
+    /// The line of the token last read.
     line: usize,
 }
 
-impl<'a> Tokens<'a> {
-    fn token(&mut self, what: &str) -> Result<&'a str> {
-        match self.it.next() {
-            Some((line, t)) => {
-                self.line = line;
-                Ok(t)
+impl<R: std::io::BufRead> Tokens<'_, R> {
+    /// Where the next token is in `current`, or `None` at the end.
+    fn next_token(&mut self) -> Result<Option<std::ops::Range<usize>>> {
+        loop {
+            let rest = &self.current[self.pos..];
+            let skip = rest.len() - rest.trim_start().len();
+            let start = self.pos + skip;
+            if start < self.current.len() {
+                let tail = &self.current[start..];
+                let end = start + tail.find(char::is_whitespace).unwrap_or(tail.len());
+                self.pos = end;
+                return Ok(Some(start..end));
             }
+            match self.lines.next()? {
+                Some((no, l)) => {
+                    self.current.clear();
+                    self.current.push_str(l);
+                    self.pos = 0;
+                    self.line = no;
+                }
+                None => return Ok(None),
+            }
+        }
+    }
+
+    fn token(&mut self, what: &str) -> Result<&str> {
+        match self.next_token()? {
+            Some(r) => Ok(&self.current[r]),
             None => Err(Error::parse(
                 self.path,
                 Location::Line(self.line),
@@ -337,33 +399,29 @@ impl<'a> Tokens<'a> {
     }
 
     fn int<T: std::str::FromStr>(&mut self, what: &str) -> Result<T> {
+        let path = self.path;
         let t = self.token(what)?;
-        t.parse().map_err(|_| {
-            Error::parse(
-                self.path,
-                Location::Line(self.line),
-                format!(
+        match t.parse() {
+            Ok(v) => Ok(v),
+            Err(_) => {
+                let message = format!(
                     "{what} '{}' is not a non-negative integer in range",
                     truncate(t)
-                ),
-            )
-        })
+                );
+                Err(Error::parse(path, Location::Line(self.line), message))
+            }
+        }
     }
 
     fn f64(&mut self, what: &dyn Fn() -> String) -> Result<f64> {
+        let path = self.path;
         let t = self.token(&what())?;
-        let at = |m: String| Error::parse(self.path, Location::Line(self.line), m);
-        let v: f64 = t
-            .parse()
-            .map_err(|_| at(format!("{} '{}' is not a number", what(), truncate(t))))?;
-        if !v.is_finite() {
-            return Err(at(format!(
-                "{} is {}, not a finite number",
-                what(),
-                truncate(t)
-            )));
-        }
-        Ok(v)
+        let message = match t.parse::<f64>() {
+            Ok(v) if v.is_finite() => return Ok(v),
+            Ok(_) => format!("{} is {}, not a finite number", what(), truncate(t)),
+            Err(_) => format!("{} '{}' is not a number", what(), truncate(t)),
+        };
+        Err(Error::parse(path, Location::Line(self.line), message))
     }
 }
 

@@ -111,8 +111,8 @@ fn check_bal_problem(problem: &crate::Problem<crate::BalCamera>) {
 
 /// A BAL file.
 pub fn bal(data: &[u8]) -> Result<()> {
-    let content = decode(input(), data)?;
-    let (problem, _warnings) = bal::parse_bal(input(), &content)?;
+    // Streamed, as `read_bal` reads a file: the text is not copied.
+    let (problem, _warnings) = bal::read_bal_from(input(), data, data.len() as u64)?;
     check_bal_problem(&problem);
     check_scene(&Scene::from_bal(&problem), false);
     Ok(())
@@ -145,8 +145,8 @@ pub fn colmap_binary(data: &[u8]) -> Result<()> {
 
 /// A Bundler `bundle.out`.
 pub fn bundler(data: &[u8]) -> Result<()> {
-    let content = decode(input(), data)?;
-    let (scene, _warnings) = bundler::parse_bundler(input(), &content)?;
+    // Streamed, as `read_bundler` reads a file: the text is not copied.
+    let (scene, _warnings) = bundler::read_bundler_from(input(), data, data.len() as u64)?;
     check_scene(&scene, true);
     Ok(())
 }

@@ -87,11 +87,17 @@ pub struct DataLines<'p, R> {
 
 impl<'p, R: std::io::BufRead> DataLines<'p, R> {
     pub fn new(path: &'p Path, reader: R) -> Self {
+        Self::after(path, reader, 0)
+    }
+
+    /// As `new`, for a reader that has already read `lines` lines (they
+    /// count in the line numbers).
+    pub fn after(path: &'p Path, reader: R, lines: usize) -> Self {
         DataLines {
             path,
             reader,
             line: String::new(),
-            line_no: 0,
+            line_no: lines,
         }
     }
 
