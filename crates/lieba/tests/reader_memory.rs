@@ -66,12 +66,15 @@ fn element(ty: u32, payload: &[u8]) -> Vec<u8> {
     v
 }
 
-/// (reader, what the input is made of, the input).
+/// (reader, what the input is made of, the input, its entry point, and the
+/// error it ends in when it is read whole and then refused: `None` when it
+/// must be read, converted and checked without error).
 type Probe = (
     &'static str,
     &'static str,
     Vec<u8>,
     fn(&[u8]) -> lieba::Result<()>,
+    Option<&'static str>,
 );
 
 fn probes() -> Vec<Probe> {
