@@ -132,65 +132,75 @@ fn probes() -> Vec<Probe> {
     mat.extend_from_slice(b"IM");
     let cells = repeat(&cells, &empty, n_cells, b"");
     mat.extend(element(14, &cells));
+    let bal = repeat(
+        format!("1 1 {no}\n").as_bytes(),
+        b"0 0 1 2\n",
+        no,
+        b"0 0 0 0 0 0 1 0 0\n0 0 -5\n",
+    );
     vec![
         (
             "bal",
             "observations '0 0 1 2'",
-            repeat(
-                format!("1 1 {no}\n").as_bytes(),
-                b"0 0 1 2\n",
-                no,
-                b"0 0 0 0 0 0 1 0 0\n0 0 -5\n",
-            ),
+            bal,
             f::bal,
+            Some("observes point 0 twice"),
         ),
         (
             "bundler",
             "views '0 0 1 2' of one point",
             repeat(&bundler_head, b"0 0 1 2\n", nv, b""),
             f::bundler,
+            None,
         ),
         (
             "colmap_text",
             "keypoints '1 2 -1'",
             repeat(&colmap, b"1 2 -1 ", N / 7, &colmap_tail),
             f::colmap_text,
+            None,
         ),
         (
             "colmap_bin",
             "keypoints",
             repeat(&bin_head, &keypoint, N / 24, &bin_tail),
             f::colmap_binary,
+            None,
         ),
         (
             "tracks",
             "one frame '1 2'",
             repeat(b"", b"1 2\n", N / 4, b""),
             f::tracks,
+            None,
         ),
         (
             "tracks",
             "two frames '-1 -1 1 2'",
             repeat(b"", b"-1 -1 1 2\n", N / 10, b""),
             f::tracks,
+            None,
         ),
         (
             "projections_text",
             "rows '1 2 3 4'",
             repeat(b"", b"1 2 3 4\n", 3 * (N / 24), b""),
             f::projections,
+            None,
         ),
         (
             "projections_mat",
             "a cell array of empty cells",
             mat,
             f::projections,
+            Some("is an empty array"),
         ),
         (
             "matches",
             "lines '1 2 3 4'",
             repeat(b"", b"1 2 3 4\n", N / 8, b""),
             f::matches,
+            None,
         ),
     ]
 }
