@@ -138,7 +138,22 @@ fn probes() -> Vec<Probe> {
         no,
         b"0 0 0 0 0 0 1 0 0\n0 0 -5\n",
     );
+    // Views that all reuse key 0, and one view whose key takes the slots
+    // a file of this size may have (bundler.rs, BYTES_PER_SLOT): the keys
+    // are kept, and both cost memory.
+    let mut keyed = repeat(&bundler_head, b"0 0 1 2\n", nv - 1, b"0 KKKKKKK 1 2\n");
+    let allowed = keyed.len() / 8 + (1 << 15);
+    let key = format!("{:07}", allowed - nv - 1);
+    let at = keyed.len() - 12;
+    keyed[at..at + 7].copy_from_slice(key.as_bytes());
     vec![
+        (
+            "bundler",
+            "reused keys and a key at the limit",
+            keyed,
+            f::bundler,
+            None,
+        ),
         (
             "bal",
             "observations '0 0 1 2'",

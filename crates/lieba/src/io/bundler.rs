@@ -54,11 +54,14 @@ const MIN_TOKEN_BYTES: u64 = 2;
 const CAMERA_NUMBERS: u64 = 15;
 const POINT_NUMBERS: u64 = 7;
 /// A file may need one keypoint slot (each camera's largest key + 1,
-/// summed) per this many of its bytes, beyond [`FREE_SLOTS`]: a slot takes
-/// 40 bytes, so a hostile key costs at most 10 times the file plus 10 MB.
-/// Bundler's kermit example needs one slot per 9 bytes.
-pub const BYTES_PER_SLOT: usize = 4;
-pub const FREE_SLOTS: usize = 1 << 18;
+/// summed) per this many of its bytes, beyond [`FREE_SLOTS`]. A slot takes
+/// 24 bytes, so hostile keys cost at most 3 times the file plus 768 KiB,
+/// and with the views' own 4.5 bytes per byte a file stays within issue
+/// 15's bound of 8 times its size plus 1 MiB (tests/reader_memory.rs).
+/// Bundler's kermit example needs one slot per 9 bytes. A file that needs
+/// more has its keypoints numbered instead, with a warning.
+pub const BYTES_PER_SLOT: usize = 8;
+pub const FREE_SLOTS: usize = 1 << 15;
 /// Bundler's rotations are printed to 10 digits; this is far looser and
 /// still catches a matrix that is not a rotation.
 const ROTATION_TOLERANCE: f64 = 1e-6;
@@ -321,12 +324,19 @@ pub fn read_bundler_from(
             unregistered
         ));
     }
-    let slots = largest
+    let mut slots = largest
         .iter()
         .flatten()
         .fold(0u64, |a, &k| a.saturating_add(k.saturating_add(1)));
     let len = usize::try_from(len).unwrap_or(usize::MAX);
     let allowed = len / BYTES_PER_SLOT + FREE_SLOTS;
+    if slots <= allowed as u64 {
+        // A view whose key an earlier view of its camera has taken gets a
+        // keypoint of its own after the keys (scene.rs), so those count
+        // as slots too: a file of views that all reuse one key and a key
+        // at the limit would otherwise hold both.
+        slots += reused_keys(&observations, &keys, &largest);
+    }
     let keys: Option<Vec<u32>> =
         (slots <= allowed as u64 && slots <= u32::MAX as u64).then_some(keys);
     if keys.is_none() {
@@ -348,6 +358,29 @@ pub fn read_bundler_from(
     );
     warnings.extend(more);
     Ok((scene, warnings))
+}
+
+/// How many views use a key that an earlier view of the same camera uses:
+/// one bit per keypoint slot (`largest`: each camera's largest key, summed
+/// within the allowance before this is called).
+fn reused_keys(observations: &[Observation], keys: &[u32], largest: &[Option<u64>]) -> u64 {
+    let mut offset = Vec::with_capacity(largest.len());
+    let mut total = 0usize;
+    for l in largest {
+        offset.push(total);
+        total += l.map_or(0, |l| l as usize + 1);
+    }
+    let mut taken = vec![0u64; total.div_ceil(64)];
+    let mut reused = 0;
+    for (o, &k) in observations.iter().zip(keys) {
+        let bit = offset[o.camera as usize] + k as usize;
+        let (word, mask) = (bit / 64, 1u64 << (bit % 64));
+        if taken[word] & mask != 0 {
+            reused += 1;
+        }
+        taken[word] |= mask;
+    }
+    reused
 }
 
 /// The numbers of the file in order, with their line numbers, read one
