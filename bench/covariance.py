@@ -73,6 +73,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "bench"
+sys.path.insert(0, str(BENCH))
+from colmap import captured_stderr  # noqa: E402  (glog's fd 2 to a file; .text after the block)
 LIEBA = ROOT / "target" / "release" / "lieba"
 MAUPERTUIS = ROOT / "data" / "colmap-maupertuis"
 DINO_TRACKS, DINO_PS = ROOT / "data" / "viff.xy", ROOT / "data" / "dino_Ps.mat"
@@ -166,23 +168,6 @@ def sort_model(model_dir):
     path.write_text("\n".join(head + body) + "\n")
 
 
-class quiet_stderr:
-    """Silences file descriptor 2 (glog) inside the block."""
-
-    def __enter__(self):
-        sys.stderr.flush()
-        self.saved = os.dup(2)
-        self.null = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(self.null, 2)
-
-    def __exit__(self, *exc):
-        sys.stderr.flush()
-        os.dup2(self.saved, 2)
-        os.close(self.saved)
-        os.close(self.null)
-        return False
-
-
 # ---------------------------------------------------------------- pycolmap side
 def ba_setup(pycolmap, rec, gauge, principal_point):
     o = pycolmap.BundleAdjustmentOptions()
@@ -197,14 +182,7 @@ def ba_setup(pycolmap, rec, gauge, principal_point):
 
 
 def colmap_covariance(pycolmap, rec, gauge, repeat, principal_point=False):
-    o = pycolmap.BundleAdjustmentOptions()
-    o.refine_focal_length, o.refine_principal_point, o.refine_extra_params = True, principal_point, True
-    o.refine_rig_from_world, o.refine_sensor_from_rig, o.refine_points3D = True, True, True
-    o.print_summary = False
-    config = pycolmap.BundleAdjustmentConfig()
-    for iid in sorted(rec.reg_image_ids()):
-        config.add_image(iid)
-    config.fix_gauge(gauge)
+    o, config = ba_setup(pycolmap, rec, gauge, principal_point)
     co = pycolmap.BACovarianceOptions()
     co.damping = 0.0
     co.params = pycolmap.BACovarianceOptionsParams.ALL
@@ -215,7 +193,7 @@ def colmap_covariance(pycolmap, rec, gauge, repeat, principal_point=False):
         t0 = time.perf_counter()
         adjuster = pycolmap.create_default_ceres_bundle_adjuster(o, config, r)
         t1 = time.perf_counter()
-        with quiet_stderr():
+        with captured_stderr():
             c = pycolmap.estimate_ba_covariance(co, r, adjuster)
         t2 = time.perf_counter()
         setup.append(t1 - t0)
@@ -225,26 +203,6 @@ def colmap_covariance(pycolmap, rec, gauge, repeat, principal_point=False):
 
 
 # ---------------------------------------------------------------- Ceres' Covariance (pyceres)
-class capture_stderr:
-    """Sends file descriptor 2 (glog) to a temporary file; .text holds it after the block."""
-
-    def __enter__(self):
-        sys.stderr.flush()
-        self.saved = os.dup(2)
-        self.file = tempfile.TemporaryFile()
-        os.dup2(self.file.fileno(), 2)
-        return self
-
-    def __exit__(self, *exc):
-        sys.stderr.flush()
-        os.dup2(self.saved, 2)
-        os.close(self.saved)
-        self.file.seek(0)
-        self.text = self.file.read().decode(errors="replace")
-        self.file.close()
-        return False
-
-
 def glog_errors(text):
     """The glog lines of severity E/F/W (without their prefix), joined."""
     out = []
@@ -290,7 +248,7 @@ def ceres_covariance(pyceres, pycolmap, refined, gauge, principal_point, images,
     walls = []
     for _ in range(repeat):
         cov = pyceres.Covariance(co)
-        with capture_stderr() as err:
+        with captured_stderr() as err:
             t0 = time.perf_counter()
             ok = cov.compute(blocks, problem)
             walls.append(time.perf_counter() - t0)
@@ -551,7 +509,6 @@ def main():
     import numpy as np
     import pycolmap
 
-    sys.path.insert(0, str(BENCH))
     import colmap as colbench  # bench/colmap.py: synthesize(), perturbed()
 
     print(f"pycolmap {pycolmap.__version__} (Ceres {pycolmap.__ceres_version__}), numpy {np.__version__}; "

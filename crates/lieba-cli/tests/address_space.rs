@@ -3,6 +3,8 @@
 #![cfg(target_os = "linux")]
 
 use std::process::{Command, Output};
+mod common;
+use common::scratch;
 
 /// `lieba ARGS` under `ulimit -v KIB`, in `dir`.
 fn lieba_limited(kib: u64, args: &str, dir: &std::path::Path) -> Output {
@@ -15,14 +17,6 @@ fn lieba_limited(kib: u64, args: &str, dir: &std::path::Path) -> Output {
         .env_remove("RUST_BACKTRACE")
         .output()
         .unwrap()
-}
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("lieba-address-space-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// faer's matrix multiply kept a buffer of 2 × (the whole L3 × the cores)

@@ -3,25 +3,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+mod common;
+use common::{lieba, scratch};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../data")
         .join(name)
-}
-
-fn lieba(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lieba"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 /// The first `rows` tracks of the dinosaur, with `edit` applied to the lines.

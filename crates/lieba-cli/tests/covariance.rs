@@ -1,22 +1,8 @@
 //! `lieba solve --covariance`: what it writes and prints, and its refusals
 //! before any solve.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-cli-cov-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn lieba(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lieba"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::{lieba, scratch};
 
 #[test]
 fn the_dinosaurs_covariance_is_written_and_summarised() {

@@ -3,19 +3,14 @@
 //! own format, and bad files refused with the file and place named.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+mod common;
+use common::{lieba, scratch};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../data")
         .join(name)
-}
-
-fn lieba(args: &[&Path]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lieba"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 fn ok(o: Output) -> Output {
@@ -34,13 +29,6 @@ fn fails(o: Output) -> String {
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     err
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-cli-formats-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn p(s: &str) -> &Path {

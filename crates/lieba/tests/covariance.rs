@@ -263,37 +263,19 @@ fn refusals_say_what_is_wrong() {
         });
     }
     let problem = Problem::new(cams, pts, obs).unwrap();
-    let e = covariance(
-        &problem,
-        &CovarianceOptions {
-            sigma: Some(1.0),
-            ..CovarianceOptions::default()
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = refusal(&problem, Some(1.0));
     assert!(
         e.contains("camera 3") && e.contains("not determined"),
         "{e}"
     );
-    let bad = covariance(
-        &problem,
-        &CovarianceOptions {
-            sigma: Some(f64::NAN),
-            ..CovarianceOptions::default()
-        },
-    );
-    assert!(bad.unwrap_err().to_string().contains("sigma"));
+    assert!(refusal(&problem, Some(f64::NAN)).contains("sigma"));
     // A non-finite parameter is named, not reported as an undetermined point.
     let (mut cams, pts) = accuracy::scene(4, 12, 2);
     let obs = accuracy::observe(&cams, &pts, 0.3, 1).unwrap();
     cams[2].f = f64::NAN;
     let problem = Problem::new(cams.clone(), pts.clone(), obs.clone()).unwrap();
-    let e = covariance(&problem, &CovarianceOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = refusal(&problem, None);
     assert!(e.contains("camera 2") && e.contains("not finite"), "{e}");
-    // A camera nobody sees has no information: held, its block zero.
     cams[2].f = 600.0;
     // Constants that fix only part of the frame (camera 1's pose: the scale
     // is still free) leave S singular: refused, not huge numbers.
@@ -301,16 +283,9 @@ fn refusals_say_what_is_wrong() {
     for k in 3..9 {
         partial.fix(0, k).unwrap();
     }
-    let e = covariance(
-        &partial,
-        &CovarianceOptions {
-            sigma: Some(1.0),
-            ..CovarianceOptions::default()
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = refusal(&partial, Some(1.0));
     assert!(e.contains("not determined"), "{e}");
+    // A camera nobody sees has no information: held, its block zero.
     let mut with_unseen = cams.clone();
     with_unseen.push(cams[0]);
     let problem = Problem::new(with_unseen, pts, obs).unwrap();
@@ -370,4 +345,17 @@ fn the_selected_inverse_equals_the_dense_one() {
         };
         assert_close(&flat(&sparse), &flat(&dense), gauge.word());
     }
+}
+
+/// The error of the covariance of `problem` with the given σ (`None`: σ̂).
+fn refusal(problem: &Problem<KanataniCamera>, sigma: Option<f64>) -> String {
+    covariance(
+        problem,
+        &CovarianceOptions {
+            sigma,
+            ..CovarianceOptions::default()
+        },
+    )
+    .unwrap_err()
+    .to_string()
 }

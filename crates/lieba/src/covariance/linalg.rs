@@ -2,6 +2,7 @@
 //! is formed whole, small symmetric solves and eigendecompositions, and the
 //! 7×7 products of the minimum-trace projection.
 
+use crate::linear::small;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::linalg::cholesky::llt::factor::LltError;
@@ -82,37 +83,9 @@ pub(super) fn spd_inverse(mut s: Mat<f64>, threads: usize) -> std::result::Resul
 pub(super) fn small_solve(m: &[f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut l = m.to_vec();
     let scale = (0..n).map(|i| m[i * n + i].abs()).fold(0.0, f64::max);
-    for j in 0..n {
-        let mut d = l[j * n + j];
-        for k in 0..j {
-            d -= l[j * n + k] * l[j * n + k];
-        }
-        if !(d > 1e-14 * scale) || !d.is_finite() {
-            return None;
-        }
-        let d = d.sqrt();
-        l[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = l[i * n + j];
-            for k in 0..j {
-                s -= l[i * n + k] * l[j * n + k];
-            }
-            l[i * n + j] = s / d;
-        }
-    }
+    small::cholesky_in_place(&mut l, n, 1e-14 * scale).ok()?;
     let mut y = b.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= l[i * n + k] * y[k];
-        }
-        y[i] /= l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= l[k * n + i] * y[k];
-        }
-        y[i] /= l[i * n + i];
-    }
+    small::solve_factored(&l, n, &mut y);
     Some(y)
 }
 

@@ -10,7 +10,7 @@
 //! iteration stops when ‖r‖ ≤ η‖b‖ (an inexact Newton step; η = 0.1, the
 //! forcing term Ceres uses) or after `MAX_ITERATIONS`.
 
-use super::CameraBlocks;
+use super::{small, CameraBlocks};
 use crate::blocks::NotPositiveDefinite;
 
 /// Relative residual at which CG stops.
@@ -212,43 +212,13 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// storage), by Cholesky, into `out`.
 fn spd_inverse(m: &mut [f64], out: &mut [f64], dim: usize) -> Result<(), ()> {
     assert!(dim <= 32, "blocks of at most 32 parameters");
-    // In-place Cholesky: lower triangle of m becomes L.
-    for j in 0..dim {
-        let mut d = m[j * dim + j];
-        for k in 0..j {
-            d -= m[j * dim + k] * m[j * dim + k];
-        }
-        if !(d > 0.0) || !d.is_finite() {
-            return Err(());
-        }
-        let d = d.sqrt();
-        m[j * dim + j] = d;
-        for i in j + 1..dim {
-            let mut s = m[i * dim + j];
-            for k in 0..j {
-                s -= m[i * dim + k] * m[j * dim + k];
-            }
-            m[i * dim + j] = s / d;
-        }
-    }
+    small::cholesky_in_place(m, dim, 0.0).map_err(|_| ())?;
     // Columns of the inverse: solve L Lᵀ x = e_c.
     for c in 0..dim {
         let mut y = [0.0f64; 32];
         let y = &mut y[..dim];
-        for i in 0..dim {
-            let mut s = if i == c { 1.0 } else { 0.0 };
-            for k in 0..i {
-                s -= m[i * dim + k] * y[k];
-            }
-            y[i] = s / m[i * dim + i];
-        }
-        for i in (0..dim).rev() {
-            let mut s = y[i];
-            for k in i + 1..dim {
-                s -= m[k * dim + i] * y[k];
-            }
-            y[i] = s / m[i * dim + i];
-        }
+        y[c] = 1.0;
+        small::solve_factored(m, dim, y);
         for i in 0..dim {
             out[i * dim + c] = y[i];
         }

@@ -5,6 +5,7 @@
 pub(crate) mod dense;
 pub(crate) mod folded;
 pub(crate) mod iterative;
+pub(crate) mod small;
 pub(crate) mod sparse;
 
 use crate::blocks::NotPositiveDefinite;
