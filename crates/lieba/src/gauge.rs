@@ -145,14 +145,36 @@ impl Gauge {
     /// Chooses the gauge for `problem` (needs at least 2 cameras whose
     /// centres differ).
     pub fn choose<C: GaugeParams>(problem: &Problem<C>, axis: GaugeAxis) -> Result<Self> {
-        let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
         // Cameras no observation sees take no part (they are held whole).
         let mut seen = vec![false; problem.num_cameras()];
         for o in &problem.observations {
             seen[o.camera as usize] = true;
         }
-        let user_fixes_frame = problem.fixed_points.iter().any(|&f| f)
-            || (0..problem.num_cameras()).any(|k| seen[k] && problem.fixed[k] & pose_bits != 0);
+        let any_fixed_point = problem.fixed_points.iter().any(|&f| f);
+        Self::choose_from(
+            &problem.cameras,
+            &problem.fixed,
+            &seen,
+            any_fixed_point,
+            axis,
+        )
+    }
+
+    /// As [`Gauge::choose`], from the parts it depends on: the cameras, the
+    /// caller's constant parameters, which cameras some observation sees
+    /// and whether some point is constant (a distributed solve knows these
+    /// without the observations).
+    pub fn choose_from<C: GaugeParams>(
+        cameras: &[C],
+        caller_fixed: &[u32],
+        seen: &[bool],
+        any_fixed_point: bool,
+        axis: GaugeAxis,
+    ) -> Result<Self> {
+        let pose_bits = (0b111u32 << C::CENTRE) | (0b111 << C::ROTATION);
+        let num_cameras = cameras.len();
+        let user_fixes_frame = any_fixed_point
+            || (0..num_cameras).any(|k| seen[k] && caller_fixed[k] & pose_bits != 0);
         let free = axis == GaugeAxis::None || (axis == GaugeAxis::Auto && !C::AUTO_GAUGE);
         if free || (axis == GaugeAxis::Auto && user_fixes_frame) {
             return Ok(Gauge {
@@ -163,7 +185,7 @@ impl Gauge {
                 fixed_value: 0.0,
                 component: 0,
                 active: false,
-                fixed: vec![0; problem.num_cameras()],
+                fixed: vec![0; num_cameras],
             });
         }
         if user_fixes_frame {
@@ -171,10 +193,10 @@ impl Gauge {
                 axis: axis.word(),
             }));
         }
-        if problem.num_cameras() < 2 {
+        if num_cameras < 2 {
             return Err(Error::Gauge(GaugeFailure::TooFewCameras));
         }
-        let (c1, c2) = (&problem.cameras[0], &problem.cameras[1]);
+        let (c1, c2) = (&cameras[0], &cameras[1]);
         let (r1, t1) = (c1.rotation(), c1.centre());
         let t2 = c2.centre();
         let d = so3::mul_t_vec(&r1, &[t2[0] - t1[0], t2[1] - t1[1], t2[2] - t1[2]]);
@@ -213,7 +235,7 @@ impl Gauge {
         if !(v[component].abs() > 1e-6 * norm) {
             return Err(Error::Gauge(GaugeFailure::NoComponent { values: v }));
         }
-        let mut fixed = vec![0u32; problem.num_cameras()];
+        let mut fixed = vec![0u32; num_cameras];
         fixed[0] = pose_bits;
         fixed[1] = 1 << (C::CENTRE + component);
         Ok(Gauge {
@@ -241,13 +263,26 @@ impl Gauge {
 
     /// Moves the problem into the normalised frame.
     pub fn normalise<C: CameraModel>(&self, problem: &mut Problem<C>) {
+        self.normalise_cameras(&mut problem.cameras);
+        self.normalise_points(&mut problem.points);
+    }
+
+    /// Moves cameras into the normalised frame.
+    pub fn normalise_cameras<C: CameraModel>(&self, cameras: &mut [C]) {
         if !self.active {
             return;
         }
-        for c in &mut problem.cameras {
+        for c in cameras {
             *c = c.in_frame(&self.r1, &self.t1, self.scale);
         }
-        for x in &mut problem.points {
+    }
+
+    /// Moves points into the normalised frame.
+    pub fn normalise_points(&self, points: &mut [[f64; 3]]) {
+        if !self.active {
+            return;
+        }
+        for x in points {
             let d = [x[0] - self.t1[0], x[1] - self.t1[1], x[2] - self.t1[2]];
             let p = so3::mul_t_vec(&self.r1, &d);
             *x = [p[0] / self.scale, p[1] / self.scale, p[2] / self.scale];
@@ -256,6 +291,12 @@ impl Gauge {
 
     /// Moves the problem back to the frame it was given in.
     pub fn restore<C: CameraModel>(&self, problem: &mut Problem<C>) {
+        self.restore_cameras(&mut problem.cameras);
+        self.restore_points(&mut problem.points);
+    }
+
+    /// Moves cameras back to the frame they were given in.
+    pub fn restore_cameras<C: CameraModel>(&self, cameras: &mut [C]) {
         if !self.active {
             return;
         }
@@ -269,10 +310,17 @@ impl Gauge {
             -tt[2] / self.scale,
         ];
         let sinv = 1.0 / self.scale;
-        for c in &mut problem.cameras {
+        for c in cameras {
             *c = c.in_frame(&rinv, &tinv, sinv);
         }
-        for x in &mut problem.points {
+    }
+
+    /// Moves points back to the frame they were given in.
+    pub fn restore_points(&self, points: &mut [[f64; 3]]) {
+        if !self.active {
+            return;
+        }
+        for x in points {
             let p = so3::mul_vec(&self.r1, x);
             *x = [
                 p[0] * self.scale + self.t1[0],

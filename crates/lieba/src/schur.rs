@@ -25,7 +25,7 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{for_each_chunk, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
+use crate::blocks::{Chunk, NotPositiveDefinite, Pattern, SharedPlan};
 use crate::camera::CameraModel;
 use crate::problem::Problem;
 
@@ -484,44 +484,44 @@ fn sub_wt_y<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
 }
 
 /// The matrix-free product v ↦ S v = (G + λD) v − Σ_α Wᵀ E⁻¹ W v for the
-/// iterative solver (the direct ones never call it).
-pub(crate) fn schur_operator<'a, C: CameraModel>(
-    pool: &'a rayon::ThreadPool,
-    chunks: &'a mut [Chunk],
-    problem: &'a Problem<C>,
-    g: &'a [f64],
-    gd: &'a [f64],
-    fixed: &'a [u32],
+/// iterative solver (the direct ones never call it), given the partial
+/// products Σ_α Wᵀ E⁻¹ W v of `parts` (their `prod`, from
+/// [`Chunk::schur_product`] or a shard's).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn apply_schur(
+    dim: usize,
+    parts: &[Chunk],
+    g: &[f64],
+    gd: &[f64],
+    fixed: &[u32],
     lambda: f64,
-) -> impl FnMut(&[f64], &mut [f64]) + 'a {
-    let dim = C::DIM;
-    move |v: &[f64], out: &mut [f64]| {
-        for_each_chunk(pool, chunks, |c| c.schur_product(problem, v));
-        let dd = dim * dim;
-        for (c, &mask) in fixed.iter().enumerate() {
-            for k in 0..dim {
-                let i = c * dim + k;
-                if mask & (1 << k) != 0 {
-                    out[i] = v[i];
-                    continue;
-                }
-                // G is stored as its lower triangle.
-                let mut s = lambda * gd[i] * v[i];
-                for l in 0..dim {
-                    let gkl = if l <= k {
-                        g[c * dd + k * dim + l]
-                    } else {
-                        g[c * dd + l * dim + k]
-                    };
-                    if mask & (1 << l) == 0 {
-                        s += gkl * v[c * dim + l];
-                    }
-                }
-                for ch in chunks.iter() {
-                    s -= ch.prod[i];
-                }
-                out[i] = s;
+    v: &[f64],
+    out: &mut [f64],
+) {
+    let dd = dim * dim;
+    for (c, &mask) in fixed.iter().enumerate() {
+        for k in 0..dim {
+            let i = c * dim + k;
+            if mask & (1 << k) != 0 {
+                out[i] = v[i];
+                continue;
             }
+            // G is stored as its lower triangle.
+            let mut s = lambda * gd[i] * v[i];
+            for l in 0..dim {
+                let gkl = if l <= k {
+                    g[c * dd + k * dim + l]
+                } else {
+                    g[c * dd + l * dim + k]
+                };
+                if mask & (1 << l) == 0 {
+                    s += gkl * v[c * dim + l];
+                }
+            }
+            for ch in parts {
+                s -= ch.prod[i];
+            }
+            out[i] = s;
         }
     }
 }

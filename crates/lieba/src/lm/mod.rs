@@ -17,13 +17,16 @@
 //! solved, the preprocessing's ([`crate::preprocess`]). This file is the
 //! loop itself; `trial.rs` holds the state of one trial.
 
-mod trial;
+pub(crate) mod points;
+pub(crate) mod trial;
 #[cfg(test)]
 mod tests;
 
+use crate::blocks::{Chunk, Pattern};
 use crate::camera::CameraModel;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::gauge::GaugeParams;
+use crate::linear::ReducedSystem;
 use crate::options::Options;
 use crate::preprocess::Preprocessed;
 use crate::problem::Problem;
@@ -31,6 +34,8 @@ use crate::strategy;
 use crate::summary::{
     big_e, e_of, Counts, IterationRecord, Outcome, Seconds, Summary, Termination,
 };
+use points::{Chunks, PointSide};
+use std::sync::Arc;
 use std::time::Instant;
 use trial::Solver;
 
@@ -57,7 +62,7 @@ pub fn solve_with_callback<C: GaugeParams>(
     // The whole LM loop runs inside the pool, so that its parallel stages
     // start without waking threads from outside (the callback therefore
     // runs on a pool thread; it must be Send).
-    let inner = std::sync::Arc::clone(&pool);
+    let inner = Arc::clone(&pool);
     pool.install(move || run(problem, options, threads, inner, callback))
 }
 
@@ -67,7 +72,7 @@ fn run<C: GaugeParams>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
-    pool: std::sync::Arc<rayon::ThreadPool>,
+    pool: Arc<rayon::ThreadPool>,
     mut callback: impl FnMut(&IterationRecord) -> bool,
 ) -> Result<Summary> {
     let start = Instant::now();
@@ -93,28 +98,6 @@ fn run<C: GaugeParams>(
     Ok(Summary::assemble(options, &pre.gauge, counts, outcome, rms))
 }
 
-/// Why the initial cost is not finite: the first observation whose
-/// predicted pixel or residual is not (a non-finite or huge camera
-/// parameter, point or observation).
-fn non_finite<C: CameraModel>(problem: &Problem<C>) -> Error {
-    let at = problem.observations().iter().find(|o| {
-        match problem.cameras[o.camera as usize].project(&problem.points[o.point as usize]) {
-            Some(p) => {
-                let (dx, dy) = (p[0] - o.xy[0], p[1] - o.xy[1]);
-                !(dx * dx + dy * dy).is_finite()
-            }
-            None => false,
-        }
-    });
-    match at {
-        Some(o) => Error::NonFiniteResidual {
-            camera: o.camera as usize,
-            point: o.point as usize,
-        },
-        None => Error::NonFiniteCost,
-    }
-}
-
 /// The RMS reprojection error sqrt(Σ‖ρ‖²/n), px: from the cost ½Σ‖ρ‖²
 /// when there is no robust loss (`None` before it is known), otherwise by
 /// one pass over the raw residuals (`None` when a point is behind a camera).
@@ -130,28 +113,108 @@ fn rms_of<C: CameraModel>(cost: f64, problem: &Problem<C>) -> f64 {
     (2.0 * cost / problem.num_observations().max(1) as f64).sqrt()
 }
 
+/// The points of `problem` in `threads` chunks, and the reduced camera
+/// system chosen for it.
+pub(crate) fn local_solver<C: CameraModel, B: std::ops::DerefMut<Target = Problem<C>> + Send>(
+    problem: B,
+    options: &Options,
+    threads: usize,
+    pool: Arc<rayon::ThreadPool>,
+    fixed: &[u32],
+) -> Result<Solver<C, Chunks<C, B>>> {
+    // More chunks than points would only add empty partial sums.
+    let threads = threads.min(problem.num_points()).max(1);
+    let pattern = Pattern::new(&*problem);
+    let rcs = reduced_system::<C>(&problem, options, &pattern, threads)?;
+    let chunks = Chunk::split(
+        &*problem,
+        &pattern,
+        threads,
+        rcs.needs_pairs(),
+        rcs.shared_plan(),
+    );
+    let points = Chunks {
+        pool: Arc::clone(&pool),
+        pattern,
+        chunks,
+        fixed: fixed.to_vec(),
+        loss: options.loss,
+        adaptive_point_damping: options.exact_hessian,
+        problem,
+    };
+    Ok(Solver::new(
+        points,
+        rcs,
+        fixed,
+        options.initial_damping,
+        pool,
+    ))
+}
+
+/// The reduced camera system for `problem`'s cameras (folded when they
+/// share parameters).
+fn reduced_system<C: CameraModel>(
+    problem: &Problem<C>,
+    options: &Options,
+    pattern: &Pattern,
+    threads: usize,
+) -> Result<ReducedSystem> {
+    let (nc, dim) = (problem.num_cameras(), C::DIM);
+    match &problem.layout {
+        Some(layout) => ReducedSystem::folded(
+            options.linear_solver,
+            layout.unknowns(),
+            layout.block_starts(),
+            dim,
+            pattern,
+            threads,
+        ),
+        None => ReducedSystem::new(options.linear_solver, nc, dim, pattern, threads),
+    }
+}
+
 /// The LM iterations in the normalised frame: evaluate, then try damped
 /// steps at that linearisation until `rule` accepts one or says stop.
 fn iterate<C: CameraModel>(
     problem: &mut Problem<C>,
     options: &Options,
     threads: usize,
-    pool: std::sync::Arc<rayon::ThreadPool>,
+    pool: Arc<rayon::ThreadPool>,
     pre: &Preprocessed,
     callback: &mut impl FnMut(&IterationRecord) -> bool,
     start: Instant,
 ) -> Result<Outcome> {
+    let num_observations = problem.num_observations();
+    let mut solver = local_solver(problem, options, threads, pool, &pre.fixed)?;
+    iterate_with(
+        &mut solver,
+        options,
+        num_observations,
+        pre.dof,
+        callback,
+        start,
+    )
+}
+
+/// The LM iterations of `solver` (its points here or in shards).
+pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
+    solver: &mut Solver<C, P>,
+    options: &Options,
+    num_observations: usize,
+    dof: i64,
+    callback: &mut impl FnMut(&IterationRecord) -> bool,
+    start: Instant,
+) -> Result<Outcome> {
     let mut seconds = Seconds::default();
-    let (f0, dof) = (options.f0, pre.dof);
-    let mut rule = strategy::rule(options, problem.num_observations());
+    let f0 = options.f0;
+    let mut rule = strategy::rule(options, num_observations);
     let second_order = options.exact_hessian;
-    let mut solver = Solver::new(problem, options, threads, pool, &pre.fixed)?;
 
     let t = Instant::now();
     let mut cost = solver.evaluate(second_order)?;
     seconds.evaluate += t.elapsed().as_secs_f64();
     if !cost.is_finite() {
-        return Err(non_finite(solver.problem()));
+        return Err(solver.points.non_finite());
     }
     let initial_cost = cost;
     let mut lambda = options.initial_damping;

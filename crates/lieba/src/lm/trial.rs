@@ -1,15 +1,14 @@
 //! The state of one LM trial: the normal-equation blocks at the current
 //! linearisation, the reduced camera system, the step, its geodesic
 //! correction and the candidate (method.md §4 steps 2–4; Eqs. 24, 30, 31).
+//! This is the camera side; what runs over the points is a [`PointSide`].
 
-use crate::blocks::{for_each_chunk, Chunk, NotPositiveDefinite, Pattern};
+use super::points::{CameraSums, PointSide};
+use crate::blocks::NotPositiveDefinite;
 use crate::camera::CameraModel;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::linear::{CameraBlocks, ReducedSystem};
-use crate::loss::Loss;
-use crate::options::Options;
-use crate::problem::Problem;
-use crate::schur::schur_operator;
+use crate::schur::apply_schur;
 use crate::summary::Seconds;
 use std::time::Instant;
 
@@ -19,16 +18,12 @@ use std::time::Instant;
 /// back to the unaccelerated Δ and lets the cost decide.
 const ACCELERATION_LIMIT: f64 = 0.75;
 
-pub(super) struct Solver<'a, C: CameraModel> {
+pub(crate) struct Solver<C: CameraModel, P: PointSide<C>> {
     pool: std::sync::Arc<rayon::ThreadPool>,
-    pattern: Pattern,
-    chunks: Vec<Chunk>,
     fixed: Vec<u32>,
-    g: Vec<f64>,
-    g_diag_gn: Vec<f64>,
-    gc: Vec<f64>,
+    sums: CameraSums,
     /// The reduced camera system and its solver.
-    pub(super) rcs: ReducedSystem,
+    pub(crate) rcs: ReducedSystem,
     /// The damping of the last trial (for the matrix-free product).
     lambda: f64,
     cameras_new: Vec<C>,
@@ -38,10 +33,8 @@ pub(super) struct Solver<'a, C: CameraModel> {
     dc2: Vec<f64>,
     /// Scratch: one camera's scaled step.
     scaled: Vec<f64>,
-    loss: Loss,
-    /// Points whose damped block is indefinite get their own damping.
-    adaptive_point_damping: bool,
-    problem: &'a mut Problem<C>,
+    /// The points: here, or in shards.
+    pub(crate) points: P,
 }
 
 /// Outcome of one trial step.
@@ -56,54 +49,30 @@ enum Trial {
     Indefinite,
 }
 
-impl<'a, C: CameraModel> Solver<'a, C> {
-    pub(super) fn new(
-        problem: &'a mut Problem<C>,
-        options: &Options,
-        threads: usize,
-        pool: std::sync::Arc<rayon::ThreadPool>,
+impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
+    /// The camera side over `points`, with the reduced system `rcs`; `fixed`
+    /// holds the constant parameters' bits per camera.
+    pub(crate) fn new(
+        points: P,
+        rcs: ReducedSystem,
         fixed: &[u32],
-    ) -> Result<Self> {
-        // More chunks than points would only add empty partial sums.
-        let threads = threads.min(problem.num_points()).max(1);
-        let pattern = Pattern::new(problem);
-        let (nc, dim) = (problem.num_cameras(), C::DIM);
-        let rcs = match &problem.layout {
-            Some(layout) => ReducedSystem::folded(
-                options.linear_solver,
-                layout.unknowns(),
-                layout.block_starts(),
-                dim,
-                &pattern,
-                threads,
-            )?,
-            None => ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
-        };
-        let chunks = Chunk::split(
-            problem,
-            &pattern,
-            threads,
-            rcs.needs_pairs(),
-            rcs.shared_plan(),
-        );
-        Ok(Solver {
+        initial_damping: f64,
+        pool: std::sync::Arc<rayon::ThreadPool>,
+    ) -> Self {
+        let nc = points.cameras().len();
+        let dim = C::DIM;
+        Solver {
             pool,
-            chunks,
             fixed: fixed.to_vec(),
-            g: vec![0.0; dim * dim * nc],
-            g_diag_gn: vec![0.0; dim * nc],
-            gc: vec![0.0; dim * nc],
+            sums: CameraSums::new(nc, dim),
             rcs,
-            lambda: options.initial_damping,
-            cameras_new: problem.cameras.clone(),
+            lambda: initial_damping,
+            cameras_new: points.cameras().to_vec(),
             dc: vec![0.0; dim * nc],
             scaled: vec![0.0; dim],
             dc2: vec![0.0; dim * nc],
-            adaptive_point_damping: options.exact_hessian,
-            loss: options.loss,
-            pattern,
-            problem,
-        })
+            points,
+        }
     }
 
     /// One trial at damping λ: the step, with the geodesic correction when
@@ -113,7 +82,7 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     /// its candidate. Returns the candidate's cost (+∞ when it is invalid),
     /// the decrease the unaccelerated model predicted, and (‖Δ‖, linear
     /// iterations) when a step was solved.
-    pub(super) fn step(
+    pub(crate) fn step(
         &mut self,
         lambda: f64,
         accelerate: bool,
@@ -141,76 +110,36 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         }
     }
 
-    pub(super) fn evaluate(&mut self, second_order: bool) -> Result<f64> {
-        let problem = &*self.problem;
-        let (fixed, loss) = (&self.fixed, &self.loss);
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.behind = c.evaluate(problem, fixed, loss, second_order).err()
-        });
-        if let Some(b) = self.chunks.iter().find_map(|c| c.behind) {
-            return Err(Error::BehindCamera {
-                point: b.point,
-                camera: b.camera,
-            });
-        }
-        // Reduce the chunks' camera blocks in chunk order.
-        self.g.fill(0.0);
-        self.g_diag_gn.fill(0.0);
-        self.gc.fill(0.0);
-        let dim = C::DIM;
-        let mut cost = 0.0;
-        for ch in &self.chunks {
-            cost += ch.cost;
-            for &k in &ch.touched_cameras {
-                let k = k as usize;
-                for i in k * dim * dim..(k + 1) * dim * dim {
-                    self.g[i] += ch.g[i];
-                }
-                for i in k * dim..(k + 1) * dim {
-                    self.g_diag_gn[i] += ch.g_diag_gn[i];
-                    self.gc[i] += ch.gc[i];
-                }
-            }
-        }
-        Ok(cost)
+    pub(crate) fn evaluate(&mut self, second_order: bool) -> Result<f64> {
+        self.points.evaluate(second_order, &mut self.sums)
     }
 
     /// Solves the damped system for the step (cameras in `dc`, points in
     /// the chunks' `dp`), forms the candidate and returns its cost.
     fn trial(&mut self, lambda: f64, with_candidate: bool, seconds: &mut Seconds) -> Trial {
         let t0 = Instant::now();
-        let adaptive = self.adaptive_point_damping;
         let with_pairs = self.rcs.needs_pairs();
-        let problem = &*self.problem;
-        let pattern = &self.pattern;
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.indefinite = c
-                .eliminate(problem, pattern, lambda, adaptive, with_pairs)
-                .is_err()
-        });
-        if self.chunks.iter().any(|c| c.indefinite) {
+        if !self.points.eliminate(lambda, with_pairs) {
             seconds.schur += t0.elapsed().as_secs_f64();
             return Trial::Indefinite;
         }
         let blocks = CameraBlocks {
             dim: C::DIM,
-            g: &self.g,
-            g_diag_gn: &self.g_diag_gn,
-            gc: &self.gc,
+            g: &self.sums.g,
+            g_diag_gn: &self.sums.g_diag_gn,
+            gc: &self.sums.gc,
             lambda,
             fixed: &self.fixed,
-            chunks: &self.chunks,
+            chunks: self.points.partials(),
         };
-        let assembled = self.rcs.assemble(&blocks, &self.pattern);
+        let assembled = self.rcs.assemble(&blocks, self.points.pattern());
         let t1 = Instant::now();
         seconds.schur += (t1 - t0).as_secs_f64();
         if assembled.is_err() {
             return Trial::Indefinite;
         }
         self.lambda = lambda;
-        let solved = self.solve_rcs(false);
-        let problem = &*self.problem;
-        match solved {
+        match self.solve_rcs(false) {
             Ok(()) => self.dc.copy_from_slice(self.rcs.solution()),
             Err(_) => {
                 seconds.solve += t1.elapsed().as_secs_f64();
@@ -222,22 +151,16 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         // The predicted decrease ½(−gᵀΔ + λΔᵀDΔ), cameras then points.
         let dim = C::DIM;
         let (mut gd, mut dd) = (0.0, 0.0);
-        for k in 0..problem.num_cameras() {
+        for k in 0..self.cameras_new.len() {
             for i in k * dim..(k + 1) * dim {
-                gd += self.gc[i] * self.dc[i];
-                dd += lambda * self.g_diag_gn[i] * self.dc[i] * self.dc[i];
+                gd += self.sums.gc[i] * self.dc[i];
+                dd += lambda * self.sums.g_diag_gn[i] * self.dc[i] * self.dc[i];
             }
         }
-        let dc = &self.dc;
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.step_dot = c.back_substitute(problem, dc)
-        });
-        let mut step2: f64 = self.dc.iter().map(|v| v * v).sum();
-        for c in &self.chunks {
-            gd += c.step_dot.0;
-            dd += c.step_dot.1;
-            step2 += c.step_dot.2;
-        }
+        let step2: f64 = self.dc.iter().map(|v| v * v).sum();
+        let mut dots = (gd, dd, step2);
+        self.points.back_substitute(&self.dc, &mut dots);
+        let (gd, dd, step2) = dots;
         // With geodesic acceleration the candidate is formed after the
         // correction, not here.
         let cost = if with_candidate {
@@ -262,15 +185,12 @@ impl<'a, C: CameraModel> Solver<'a, C> {
         const H: f64 = 0.1;
         let dim = C::DIM;
         self.candidate(H);
-        let problem = &*self.problem;
-        let (cams, dc) = (&self.cameras_new, &self.dc);
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.acceleration_rhs(problem, cams, dc, H)
-        });
+        self.points.acceleration_rhs(&self.cameras_new, &self.dc, H);
+        let parts = self.points.partials();
         for i in 0..self.dc2.len() {
             let (c, k) = (i / dim, i % dim);
-            let mut b = -self.chunks.iter().map(|ch| ch.gc2[i]).sum::<f64>();
-            b += self.chunks.iter().map(|ch| ch.rhs2[i]).sum::<f64>();
+            let mut b = -parts.iter().map(|ch| ch.gc2[i]).sum::<f64>();
+            b += parts.iter().map(|ch| ch.rhs2[i]).sum::<f64>();
             self.dc2[i] = if self.fixed[c] & (1 << k) != 0 {
                 0.0
             } else {
@@ -278,33 +198,21 @@ impl<'a, C: CameraModel> Solver<'a, C> {
             };
         }
         let _ = self.solve_rcs(true);
-        let problem = &*self.problem;
-        let dc2 = &self.dc2;
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.acceleration_back_substitute(problem, dc2)
-        });
         let (mut n1, mut n2) = (0.0, 0.0);
         for i in 0..self.dc.len() {
-            n1 += self.g_diag_gn[i] * self.dc[i] * self.dc[i];
-            n2 += self.g_diag_gn[i] * self.dc2[i] * self.dc2[i];
+            n1 += self.sums.g_diag_gn[i] * self.dc[i] * self.dc[i];
+            n2 += self.sums.g_diag_gn[i] * self.dc2[i] * self.dc2[i];
         }
-        for ch in &self.chunks {
-            for i in 0..ch.dp.len() {
-                let d = ch.e_diag_gn[i];
-                n1 += d * ch.dp[i] * ch.dp[i];
-                n2 += d * ch.dp2[i] * ch.dp2[i];
-            }
-        }
+        let mut norms = (n1, n2);
+        self.points
+            .acceleration_back_substitute(&self.dc2, &mut norms);
+        let (n1, n2) = norms;
         (n2 / n1.max(f64::MIN_POSITIVE)).sqrt()
     }
 
     /// The step becomes Δ + ½Δ₂ (after [`Solver::accelerate`]).
     fn keep_acceleration(&mut self) {
-        for ch in &mut self.chunks {
-            for i in 0..ch.dp.len() {
-                ch.dp[i] += 0.5 * ch.dp2[i];
-            }
-        }
+        self.points.keep_acceleration();
         for i in 0..self.dc.len() {
             self.dc[i] += 0.5 * self.dc2[i];
         }
@@ -314,20 +222,27 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     /// `rcs.solution()`), or with `again` re-solves it for the right-hand
     /// side in `dc2` (geodesic acceleration), in place.
     fn solve_rcs(&mut self, again: bool) -> std::result::Result<(), NotPositiveDefinite> {
-        let mut op = schur_operator(
-            &self.pool,
-            &mut self.chunks,
-            &*self.problem,
-            &self.g,
-            &self.g_diag_gn,
-            &self.fixed,
-            self.lambda,
-        );
+        let (dim, lambda) = (C::DIM, self.lambda);
+        let (sums, fixed, points) = (&self.sums, &self.fixed, &mut self.points);
+        let mut op = |v: &[f64], out: &mut [f64]| {
+            points.product(v);
+            apply_schur(
+                dim,
+                points.partials(),
+                &sums.g,
+                &sums.g_diag_gn,
+                fixed,
+                lambda,
+                v,
+                out,
+            );
+        };
         if again {
             self.rcs.solve_again(&mut self.dc2, &mut op);
             Ok(())
         } else {
-            self.pool.install(|| self.rcs.solve(&mut op))
+            let rcs = &mut self.rcs;
+            self.pool.install(|| rcs.solve(&mut op))
         }
     }
 
@@ -335,30 +250,16 @@ impl<'a, C: CameraModel> Solver<'a, C> {
     /// last step and returns its cost (+∞ when a point is behind a camera).
     fn candidate(&mut self, alpha: f64) -> f64 {
         let dim = C::DIM;
-        let problem = &*self.problem;
-        for (k, cam) in problem.cameras.iter().enumerate() {
+        for (k, cam) in self.points.cameras().iter().enumerate() {
             for i in 0..dim {
                 self.scaled[i] = alpha * self.dc[k * dim + i];
             }
             self.cameras_new[k] = cam.retract(&self.scaled);
         }
-        let (cameras_new, loss) = (&self.cameras_new, &self.loss);
-        for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.move_points(problem, alpha);
-            c.candidate_cost = c.candidate_cost(problem, cameras_new, loss);
-        });
-        self.chunks.iter().map(|c| c.candidate_cost).sum()
+        self.points.candidate(&self.cameras_new, alpha)
     }
 
-    /// The problem being solved (in the normalised frame).
-    pub(super) fn problem(&self) -> &Problem<C> {
-        self.problem
-    }
-
-    pub(super) fn accept(&mut self) {
-        self.problem.cameras.copy_from_slice(&self.cameras_new);
-        for ch in &self.chunks {
-            self.problem.points[ch.points.clone()].copy_from_slice(&ch.x_new);
-        }
+    pub(crate) fn accept(&mut self) {
+        self.points.accept(&self.cameras_new);
     }
 }
