@@ -309,6 +309,22 @@ impl Chunk {
         }
     }
 
+    /// A part with no points: the storage of partial sums over the
+    /// cameras and the pairs of `pattern` (a distributed solve's driver adds
+    /// the shards' sums into one).
+    pub fn sums(dim: usize, num_cameras: usize, pattern: &Pattern, with_pairs: bool) -> Chunk {
+        Chunk::new(
+            dim,
+            0..0,
+            0..0,
+            num_cameras,
+            pattern,
+            with_pairs,
+            None,
+            std::iter::empty(),
+        )
+    }
+
     /// Splits the problem's points into `n` contiguous chunks of about equal
     /// work: a point costs its observations plus its camera pairs (the
     /// Schur complement's work grows with the square of the track length).

@@ -217,6 +217,9 @@ pub enum Error {
     /// The covariance cannot be computed (which parameters, and why).
     #[error("covariance: {0}")]
     Covariance(String),
+    /// A distributed solve: a shard's or the transport's failure.
+    #[error("distributed solve: {0}")]
+    Distributed(String),
     /// The worker threads could not be started.
     #[error("cannot start {threads} threads: {message}")]
     Threads { threads: usize, message: String },

@@ -37,6 +37,8 @@ mod linear;
 mod summary;
 mod strategy;
 mod lm;
+// Past one machine: the same LM over shards of the points.
+pub mod distributed;
 // How sure the solution is:
 pub mod covariance;
 // The HTML report: the `report` feature (lieba-cli and lieba-py turn it on).

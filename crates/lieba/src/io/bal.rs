@@ -68,6 +68,71 @@ pub fn read_bal_from(
     reader: impl std::io::BufRead,
     len: u64,
 ) -> Result<(Problem<BalCamera>, Vec<String>)> {
+    read_bal_part(path, reader, len, None).map(|(problem, warnings, _)| (problem, warnings))
+}
+
+/// What a pass over a BAL file's observation lines tells a distributed
+/// solve before any shard reads its part ([`scan_bal`]).
+pub struct BalScan {
+    /// Observation lines per camera.
+    pub observations_per_camera: Vec<u64>,
+    /// Per point, the lowest camera index of its observation lines
+    /// (`u32::MAX` when no line names it).
+    pub first_camera: Vec<u32>,
+}
+
+/// Reads only the header and the observation lines of a BAL file (checking
+/// them as [`read_bal`] does), streaming, keeping 12 bytes per point and 8
+/// per camera.
+pub fn scan_bal(path: &Path) -> Result<BalScan> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let reader = std::io::BufReader::with_capacity(1 << 20, file);
+    let mut lines = text::DataLines::new(path, reader);
+    let Some((header_line, header)) = lines.next()? else {
+        return Err(Error::parse(
+            path,
+            Location::File,
+            "empty file: expected the BAL header",
+        ));
+    };
+    let [nc, np, no] = parse_header(path, header_line, header)?;
+    check_size(path, header_line, [nc, np, no], len)?;
+    let (nc, np, no) = (nc as usize, np as usize, no as usize);
+    let mut scan = BalScan {
+        observations_per_camera: vec![0; nc],
+        first_camera: vec![u32::MAX; np],
+    };
+    let mut last = header_line;
+    for k in 0..no {
+        let Some((line_no, line)) = lines.next()? else {
+            return Err(Error::parse(
+                path,
+                Location::Line(last),
+                format!(
+                    "the file ends after {k} of the {no} observation lines the header declares"
+                ),
+            ));
+        };
+        let o = parse_observation(path, line_no, line, k, no, nc, np)?;
+        scan.observations_per_camera[o.camera as usize] += 1;
+        let first = &mut scan.first_camera[o.point as usize];
+        *first = (*first).min(o.camera);
+        last = line_no;
+    }
+    Ok(scan)
+}
+
+/// As [`read_bal_from`], keeping only the points `keep` marks (by their
+/// index in the file; all when `None`) and their observations: a shard of
+/// a distributed solve reads its part so. Also returns, per point of the
+/// problem, its index in the file (empty when `keep` is `None`).
+pub fn read_bal_part(
+    path: &Path,
+    reader: impl std::io::BufRead,
+    len: u64,
+    keep: Option<&[bool]>,
+) -> Result<(Problem<BalCamera>, Vec<String>, Vec<u32>)> {
     let at = |line: usize, message: String| Error::parse(path, Location::Line(line), message);
     let mut lines = text::DataLines::new(path, reader);
     let Some((header_line, header)) = lines.next()? else {
@@ -97,15 +162,44 @@ pub fn read_bal_from(
                 ),
             ));
         };
-        observations.push(parse_observation(path, line_no, line, k, no, nc, np)?);
-        obs_lines.push(line_no as u32);
+        let o = parse_observation(path, line_no, line, k, no, nc, np)?;
+        if keep.is_none_or(|keep| keep.get(o.point as usize) == Some(&true)) {
+            observations.push(o);
+            obs_lines.push(line_no as u32);
+        }
         last = line_no;
     }
+    // The file index of each point kept, in file order; the observations
+    // renumbered to them.
+    let file_index: Vec<u32> = match keep {
+        Some(keep) => (0..np as u32)
+            .filter(|&p| keep.get(p as usize) == Some(&true))
+            .collect(),
+        None => Vec::new(),
+    };
+    if keep.is_some() {
+        let mut local = vec![u32::MAX; np];
+        for (l, &p) in file_index.iter().enumerate() {
+            local[p as usize] = l as u32;
+        }
+        for o in &mut observations {
+            o.point = local[o.point as usize];
+        }
+    }
+    let kept_point = |n: usize| match keep {
+        Some(keep) if n >= 9 * nc => keep.get((n - 9 * nc) / 3) == Some(&true),
+        _ => true,
+    };
+    let mut n = 0usize;
 
-    let mut params = Vec::with_capacity(num_params);
+    let stored = match keep {
+        Some(_) => 9 * nc + 3 * file_index.len(),
+        None => num_params,
+    };
+    let mut params = Vec::with_capacity(stored);
     while let Some((line_no, line)) = lines.next()? {
         for token in line.split_whitespace() {
-            if params.len() == num_params {
+            if n == num_params {
                 return Err(at(
                     line_no,
                     format!(
@@ -115,7 +209,7 @@ pub fn read_bal_from(
                     ),
                 ));
             }
-            let what = || describe_param(params.len(), nc);
+            let what = || describe_param(n, nc);
             let v: f64 = token.parse().map_err(|_| {
                 at(
                     line_no,
@@ -128,9 +222,11 @@ pub fn read_bal_from(
                     format!("{} is {}, not a finite number", what(), truncate(token)),
                 ));
             }
-            params.push(v);
+            if kept_point(n) {
+                params.push(v);
+            }
+            n += 1;
             // The rotation exp([r]×) needs |r|² finite (else NaN).
-            let n = params.len();
             if n <= 9 * nc && n % 9 == 3 {
                 let r = &params[n - 3..];
                 if !(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).is_finite() {
@@ -150,13 +246,12 @@ pub fn read_bal_from(
         }
         last = line_no;
     }
-    if params.len() < num_params {
+    if n < num_params {
         return Err(at(
             last,
             format!(
-                "the file ends after {} of the {num_params} camera and point parameters \
-                 ({nc} cameras × 9 + {np} points × 3)",
-                params.len()
+                "the file ends after {n} of the {num_params} camera and point parameters \
+                 ({nc} cameras × 9 + {np} points × 3)"
             ),
         ));
     }
@@ -174,7 +269,19 @@ pub fn read_bal_from(
         .chunks_exact(3)
         .map(|x| [x[0], x[1], x[2]])
         .collect();
-    drop_unprojectable(path, cameras, points, observations, &obs_lines)
+    let (problem, warnings, remaining) = drop_unprojectable(
+        path,
+        cameras,
+        points,
+        observations,
+        &obs_lines,
+        keep.is_some(),
+    )?;
+    let file_index = match remaining {
+        Some(r) if keep.is_some() => r.iter().map(|&l| file_index[l as usize]).collect(),
+        _ => file_index,
+    };
+    Ok((problem, warnings, file_index))
 }
 
 /// Skips the observations whose point is behind the camera, drops the
@@ -186,7 +293,8 @@ fn drop_unprojectable(
     points: Vec<[f64; 3]>,
     observations: Vec<Observation>,
     obs_lines: &[u32],
-) -> Result<(Problem<BalCamera>, Vec<String>)> {
+    part: bool,
+) -> Result<(Problem<BalCamera>, Vec<String>, Option<Vec<u32>>)> {
     let (nc, np, no) = (cameras.len(), points.len(), observations.len());
     let mut warnings = Vec::new();
     let mut skipped = Vec::new();
@@ -237,13 +345,15 @@ fn drop_unprojectable(
             "every observation has its point behind the camera: nothing to adjust",
         ));
     }
-    let (points, kept) = if behind_only + never > 0 {
+    let (points, kept, old_index) = if behind_only + never > 0 {
         let mut new_index = vec![u32::MAX; np];
         let mut remaining = Vec::with_capacity(np - behind_only - never);
+        let mut old_index = Vec::with_capacity(np - behind_only - never);
         for (p, x) in points.iter().enumerate() {
             if seen[p] {
                 new_index[p] = remaining.len() as u32;
                 remaining.push(*x);
+                old_index.push(p as u32);
             }
         }
         let mut parts = Vec::new();
@@ -268,16 +378,18 @@ fn drop_unprojectable(
                 ..o
             })
             .collect();
-        (remaining, kept)
+        (remaining, kept, Some(old_index))
     } else {
-        (points, kept)
+        (points, kept, None)
     };
     let mut observed = vec![false; nc];
     for o in &kept {
         observed[o.camera as usize] = true;
     }
     let unobserved: Vec<usize> = (0..nc).filter(|&c| !observed[c]).collect();
-    if !unobserved.is_empty() {
+    // A part sees only some cameras: the whole problem's are counted by
+    // the distributed solve.
+    if !unobserved.is_empty() && !part {
         warnings.push(format!(
             "{} of the {} {} no point: {:?}{}",
             unobserved.len(),
@@ -292,7 +404,7 @@ fn drop_unprojectable(
         ));
     }
     let problem = Problem::new(cameras, points, kept)?;
-    Ok((problem, warnings))
+    Ok((problem, warnings, old_index))
 }
 
 /// The header: exactly 3 non-negative integers, none zero, cameras and

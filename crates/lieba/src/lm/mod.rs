@@ -83,7 +83,7 @@ fn run<C: GaugeParams>(
     pre.restore(problem);
     let mut outcome = outcome?;
     let rms = (
-        initial_rms.unwrap_or_else(|| rms_of(outcome.initial_cost, problem)),
+        initial_rms.unwrap_or_else(|| rms_of(outcome.initial_cost, problem.num_observations())),
         rms(problem, options, Some(outcome.cost)).unwrap_or(f64::NAN),
     );
     outcome.seconds.total = start.elapsed().as_secs_f64();
@@ -109,8 +109,9 @@ fn rms<C: CameraModel>(problem: &Problem<C>, options: &Options, cost: Option<f64
     problem.sum_squared_residuals().map(|s| (s / n).sqrt())
 }
 
-fn rms_of<C: CameraModel>(cost: f64, problem: &Problem<C>) -> f64 {
-    (2.0 * cost / problem.num_observations().max(1) as f64).sqrt()
+/// The RMS reprojection error from the cost ½Σ‖ρ‖² of n observations.
+pub(crate) fn rms_of(cost: f64, num_observations: usize) -> f64 {
+    (2.0 * cost / num_observations.max(1) as f64).sqrt()
 }
 
 /// The points of `problem` in `threads` chunks, and the reduced camera

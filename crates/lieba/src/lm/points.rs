@@ -90,7 +90,7 @@ pub(crate) trait PointSide<C: CameraModel>: Send {
     /// `candidate`) becomes the current state.
     fn accept(&mut self, cameras_new: &[C]);
     /// Why the initial cost is not finite.
-    fn non_finite(&self) -> Error;
+    fn non_finite(&mut self) -> Error;
 }
 
 /// The points of one problem in chunks, one per thread of `pool`. `B` is
@@ -217,7 +217,7 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
         }
     }
 
-    fn non_finite(&self) -> Error {
+    fn non_finite(&mut self) -> Error {
         non_finite(&self.problem)
     }
 }

@@ -1,0 +1,621 @@
+//! One shard: some points, all their observations and a copy of the
+//! cameras, answering the driver's requests ([`super::wire::Op`]) with its
+//! partial sums. Its points live in chunks on its own threads, as on one
+//! machine ([`crate::lm::points::Chunks`]).
+
+use super::wire::{self, Cursor, Op, Wire, BEHIND, INDEFINITE, OK, UNDERDETERMINED};
+use crate::blocks::{thread_pool, Chunk, Pattern, PoolLease};
+use crate::camera::{BalCamera, KanataniCamera};
+use crate::error::{Error, Result};
+use crate::gauge::{Gauge, GaugeParams};
+use crate::lm::points::{first_non_finite, CameraSums, Chunks, PointSide};
+use crate::options::Options;
+use crate::problem::{Observation, Problem};
+use std::path::Path;
+
+/// A shard of a distributed solve, of either camera model the distributed
+/// solve takes (the paper's camera, BAL's).
+pub enum Shard {
+    Kanatani(Box<ShardOf<KanataniCamera>>),
+    Bal(Box<ShardOf<BalCamera>>),
+}
+
+impl Shard {
+    /// Shard `index` of `count` of a BAL file: one pass over the
+    /// observation lines assigns the points ([`super::assign_points`]),
+    /// a second reads this shard's points and observations only. Returns
+    /// the reader's warnings too.
+    pub fn from_bal(
+        path: &Path,
+        index: usize,
+        count: usize,
+        options: &Options,
+    ) -> Result<(Shard, Vec<String>)> {
+        check_index(index, count)?;
+        let scan = crate::io::bal::scan_bal(path)?;
+        let clusters = super::camera_clusters(&scan.observations_per_camera, count);
+        let keep: Vec<bool> = super::assign_points(&scan.first_camera, &clusters)
+            .into_iter()
+            .map(|k| k == index as u32)
+            .collect();
+        drop(scan);
+        if !keep.contains(&true) {
+            return Err(empty_shard(path, index, count));
+        }
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        let reader = std::io::BufReader::with_capacity(1 << 20, file);
+        let (problem, warnings, file_index) =
+            crate::io::bal::read_bal_part(path, reader, len, Some(&keep))?;
+        let shard = ShardOf::new(
+            problem,
+            file_index.into_iter().map(u64::from).collect(),
+            options,
+        )?;
+        Ok((Shard::Bal(Box::new(shard)), warnings))
+    }
+
+    /// A shard from a part made by [`split`] (the Python package sends
+    /// parts of a problem it holds so).
+    pub fn from_part(model: &str, part: &[f64], options: &Options) -> Result<Shard> {
+        match model {
+            "kanatani" => {
+                let (p, ids) = decode_part::<KanataniCamera>(part)?;
+                Ok(Shard::Kanatani(Box::new(ShardOf::new(p, ids, options)?)))
+            }
+            "bal" => {
+                let (p, ids) = decode_part::<BalCamera>(part)?;
+                Ok(Shard::Bal(Box::new(ShardOf::new(p, ids, options)?)))
+            }
+            other => Err(Error::Distributed(format!(
+                "camera model {other:?}: a distributed solve takes 'kanatani' or 'bal'"
+            ))),
+        }
+    }
+
+    /// The camera model's name ([`Wire::MODEL`]).
+    pub fn model(&self) -> &'static str {
+        match self {
+            Shard::Kanatani(_) => KanataniCamera::MODEL,
+            Shard::Bal(_) => BalCamera::MODEL,
+        }
+    }
+
+    /// Answers one request; failures are replies too (status first).
+    pub fn handle(&mut self, request: &[f64]) -> Vec<f64> {
+        match self {
+            Shard::Kanatani(s) => s.handle(request),
+            Shard::Bal(s) => s.handle(request),
+        }
+    }
+
+    /// Per point of the shard: its index in the whole problem, and its
+    /// coordinates now (the caller's frame after [`Op::Restore`]).
+    pub fn points(&self) -> (&[u64], &[[f64; 3]]) {
+        match self {
+            Shard::Kanatani(s) => (&s.file_index, &s.problem().points),
+            Shard::Bal(s) => (&s.file_index, &s.problem().points),
+        }
+    }
+
+    /// Points and observations of the shard.
+    pub fn counts(&self) -> (usize, usize) {
+        match self {
+            Shard::Kanatani(s) => (s.problem().num_points(), s.problem().num_observations()),
+            Shard::Bal(s) => (s.problem().num_points(), s.problem().num_observations()),
+        }
+    }
+
+    /// The shard's observations (camera, index of the point in the whole
+    /// problem, x, y), by point then camera: for writing the result.
+    pub fn observations(&self) -> Vec<(u32, u64, [f64; 2])> {
+        fn of<C: Wire + GaugeParams>(s: &ShardOf<C>) -> Vec<(u32, u64, [f64; 2])> {
+            s.problem()
+                .observations()
+                .iter()
+                .map(|o| (o.camera, s.file_index[o.point as usize], o.xy))
+                .collect()
+        }
+        match self {
+            Shard::Kanatani(s) => of(s),
+            Shard::Bal(s) => of(s),
+        }
+    }
+}
+
+fn check_index(index: usize, count: usize) -> Result<()> {
+    if count == 0 || index >= count {
+        return Err(Error::Distributed(format!(
+            "shard {index} of {count}: the index must be below the count, the count at least 1"
+        )));
+    }
+    Ok(())
+}
+
+fn empty_shard(path: &Path, index: usize, count: usize) -> Error {
+    Error::Distributed(format!(
+        "{}: shard {index} of {count} gets no point (the cameras' clusters leave it \
+         empty): use fewer shards",
+        path.display()
+    ))
+}
+
+/// Splits a problem into the parts of `count` shards ([`Shard::from_part`]),
+/// by the assignment of [`super::assign_points`]. Points no observation
+/// names go nowhere.
+pub fn split<C: Wire>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<f64>>> {
+    check_index(0, count)?;
+    let nc = problem.num_cameras();
+    let mut per_camera = vec![0u64; nc];
+    let mut first = vec![u32::MAX; problem.num_points()];
+    for o in problem.observations() {
+        per_camera[o.camera as usize] += 1;
+        let f = &mut first[o.point as usize];
+        *f = (*f).min(o.camera);
+    }
+    let clusters = super::camera_clusters(&per_camera, count);
+    let shard_of = super::assign_points(&first, &clusters);
+    (0..count)
+        .map(|k| {
+            let ids: Vec<usize> = (0..problem.num_points())
+                .filter(|&a| shard_of[a] == k as u32)
+                .collect();
+            if ids.is_empty() {
+                return Err(Error::Distributed(format!(
+                    "shard {k} of {count} gets no point: use fewer shards"
+                )));
+            }
+            Ok(encode_part(problem, &ids))
+        })
+        .collect()
+}
+
+/// A part: [nc, np, no, cameras (LEN each), constant bits per camera,
+/// points (3 each), constant flag per point, index in the whole problem
+/// per point, observations (camera, local point, x, y)].
+fn encode_part<C: Wire>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> {
+    let nc = problem.num_cameras();
+    let no: usize = ids.iter().map(|&a| problem.observations_of(a).len()).sum();
+    let mut v = Vec::with_capacity(3 + nc * (C::LEN + 1) + ids.len() * 5 + no * 4);
+    v.extend([nc as f64, ids.len() as f64, no as f64]);
+    problem.cameras.iter().for_each(|c| c.write(&mut v));
+    v.extend(problem.fixed().iter().map(|&f| f as f64));
+    ids.iter()
+        .for_each(|&a| v.extend_from_slice(&problem.points[a]));
+    v.extend(
+        ids.iter()
+            .map(|&a| f64::from(u8::from(problem.fixed_points()[a]))),
+    );
+    v.extend(ids.iter().map(|&a| a as f64));
+    for (l, &a) in ids.iter().enumerate() {
+        for o in problem.observations_of(a) {
+            v.extend([o.camera as f64, l as f64, o.xy[0], o.xy[1]]);
+        }
+    }
+    v
+}
+
+fn decode_part<C: Wire>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
+    let mut r = Cursor::new(v, "shard's part");
+    let (nc, np, no) = (r.index()?, r.index()?, r.index()?);
+    let cameras: Vec<C> = r
+        .take(nc * C::LEN)?
+        .chunks_exact(C::LEN)
+        .map(C::read)
+        .collect();
+    let fixed: Vec<u32> = r.take(nc)?.iter().map(|&f| f as u32).collect();
+    let points: Vec<[f64; 3]> = r
+        .take(3 * np)?
+        .chunks_exact(3)
+        .map(|x| [x[0], x[1], x[2]])
+        .collect();
+    let fixed_points: Vec<bool> = r.take(np)?.iter().map(|&f| f != 0.0).collect();
+    let ids: Vec<u64> = r.take(np)?.iter().map(|&i| i as u64).collect();
+    let mut observations = Vec::with_capacity(no);
+    for o in r.take(4 * no)?.chunks_exact(4) {
+        if !(o[0] >= 0.0 && o[0] < nc as f64 && o[1] >= 0.0 && o[1] < np as f64) {
+            return Err(Error::Distributed(format!(
+                "a shard's part names camera {} or point {} out of range",
+                o[0], o[1]
+            )));
+        }
+        observations.push(Observation {
+            camera: o[0] as u32,
+            point: o[1] as u32,
+            xy: [o[2], o[3]],
+        });
+    }
+    let mut problem = Problem::new(cameras, points, observations)?;
+    for (k, &mask) in fixed.iter().enumerate() {
+        for p in 0..C::DIM {
+            if mask & (1 << p) != 0 {
+                problem.fix(k, p)?;
+            }
+        }
+    }
+    for (a, &f) in fixed_points.iter().enumerate() {
+        if f {
+            problem.fix_point(a)?;
+        }
+    }
+    Ok((problem, ids))
+}
+
+/// A shard of one camera model.
+pub struct ShardOf<C: Wire + GaugeParams> {
+    options: Options,
+    file_index: Vec<u64>,
+    /// The cameras the shard's observations see, ascending.
+    touched: Vec<u32>,
+    /// Before [`Op::Prepare`]: the problem and its pattern.
+    pending: Option<(Box<Problem<C>>, Pattern)>,
+    /// After it: the points in chunks.
+    points: Option<Chunks<C, Box<Problem<C>>>>,
+    _pool: Option<PoolLease>,
+    gauge: Option<Gauge>,
+    /// After [`Op::Restore`] the points are in the caller's frame: the
+    /// solve is over.
+    restored: bool,
+    constant_points: Vec<(usize, [f64; 3])>,
+    sums: CameraSums,
+    cameras_new: Vec<C>,
+    dc: Vec<f64>,
+    scaled: Vec<f64>,
+}
+
+impl<C: Wire + GaugeParams> ShardOf<C> {
+    fn new(problem: Problem<C>, file_index: Vec<u64>, options: &Options) -> Result<Self> {
+        options.validate()?;
+        if problem.layout().is_some() {
+            return Err(Error::Distributed(
+                "cameras that share parameters are not distributed yet: solve on one machine"
+                    .into(),
+            ));
+        }
+        let nc = problem.num_cameras();
+        let mut touched: Vec<u32> = problem.observations().iter().map(|o| o.camera).collect();
+        touched.sort_unstable();
+        touched.dedup();
+        let pattern = Pattern::new(&problem);
+        Ok(ShardOf {
+            options: options.clone(),
+            file_index,
+            touched,
+            cameras_new: problem.cameras.clone(),
+            pending: Some((Box::new(problem), pattern)),
+            points: None,
+            _pool: None,
+            gauge: None,
+            restored: false,
+            constant_points: Vec::new(),
+            sums: CameraSums::new(nc, C::DIM),
+            dc: vec![0.0; nc * C::DIM],
+            scaled: vec![0.0; C::DIM],
+        })
+    }
+
+    fn problem(&self) -> &Problem<C> {
+        match (&self.points, &self.pending) {
+            (Some(p), _) => &p.problem,
+            (None, Some((p, _))) => p,
+            (None, None) => unreachable!("a shard holds its problem, pending or in chunks"),
+        }
+    }
+
+    fn handle(&mut self, request: &[f64]) -> Vec<f64> {
+        let op = request.first().and_then(|&c| Op::from_code(c));
+        let Some(op) = op else {
+            return wire::message_reply(&Error::Distributed(format!(
+                "unknown request {:?}",
+                request.first()
+            )));
+        };
+        let args = &request[1..];
+        let prepared = self.points.is_some();
+        if prepared == (op == Op::Prepare) && !matches!(op, Op::Info | Op::State) {
+            return wire::message_reply(&Error::Distributed(format!(
+                "request {op:?} {} the shard is prepared",
+                if prepared { "after" } else { "before" }
+            )));
+        }
+        if self.restored && !matches!(op, Op::Info | Op::State | Op::NonFinite) {
+            return wire::message_reply(&Error::Distributed(format!(
+                "request {op:?} after the solve ended (the points are restored)"
+            )));
+        }
+        match self.answer(op, args) {
+            Ok(reply) => reply,
+            Err(e) => wire::message_reply(&e),
+        }
+    }
+
+    fn answer(&mut self, op: Op, args: &[f64]) -> Result<Vec<f64>> {
+        let dim = C::DIM;
+        let mut r = Cursor::new(args, "request");
+        match op {
+            Op::Info => Ok(self.info()),
+            Op::Prepare => self.prepare(&mut r),
+            Op::SetState => {
+                let nc = self.cameras_new.len();
+                let cams: Vec<C> = r
+                    .take(nc * C::LEN)?
+                    .chunks_exact(C::LEN)
+                    .map(C::read)
+                    .collect();
+                let p = self.chunks();
+                let np = p.problem.num_points();
+                let xs = r.take(3 * np)?;
+                p.problem.cameras.copy_from_slice(&cams);
+                for (x, v) in p.problem.points.iter_mut().zip(xs.chunks_exact(3)) {
+                    *x = [v[0], v[1], v[2]];
+                }
+                Ok(vec![OK])
+            }
+            Op::State => {
+                let p = self.problem();
+                let mut out = vec![OK];
+                p.cameras.iter().for_each(|c| c.write(&mut out));
+                p.points.iter().for_each(|x| out.extend_from_slice(x));
+                Ok(out)
+            }
+            Op::Evaluate => {
+                let second_order = r.one()? != 0.0;
+                let (sums, points) = (&mut self.sums, self.points.as_mut().unwrap());
+                match points.evaluate(second_order, sums) {
+                    Ok(cost) => {
+                        let mut out = vec![OK, cost];
+                        for &k in &self.touched {
+                            let k = k as usize;
+                            out.extend_from_slice(&sums.g[k * dim * dim..(k + 1) * dim * dim]);
+                            out.extend_from_slice(&sums.g_diag_gn[k * dim..(k + 1) * dim]);
+                            out.extend_from_slice(&sums.gc[k * dim..(k + 1) * dim]);
+                        }
+                        Ok(out)
+                    }
+                    Err(Error::BehindCamera { point, camera }) => {
+                        Ok(vec![BEHIND, self.file_index[point] as f64, camera as f64])
+                    }
+                    Err(e) => Err(e),
+                }
+            }
+            Op::Eliminate => {
+                let lambda = r.one()?;
+                let with_pairs = r.one()? != 0.0;
+                let points = self.points.as_mut().unwrap();
+                if !points.eliminate(lambda, with_pairs) {
+                    return Ok(vec![INDEFINITE]);
+                }
+                let chunks = points.partials();
+                let npairs = if with_pairs {
+                    points.pattern.pairs.len()
+                } else {
+                    0
+                };
+                let mut out = Vec::with_capacity(
+                    1 + self.touched.len() * (dim * dim + dim) + npairs * dim * dim,
+                );
+                out.push(OK);
+                sum_per_camera(&mut out, &self.touched, dim * dim, chunks, |c| &c.s_diag);
+                sum_per_camera(&mut out, &self.touched, dim, chunks, |c| &c.rhs);
+                let dd = dim * dim;
+                for p in 0..npairs {
+                    let at = out.len();
+                    out.resize(at + dd, 0.0);
+                    for ch in chunks {
+                        for (o, v) in out[at..].iter_mut().zip(&ch.s_pairs[p * dd..(p + 1) * dd]) {
+                            *o += v;
+                        }
+                    }
+                }
+                Ok(out)
+            }
+            Op::Product => {
+                let v = r.take(self.dc.len())?;
+                let points = self.points.as_mut().unwrap();
+                points.product(v);
+                let mut out = vec![OK];
+                sum_per_camera(&mut out, &self.touched, dim, points.partials(), |c| &c.prod);
+                Ok(out)
+            }
+            Op::BackSubstitute => {
+                let n = self.dc.len();
+                self.dc.copy_from_slice(r.take(n)?);
+                let mut dots = (0.0, 0.0, 0.0);
+                self.points
+                    .as_mut()
+                    .unwrap()
+                    .back_substitute(&self.dc, &mut dots);
+                Ok(vec![OK, dots.0, dots.1, dots.2])
+            }
+            Op::Candidate => {
+                let alpha = r.one()?;
+                let n = self.dc.len();
+                self.dc.copy_from_slice(r.take(n)?);
+                let points = self.points.as_mut().unwrap();
+                // As the driver forms them (`trial.rs`): the same numbers.
+                for (k, cam) in points.problem.cameras.iter().enumerate() {
+                    for i in 0..dim {
+                        self.scaled[i] = alpha * self.dc[k * dim + i];
+                    }
+                    self.cameras_new[k] = cam.retract(&self.scaled);
+                }
+                Ok(vec![OK, points.candidate(&self.cameras_new, alpha)])
+            }
+            Op::AccelerationRhs => {
+                let h = r.one()?;
+                let points = self.points.as_mut().unwrap();
+                points.acceleration_rhs(&self.cameras_new, &self.dc, h);
+                let mut out = vec![OK];
+                sum_per_camera(&mut out, &self.touched, dim, points.partials(), |c| &c.gc2);
+                sum_per_camera(&mut out, &self.touched, dim, points.partials(), |c| &c.rhs2);
+                Ok(out)
+            }
+            Op::AccelerationBackSubstitute => {
+                let dc2 = r.take(self.dc.len())?;
+                let mut norms = (0.0, 0.0);
+                self.points
+                    .as_mut()
+                    .unwrap()
+                    .acceleration_back_substitute(dc2, &mut norms);
+                Ok(vec![OK, norms.0, norms.1])
+            }
+            Op::KeepAcceleration => {
+                self.points.as_mut().unwrap().keep_acceleration();
+                Ok(vec![OK])
+            }
+            Op::Accept => {
+                self.points.as_mut().unwrap().accept(&self.cameras_new);
+                Ok(vec![OK])
+            }
+            Op::NonFinite => Ok(match first_non_finite(self.problem()) {
+                Some((camera, point)) => {
+                    vec![OK, 1.0, camera as f64, self.file_index[point] as f64]
+                }
+                None => vec![OK, 0.0, 0.0, 0.0],
+            }),
+            Op::Restore => {
+                let gauge = self.gauge.take().expect("prepared");
+                let p = &mut self.points.as_mut().unwrap().problem;
+                gauge.restore_cameras(&mut p.cameras);
+                gauge.restore_points(&mut p.points);
+                for &(a, x) in &self.constant_points {
+                    p.points[a] = x;
+                }
+                self.gauge = Some(gauge);
+                self.restored = true;
+                Ok(vec![OK, p.sum_squared_residuals().unwrap_or(f64::NAN)])
+            }
+        }
+    }
+
+    fn chunks(&mut self) -> &mut Chunks<C, Box<Problem<C>>> {
+        self.points.as_mut().expect("prepared")
+    }
+
+    /// [OK, nc, np, no, free points, any constant point, cameras, constant
+    /// bits per camera, observations per camera, touched cameras (count,
+    /// ids), camera pairs (count, a b …)].
+    fn info(&self) -> Vec<f64> {
+        let p = self.problem();
+        let nc = p.num_cameras();
+        let pairs: &[(u32, u32)] = match (&self.points, &self.pending) {
+            (Some(c), _) => &c.pattern.pairs,
+            (None, Some((_, pattern))) => &pattern.pairs,
+            (None, None) => &[],
+        };
+        let mut out =
+            Vec::with_capacity(8 + nc * (C::LEN + 2) + self.touched.len() + 2 * pairs.len());
+        out.extend([
+            OK,
+            nc as f64,
+            p.num_points() as f64,
+            p.num_observations() as f64,
+            p.fixed_points().iter().filter(|f| !**f).count() as f64,
+            f64::from(u8::from(p.fixed_points().iter().any(|&f| f))),
+        ]);
+        p.cameras.iter().for_each(|c| c.write(&mut out));
+        out.extend(p.fixed().iter().map(|&f| f as f64));
+        let mut per_camera = vec![0u64; nc];
+        for o in p.observations() {
+            per_camera[o.camera as usize] += 1;
+        }
+        out.extend(per_camera.iter().map(|&n| n as f64));
+        out.push(self.touched.len() as f64);
+        out.extend(self.touched.iter().map(|&k| k as f64));
+        out.push(pairs.len() as f64);
+        for &(a, b) in pairs {
+            out.extend([a as f64, b as f64]);
+        }
+        out
+    }
+
+    /// [with_pairs, any constant point, seen per camera]: chooses the
+    /// driver's gauge from the same inputs, checks the points, moves into
+    /// the normalised frame and builds the chunks. Replies [OK, Σ squared
+    /// residuals in the caller's frame (NaN when a point is behind)].
+    fn prepare(&mut self, r: &mut Cursor) -> Result<Vec<f64>> {
+        let with_pairs = r.one()? != 0.0;
+        let any_fixed_point = r.one()? != 0.0;
+        let (mut problem, pattern) = self.pending.take().expect("not prepared");
+        let nc = problem.num_cameras();
+        let seen: Vec<bool> = match r.take(nc) {
+            Ok(s) => s.iter().map(|&v| v != 0.0).collect(),
+            Err(e) => {
+                self.pending = Some((problem, pattern));
+                return Err(e);
+            }
+        };
+        let gauge = match Gauge::choose_from(
+            &problem.cameras,
+            problem.fixed(),
+            &seen,
+            any_fixed_point,
+            self.options.gauge_axis,
+        ) {
+            Ok(g) => g,
+            Err(e) => {
+                self.pending = Some((problem, pattern));
+                return Err(e);
+            }
+        };
+        let ranges = problem.point_ranges();
+        if let Some(a) = (0..problem.num_points())
+            .find(|&a| !problem.fixed_points()[a] && ranges[a + 1] - ranges[a] < 2)
+        {
+            let n = ranges[a + 1] - ranges[a];
+            let reply = vec![UNDERDETERMINED, self.file_index[a] as f64, n as f64];
+            self.pending = Some((problem, pattern));
+            return Ok(reply);
+        }
+        let fixed: Vec<u32> = problem
+            .fixed()
+            .iter()
+            .zip(&gauge.fixed)
+            .map(|(a, b)| a | b)
+            .collect();
+        let ssr = problem.sum_squared_residuals().unwrap_or(f64::NAN);
+        self.constant_points = (0..problem.num_points())
+            .filter(|&a| problem.fixed_points()[a])
+            .map(|a| (a, problem.points[a]))
+            .collect();
+        gauge.normalise(&mut problem);
+        let threads = self.options.resolved_threads();
+        let pool = thread_pool(threads)?;
+        let n = threads.min(problem.num_points()).max(1);
+        let chunks = Chunk::split(&*problem, &pattern, n, with_pairs, None);
+        self.cameras_new.copy_from_slice(&problem.cameras);
+        self.points = Some(Chunks {
+            pool: std::sync::Arc::clone(&pool),
+            pattern,
+            chunks,
+            fixed,
+            loss: self.options.loss,
+            adaptive_point_damping: self.options.exact_hessian,
+            problem,
+        });
+        self._pool = Some(pool);
+        self.gauge = Some(gauge);
+        Ok(vec![OK, ssr])
+    }
+}
+
+/// Appends, per camera of `touched`, the sum over `chunks` of its `n`
+/// entries of the array `field` picks (n per camera).
+fn sum_per_camera(
+    out: &mut Vec<f64>,
+    touched: &[u32],
+    n: usize,
+    chunks: &[Chunk],
+    field: impl Fn(&Chunk) -> &Vec<f64>,
+) {
+    for &k in touched {
+        let k = k as usize;
+        let at = out.len();
+        out.resize(at + n, 0.0);
+        for ch in chunks {
+            for (o, v) in out[at..].iter_mut().zip(&field(ch)[k * n..(k + 1) * n]) {
+                *o += v;
+            }
+        }
+    }
+}

@@ -1,0 +1,199 @@
+//! The distributed solve over in-process shards equals the solve on one
+//! machine: the same stop and iteration count exactly, the final cost to
+//! 1e-9 relative, the same cameras and points to the order of the sums.
+
+use lieba::distributed::{self, Shard, Transport, Wire};
+use lieba::paper::synthetic::{synthetic_bal, SyntheticOptions};
+use lieba::{GaugeAxis, GaugeParams, LinearSolver, Options, Problem, Strategy, Summary};
+use std::path::{Path, PathBuf};
+
+/// The shards in this process, asked in turn.
+struct InProcess(Vec<Shard>);
+
+impl Transport for InProcess {
+    fn call(&mut self, request: &[f64]) -> Result<Vec<Vec<f64>>, String> {
+        Ok(self.0.iter_mut().map(|s| s.handle(request)).collect())
+    }
+}
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(name)
+}
+
+fn dinosaur() -> Problem<lieba::KanataniCamera> {
+    let tracks = lieba::io::read_tracks(&data("viff.xy")).unwrap();
+    let ps = lieba::io::read_projections(&data("dino_Ps.mat")).unwrap();
+    lieba::init::from_vgg(&tracks, &ps, 600.0).unwrap().problem
+}
+
+fn synthetic() -> Problem<lieba::BalCamera> {
+    let o = SyntheticOptions {
+        cameras: 24,
+        points: 1500,
+        views: 4,
+        noise_px: 1.0,
+        seed: 11,
+    };
+    synthetic_bal(&o).unwrap().0
+}
+
+/// The single-machine solve and the distributed one over `count` shards of
+/// the same problem; returns both summaries and the largest difference of
+/// the points.
+fn both<C: Wire + GaugeParams>(
+    problem: &Problem<C>,
+    count: usize,
+    options: &Options,
+) -> (Summary, Summary, f64) {
+    let mut single = problem.clone();
+    let s1 = lieba::solve(&mut single, options).unwrap();
+    let shards = distributed::split(problem, count)
+        .unwrap()
+        .iter()
+        .map(|part| Shard::from_part(C::MODEL, part, options).unwrap())
+        .collect();
+    let mut transport = InProcess(shards);
+    let d = distributed::solve::<C>(&mut transport, options, |_| true).unwrap();
+    assert_eq!(d.shards, count);
+    let mut worst: f64 = 0.0;
+    for shard in &transport.0 {
+        let (ids, xs) = shard.points();
+        for (&i, x) in ids.iter().zip(xs) {
+            let y = single.points[i as usize];
+            for k in 0..3 {
+                worst = worst.max((x[k] - y[k]).abs() / y[k].abs().max(1.0));
+            }
+        }
+    }
+    (s1, d.summary, worst)
+}
+
+fn assert_same(s1: &Summary, s2: &Summary, what: &str) {
+    assert_eq!(s1.iterations, s2.iterations, "{what}: iterations");
+    // The same stop; its measured change is a difference of costs, equal
+    // only to the order of the sums.
+    assert_eq!(
+        std::mem::discriminant(&s1.termination),
+        std::mem::discriminant(&s2.termination),
+        "{what}: stop {:?} vs {:?}",
+        s1.termination,
+        s2.termination
+    );
+    let rel = (s1.final_cost_px2 - s2.final_cost_px2).abs() / s1.final_cost_px2;
+    assert!(
+        rel <= 1e-9,
+        "{what}: final cost {} vs {} ({rel:e})",
+        s1.final_cost_px2,
+        s2.final_cost_px2
+    );
+    assert_eq!(s1.num_unknowns, s2.num_unknowns, "{what}: unknowns");
+    assert_eq!(
+        s1.num_observations, s2.num_observations,
+        "{what}: observations"
+    );
+}
+
+#[test]
+fn the_paper_run_on_the_dinosaur_is_the_same_over_1_2_and_4_shards() {
+    let problem = dinosaur();
+    let options = Options {
+        strategy: Strategy::Paper,
+        gauge_axis: GaugeAxis::Y,
+        threads: 2,
+        ..Options::default()
+    };
+    for count in [1, 2, 4] {
+        let (s1, s2, dx) = both(&problem, count, &options);
+        assert_same(&s1, &s2, &format!("dinosaur, {count} shards"));
+        assert_eq!(s1.iterations, 149);
+        assert!(dx < 1e-6, "{count} shards: points differ by {dx:e}");
+    }
+}
+
+#[test]
+fn the_default_strategy_with_each_linear_solver_is_the_same_over_shards() {
+    let problem = synthetic();
+    for solver in [
+        LinearSolver::Dense,
+        LinearSolver::Sparse,
+        LinearSolver::Iterative,
+    ] {
+        let options = Options {
+            linear_solver: solver,
+            threads: 2,
+            ..Options::default()
+        };
+        for count in [1, 2, 4] {
+            let (s1, s2, dx) = both(&problem, count, &options);
+            assert_same(&s1, &s2, &format!("synthetic, {solver:?}, {count} shards"));
+            assert!(
+                dx < 1e-6,
+                "{solver:?}, {count} shards: points differ by {dx:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn shards_read_their_part_of_a_bal_file_themselves() {
+    let problem = synthetic();
+    let dir = std::env::temp_dir().join(format!("lieba-distributed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("synthetic.bal");
+    lieba::io::write_bal(&path, &problem).unwrap();
+    let (read, _) = lieba::io::read_bal(&path).unwrap();
+    let options = Options {
+        threads: 1,
+        ..Options::default()
+    };
+    let mut single = read.clone();
+    let s1 = lieba::solve(&mut single, &options).unwrap();
+    for count in [1, 2, 4] {
+        let mut points = 0;
+        let shards: Vec<Shard> = (0..count)
+            .map(|k| {
+                let (s, warnings) = Shard::from_bal(&path, k, count, &options).unwrap();
+                assert!(warnings.is_empty(), "{warnings:?}");
+                points += s.counts().0;
+                s
+            })
+            .collect();
+        assert_eq!(points, read.num_points(), "every point in one shard");
+        let mut transport = InProcess(shards);
+        let d = distributed::solve::<lieba::BalCamera>(&mut transport, &options, |_| true).unwrap();
+        assert_same(&s1, &d.summary, &format!("BAL file, {count} shards"));
+        assert!(d.bytes_sent > 0 && d.bytes_received > 0);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_shard_that_replies_with_an_error_ends_the_solve_with_it() {
+    struct Failing(Vec<Shard>, usize);
+    impl Transport for Failing {
+        fn call(&mut self, request: &[f64]) -> Result<Vec<Vec<f64>>, String> {
+            self.1 += 1;
+            if self.1 == 5 {
+                return Err("shard 1 is gone".into());
+            }
+            Ok(self.0.iter_mut().map(|s| s.handle(request)).collect())
+        }
+    }
+    let problem = synthetic();
+    let options = Options {
+        threads: 1,
+        ..Options::default()
+    };
+    let shards = distributed::split(&problem, 2)
+        .unwrap()
+        .iter()
+        .map(|part| Shard::from_part("bal", part, &options).unwrap())
+        .collect();
+    let mut t = Failing(shards, 0);
+    let e = distributed::solve::<lieba::BalCamera>(&mut t, &options, |_| true)
+        .err()
+        .expect("the failure ends the solve");
+    assert!(e.to_string().contains("shard 1 is gone"), "{e}");
+}
