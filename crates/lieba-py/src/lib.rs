@@ -16,9 +16,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Mutex};
 use std::time::Duration;
 
+mod distributed;
+
 /// lieba's errors as Python exceptions: file errors are OSError, the rest
 /// ValueError, each with lieba's message (file, line, what is wrong).
-fn to_py(e: lieba::Error) -> PyErr {
+pub(crate) fn to_py(e: lieba::Error) -> PyErr {
     match e {
         lieba::Error::Io { .. } => PyOSError::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
@@ -26,7 +28,7 @@ fn to_py(e: lieba::Error) -> PyErr {
 }
 
 #[derive(Clone)]
-enum Inner {
+pub(crate) enum Inner {
     Kanatani(lieba::Problem<KanataniCamera>),
     Bal(lieba::Problem<BalCamera>),
 }
@@ -34,15 +36,15 @@ enum Inner {
 /// A problem held by lieba (see `lieba.Problem` for the Python face).
 #[pyclass(module = "lieba._lieba", name = "_Problem")]
 #[derive(Clone)]
-struct PyProblem {
-    inner: Inner,
+pub(crate) struct PyProblem {
+    pub(crate) inner: Inner,
     /// The tracks-file row of each point, for VGG sequences.
     track_rows: Option<Vec<usize>>,
     /// JSON of the initial-value report and warnings, for VGG sequences.
     init_json: Option<String>,
 }
 
-fn camera_rows_kanatani(c: &KanataniCamera) -> [f64; 15] {
+pub(crate) fn camera_rows_kanatani(c: &KanataniCamera) -> [f64; 15] {
     let mut row = [0.0; 15];
     row[..6].copy_from_slice(&[c.f, c.u0, c.v0, c.t[0], c.t[1], c.t[2]]);
     for i in 0..3 {
@@ -100,7 +102,7 @@ fn build<C: CameraModel>(
     Ok(p)
 }
 
-fn array2<'py>(
+pub(crate) fn array2<'py>(
     py: Python<'py>,
     data: Vec<f64>,
     cols: usize,
@@ -306,7 +308,7 @@ fn write_reconstruction(problem: &PyProblem, directory: PathBuf) -> PyResult<()>
 /// `solve` reads, and the solve returns the best state reached. The
 /// callback also calls `callback(record: dict)`; an explicit False stops.
 /// Returns the solve's result and why it was stopped early, if it was.
-fn with_signals<S, T: Send>(
+pub(crate) fn with_signals<S, T: Send>(
     py: Python<'_>,
     callback: Option<Py<PyAny>>,
     solve: S,
@@ -577,7 +579,7 @@ fn takes_list(name: &str) -> bool {
 /// `Options` from Python keyword arguments, through the library's one
 /// definition of them (`Options::set`): bools, ints, floats, strings and
 /// None (the default) are passed as they are; anything else is refused.
-fn options_from(kwargs: &Bound<'_, PyDict>) -> PyResult<Options> {
+pub(crate) fn options_from(kwargs: &Bound<'_, PyDict>) -> PyResult<Options> {
     let mut pairs = Vec::with_capacity(kwargs.len());
     for (k, v) in kwargs.iter() {
         let name: String = k.extract()?;
@@ -677,6 +679,17 @@ fn img_from_cam<'py>(
 #[pymodule]
 fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyProblem>()?;
+    m.add_class::<distributed::PyShard>()?;
+    m.add_function(wrap_pyfunction!(distributed::split, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::solve_distributed, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::write_bal_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::refined, m)?)?;
+    // The distributed solve's requests: name -> (code, changes the state).
+    let ops = PyDict::new(m.py());
+    for op in lieba::distributed::Op::ALL {
+        ops.set_item(format!("{op:?}"), (op as u8, op.changes_state()))?;
+    }
+    m.add("_DISTRIBUTED_OPS", ops)?;
     m.add_function(wrap_pyfunction!(read_vgg, m)?)?;
     m.add_function(wrap_pyfunction!(read_bal, m)?)?;
     m.add_function(wrap_pyfunction!(write_bal, m)?)?;

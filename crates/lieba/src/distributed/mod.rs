@@ -24,6 +24,7 @@
 //! assignment from one pass over the observation lines, then reads its part.
 
 mod driver;
+pub mod output;
 mod shard;
 pub mod wire;
 

@@ -32,26 +32,26 @@ pub enum Op {
 }
 
 impl Op {
+    pub const ALL: [Op; 15] = [
+        Op::Info,
+        Op::Prepare,
+        Op::Evaluate,
+        Op::Eliminate,
+        Op::Product,
+        Op::BackSubstitute,
+        Op::Candidate,
+        Op::AccelerationRhs,
+        Op::AccelerationBackSubstitute,
+        Op::KeepAcceleration,
+        Op::Accept,
+        Op::NonFinite,
+        Op::Restore,
+        Op::State,
+        Op::SetState,
+    ];
+
     pub fn from_code(code: f64) -> Option<Op> {
-        use Op::*;
-        const ALL: [Op; 15] = [
-            Info,
-            Prepare,
-            Evaluate,
-            Eliminate,
-            Product,
-            BackSubstitute,
-            Candidate,
-            AccelerationRhs,
-            AccelerationBackSubstitute,
-            KeepAcceleration,
-            Accept,
-            NonFinite,
-            Restore,
-            State,
-            SetState,
-        ];
-        ALL.into_iter().find(|&op| op as u8 as f64 == code)
+        Op::ALL.into_iter().find(|&op| op as u8 as f64 == code)
     }
 
     /// Whether the request changes the shard's state (a restarted shard

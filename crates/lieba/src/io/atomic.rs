@@ -12,12 +12,26 @@ use std::path::Path;
 /// as /dev/stdout, a pipe — cannot be replaced by a rename; it is written
 /// in place.
 pub fn write(path: &Path, contents: &[u8]) -> Result<()> {
+    write_with(path, |f| f.write_all(contents))
+}
+
+/// As [`write`], the contents streamed by `fill` (through a buffer), so
+/// that a large output need not be held whole.
+pub fn write_with(
+    path: &Path,
+    mut fill: impl FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    let mut buffered = |f: std::fs::File| -> std::io::Result<std::fs::File> {
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        fill(&mut w)?;
+        w.into_inner().map_err(|e| e.into_error())
+    };
     if let Ok(meta) = std::fs::metadata(path) {
         if !meta.is_file() {
             return std::fs::OpenOptions::new()
                 .write(true)
                 .open(path)
-                .and_then(|mut f| f.write_all(contents).and_then(|_| f.flush()))
+                .and_then(|f| buffered(f).and_then(|mut f| f.flush()))
                 .map_err(|e| Error::io(path, e));
         }
     }
@@ -43,8 +57,7 @@ pub fn write(path: &Path, contents: &[u8]) -> Result<()> {
         .unwrap_or_else(|| "output".into());
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(contents)?;
+        let f = buffered(std::fs::File::create(&tmp)?)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)
     })();

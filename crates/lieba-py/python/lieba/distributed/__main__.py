@@ -1,0 +1,111 @@
+"""``python -m lieba.distributed FILE --shards K [--address ADDRESS]``: the
+distributed solve of a BAL file from the shell, with the ``lieba solve``
+options that apply (the solver's, from the library's one list of them) and
+the same ``--json`` and ``--output``. Exit status 0 on success, 1 on an
+error (named on stderr), 130 when interrupted (the best state is written)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+
+from .. import _lieba
+from . import solve
+
+#: Options of COLMAP models only (`lieba solve` takes them for those).
+_COLMAP_ONLY = {"refine", "constant_images", "constant_cameras", "constant_points", "gauge"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m lieba.distributed",
+        description="Exact distributed bundle adjustment of a BAL file over Ray actors "
+                    "(docs/distributed.md).")
+    p.add_argument("file", help="a BAL file; every shard reads its part itself (the path must be "
+                                "the same on every machine of the cluster)")
+    p.add_argument("--shards", type=int, default=2, help="number of shards (Ray actors), default 2")
+    p.add_argument("--address", default=None,
+                   help='Ray cluster: "auto" (this machine is part of one), "ray://HOST:10001"; '
+                        "default: start a Ray on this machine")
+    p.add_argument("--checkpoint-every", type=int, default=1, metavar="N",
+                   help="keep the shards' state every N accepted steps (a restarted shard "
+                        "replays from there), default 1")
+    p.add_argument("--cpus-per-shard", type=float, default=0, metavar="X",
+                   help="CPUs Ray reserves per shard, default 0")
+    p.add_argument("--json", metavar="PATH", help="write the summary as JSON (as lieba solve)")
+    p.add_argument("--output", metavar="PATH", help="write the refined problem as a BAL file")
+    p.add_argument("--quiet", action="store_true", help="no iteration table")
+    for name, kind, default, help_ in _lieba.option_specs():
+        if name in _COLMAP_ONLY:
+            continue
+        flag = "--" + name.replace("_", "-")
+        text = f"{help_} (default {default})" if default else help_
+        if kind == "switch":
+            if default == "true":
+                p.add_argument("--no-" + name.replace("_", "-").removeprefix("geodesic-"),
+                               dest=name, action="store_false", default=None, help=help_)
+            else:
+                p.add_argument(flag, dest=name, action="store_true", default=None, help=help_)
+        elif kind.startswith("choice:"):
+            p.add_argument(flag, dest=name, choices=kind[7:].split("|"), default=None, help=text)
+        elif kind == "count":
+            p.add_argument(flag, dest=name, type=int, default=None, metavar="N", help=text)
+        elif kind == "number":
+            p.add_argument(flag, dest=name, type=float, default=None, metavar="X", help=text)
+        else:
+            p.add_argument(flag, dest=name, default=None, help=text)
+    return p
+
+
+def _write_atomic(path: str, text: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    options = {name: getattr(args, name) for name, *_ in _lieba.option_specs()
+               if name not in _COLMAP_ONLY and getattr(args, name, None) is not None}
+
+    def table(r):
+        if not args.quiet:
+            e = "-" if r["e_px"] is None else f"{r['e_px']:.6f}"
+            print(f"{r['iteration']:5d} {e:>12} {r['damping']:10.3e} "
+                  f"{'yes' if r['accepted'] else 'no':>4} {r['seconds']:8.2f} s", flush=True)
+        return True
+
+    if not args.quiet:
+        print(f"{'iter':>5} {'e (px)':>12} {'damping':>10} {'acc':>4} {'time':>10}")
+    try:
+        result = solve(args.file, shards=args.shards, address=args.address, callback=table,
+                       output=args.output, checkpoint_every=args.checkpoint_every,
+                       cpus_per_shard=args.cpus_per_shard, **options)
+    except (OSError, ValueError, RuntimeError, ImportError) as e:
+        print(f"lieba.distributed: error: {e}", file=sys.stderr)
+        return 1
+    s, d = result.summary, result.stats
+    print(f"{s.termination['reason']}: {s.iterations} iterations, cost {s.initial_cost_px2:.6e} -> "
+          f"{s.final_cost_px2:.6e} px², {s.seconds['total']:.2f} s")
+    mib = 1 << 20
+    print(f"{d['shards']} shards: {d['bytes_per_iteration'] / mib:.2f} MiB moved per iteration "
+          f"(reduced camera system {d['reduced_system_bytes'] / mib:.2f} MiB), "
+          f"{d['communication_seconds']:.2f} s in communication, driver peak "
+          f"{d['driver_peak_rss_bytes'] / mib:.0f} MiB, shards' peak "
+          + ", ".join(f"{x['peak_rss_bytes'] / mib:.0f}" for x in d["shard"]) + " MiB")
+    if args.json:
+        _write_atomic(args.json, json.dumps(s.to_dict(), indent=2) + "\n")
+    return 130 if result.interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
