@@ -15,10 +15,11 @@
 //! The transport is the caller's ([`Transport`]): the Python package's
 //! `lieba.distributed` runs the shards as Ray actors.
 //!
-//! Sharding: the cameras are cut into `count` runs of consecutive indices
-//! holding about equal numbers of observations (camera clusters: BAL files
-//! and sequences number neighbouring cameras together), and a point goes to
-//! the cluster of the lowest camera that observes it. A shard then touches
+//! Sharding ([`shard_of_points`]): the cameras are cut into `count` runs of
+//! consecutive indices (camera clusters: BAL files and sequences number
+//! neighbouring cameras together), and a point goes to the cluster of the
+//! lowest camera that observes it; the runs are chosen so that each
+//! cluster gets about the same number of observations. A shard then touches
 //! its cluster's cameras and the neighbours its points reach, so the
 //! camera-pair blocks it returns are few. Each shard computes the same
 //! assignment from one pass over the observation lines, then reads its part.
@@ -32,34 +33,44 @@ pub use driver::{solve, Distributed, Interrupted, Transport};
 pub use shard::{split, Shard};
 pub use wire::{Op, Wire};
 
-/// The cluster of each camera: `count` runs of consecutive cameras with
-/// about equal numbers of observations.
-pub fn camera_clusters(observations_per_camera: &[u64], count: usize) -> Vec<u32> {
-    let total: u64 = observations_per_camera.iter().sum();
+/// The shard of each point: the cameras are cut into `count` runs of
+/// consecutive indices (camera clusters) holding about equal numbers of
+/// observations of the points whose lowest camera they are, and a point
+/// goes to the cluster of its lowest camera (`first_camera`; `u32::MAX`, a
+/// point no observation names, goes nowhere: `u32::MAX`). `track_length`
+/// is each point's number of observations.
+pub fn shard_of_points(
+    first_camera: &[u32],
+    track_length: &[u32],
+    num_cameras: usize,
+    count: usize,
+) -> Vec<u32> {
+    let mut weight = vec![0u64; num_cameras];
+    for (&c, &n) in first_camera.iter().zip(track_length) {
+        if c != u32::MAX {
+            weight[c as usize] += u64::from(n);
+        }
+    }
+    let total: u64 = weight.iter().sum();
     let count = count.max(1) as u64;
     let mut done = 0u64;
-    observations_per_camera
+    let cluster: Vec<u32> = weight
         .iter()
-        .map(|&n| {
-            // The cluster whose share of the observations the camera's
-            // first observation falls in.
-            let k = (done * count / total.max(1)).min(count - 1);
-            done += n;
+        .map(|&w| {
+            // The cluster whose share of the weight the camera's middle
+            // falls in.
+            let k = ((2 * done + w) * count / (2 * total.max(1))).min(count - 1);
+            done += w;
             k as u32
         })
-        .collect()
-}
-
-/// The shard of each point: the cluster of the lowest camera observing it
-/// (`first_camera`, `u32::MAX` for a point no observation names: no shard).
-pub fn assign_points(first_camera: &[u32], clusters: &[u32]) -> Vec<u32> {
+        .collect();
     first_camera
         .iter()
         .map(|&c| {
             if c == u32::MAX {
                 u32::MAX
             } else {
-                clusters[c as usize]
+                cluster[c as usize]
             }
         })
         .collect()

@@ -22,7 +22,7 @@ pub enum Shard {
 
 impl Shard {
     /// Shard `index` of `count` of a BAL file: one pass over the
-    /// observation lines assigns the points ([`super::assign_points`]),
+    /// observation lines assigns the points ([`super::shard_of_points`]),
     /// a second reads this shard's points and observations only. Returns
     /// the reader's warnings too.
     pub fn from_bal(
@@ -33,11 +33,13 @@ impl Shard {
     ) -> Result<(Shard, Vec<String>)> {
         check_index(index, count)?;
         let scan = crate::io::bal::scan_bal(path)?;
-        let clusters = super::camera_clusters(&scan.observations_per_camera, count);
-        let keep: Vec<bool> = super::assign_points(&scan.first_camera, &clusters)
-            .into_iter()
-            .map(|k| k == index as u32)
-            .collect();
+        let shard_of = super::shard_of_points(
+            &scan.first_camera,
+            &scan.observations_per_point,
+            scan.num_cameras,
+            count,
+        );
+        let keep: Vec<bool> = shard_of.into_iter().map(|k| k == index as u32).collect();
         drop(scan);
         if !keep.contains(&true) {
             return Err(empty_shard(path, index, count));
@@ -141,20 +143,18 @@ fn empty_shard(path: &Path, index: usize, count: usize) -> Error {
 }
 
 /// Splits a problem into the parts of `count` shards ([`Shard::from_part`]),
-/// by the assignment of [`super::assign_points`]. Points no observation
+/// by the assignment of [`super::shard_of_points`]. Points no observation
 /// names go nowhere.
 pub fn split<C: Wire>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<f64>>> {
     check_index(0, count)?;
-    let nc = problem.num_cameras();
-    let mut per_camera = vec![0u64; nc];
     let mut first = vec![u32::MAX; problem.num_points()];
+    let mut length = vec![0u32; problem.num_points()];
     for o in problem.observations() {
-        per_camera[o.camera as usize] += 1;
         let f = &mut first[o.point as usize];
         *f = (*f).min(o.camera);
+        length[o.point as usize] += 1;
     }
-    let clusters = super::camera_clusters(&per_camera, count);
-    let shard_of = super::assign_points(&first, &clusters);
+    let shard_of = super::shard_of_points(&first, &length, problem.num_cameras(), count);
     (0..count)
         .map(|k| {
             let ids: Vec<usize> = (0..problem.num_points())

@@ -74,16 +74,16 @@ pub fn read_bal_from(
 /// What a pass over a BAL file's observation lines tells a distributed
 /// solve before any shard reads its part ([`scan_bal`]).
 pub struct BalScan {
-    /// Observation lines per camera.
-    pub observations_per_camera: Vec<u64>,
+    pub num_cameras: usize,
+    /// Observation lines per point.
+    pub observations_per_point: Vec<u32>,
     /// Per point, the lowest camera index of its observation lines
     /// (`u32::MAX` when no line names it).
     pub first_camera: Vec<u32>,
 }
 
 /// Reads only the header and the observation lines of a BAL file (checking
-/// them as [`read_bal`] does), streaming, keeping 12 bytes per point and 8
-/// per camera.
+/// them as [`read_bal`] does), streaming, keeping 8 bytes per point.
 pub fn scan_bal(path: &Path) -> Result<BalScan> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
@@ -100,7 +100,8 @@ pub fn scan_bal(path: &Path) -> Result<BalScan> {
     check_size(path, header_line, [nc, np, no], len)?;
     let (nc, np, no) = (nc as usize, np as usize, no as usize);
     let mut scan = BalScan {
-        observations_per_camera: vec![0; nc],
+        num_cameras: nc,
+        observations_per_point: vec![0; np],
         first_camera: vec![u32::MAX; np],
     };
     let mut last = header_line;
@@ -115,7 +116,8 @@ pub fn scan_bal(path: &Path) -> Result<BalScan> {
             ));
         };
         let o = parse_observation(path, line_no, line, k, no, nc, np)?;
-        scan.observations_per_camera[o.camera as usize] += 1;
+        let n = &mut scan.observations_per_point[o.point as usize];
+        *n = n.saturating_add(1);
         let first = &mut scan.first_camera[o.point as usize];
         *first = (*first).min(o.camera);
         last = line_no;

@@ -4,6 +4,7 @@
 
 use super::*;
 use crate::camera::BalCamera;
+use crate::error::Error;
 use crate::options::{GaugeAxis, Strategy};
 use crate::paper::synthetic::{synthetic_bal, SyntheticOptions};
 

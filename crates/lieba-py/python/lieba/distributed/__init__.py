@@ -77,10 +77,17 @@ class ShardActor:
 
     def __init__(self, kind: str, source: str, part: Optional[bytes], index: int, count: int,
                  options: Dict[str, Any]) -> None:
-        if kind == "bal":
-            self.shard = _lieba._Shard.from_bal(source, index, count, options)
-        else:
-            self.shard = _lieba._Shard.from_part(source, part, options)
+        # A failure to read the part is raised by `warnings()`, the first
+        # call, as itself (Ray raises a task's error as an instance of its
+        # type; a constructor's would be a bare ActorDiedError).
+        self.error: Optional[BaseException] = None
+        try:
+            if kind == "bal":
+                self.shard = _lieba._Shard.from_bal(source, index, count, options)
+            else:
+                self.shard = _lieba._Shard.from_part(source, part, options)
+        except Exception as e:  # noqa: BLE001 - raised again by warnings()
+            self.error = e
         self.busy = 0.0
 
     def handle(self, request: bytes):
@@ -104,6 +111,8 @@ class ShardActor:
             raise RuntimeError("a replayed request failed on the restarted shard")
 
     def warnings(self) -> List[str]:
+        if self.error is not None:
+            raise self.error
         return self.shard.warnings()
 
     def points(self):
@@ -188,6 +197,7 @@ class _Group:
         except Exception:
             pass
         actor = self.make(k)
+        ray.get(actor.warnings.remote())
         if self.prepare is not None:
             ray.get(actor.replay.remote(self.prepare))
         if self.state[k] is not None:
