@@ -186,10 +186,12 @@ def test_a_callback_returning_false_keeps_the_best_state(dinosaur):
 def test_errors_name_the_problem(tmp_path, dinosaur):
     with pytest.raises(OSError, match="no such file"):
         ld.solve(tmp_path / "missing.bal", shards=2)
+    lines = synthetic_bal(tmp_path).read_text().splitlines()
+    lines[2] = "1 0 x 4"
     bad = tmp_path / "bad.bal"
-    bad.write_text("2 1 2\n0 0 1 2\n1 0 x 4\n")
-    with pytest.raises(ValueError, match=r"bad\.bal.*line 3"):
-        ld.solve(bad, shards=1)
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"bad\.bal: line 3: .*'x'"):
+        ld.solve(bad, shards=2)
     with pytest.raises(ValueError, match="shard .* gets no point"):
         ld.solve(dinosaur, shards=40)
     with pytest.raises(ValueError, match="output"):

@@ -65,6 +65,18 @@ def _ray():
     return ray
 
 
+def _get(ray, refs):
+    """`ray.get`, raising a shard's own error (OSError, ValueError naming the
+    file and line) rather than Ray's wrapper of it."""
+    try:
+        return ray.get(refs)
+    except ray.exceptions.RayTaskError as e:
+        cause = getattr(e, "cause", None)
+        if isinstance(cause, Exception):
+            raise cause from None
+        raise
+
+
 def _peak_rss_bytes() -> int:
     # ru_maxrss is in KiB on Linux.
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -197,7 +209,7 @@ class _Group:
         except Exception:
             pass
         actor = self.make(k)
-        ray.get(actor.warnings.remote())
+        _get(ray, actor.warnings.remote())
         if self.prepare is not None:
             ray.get(actor.replay.remote(self.prepare))
         if self.state[k] is not None:
@@ -278,7 +290,7 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
     t0 = time.perf_counter()
     group = _Group(make, int(shards), checkpoint_every)
     try:
-        for k, notes in enumerate(ray.get([a.warnings.remote() for a in group.actors])):
+        for k, notes in enumerate(_get(ray, [a.warnings.remote() for a in group.actors])):
             for note in notes:
                 warnings.warn(f"shard {k}: {note}", UserWarning, stacklevel=2)
         load_seconds = time.perf_counter() - t0
