@@ -188,15 +188,15 @@ pub fn solve_distributed<'py>(
     /// The solve, and what Python keeps of it: the summary and
     /// statistics, the camera rows, the cameras on the wire.
     type Kept = ((lieba::Summary, Stats), Vec<f64>, Vec<f64>);
-    fn run<C: Wire + GaugeParams>(
+    fn run<C: GaugeParams>(
         t: &mut PyTransport,
         options: &Options,
         on_trial: &mut (dyn FnMut(&lieba::IterationRecord) -> bool + Send),
         row: fn(&C) -> Vec<f64>,
     ) -> lieba::Result<Kept> {
         let d = distributed::solve::<C>(t, options, on_trial)?;
-        let mut wire = Vec::with_capacity(d.cameras.len() * C::LEN);
-        d.cameras.iter().for_each(|c| c.write(&mut wire));
+        let mut wire = Vec::with_capacity(d.cameras.len() * C::WIRE_LEN);
+        d.cameras.iter().for_each(|c| c.to_wire(&mut wire));
         let rows = d.cameras.iter().flat_map(row).collect();
         Ok((strip(d), rows, wire))
     }
@@ -266,14 +266,14 @@ fn strip<C>(d: distributed::Distributed<C>) -> (lieba::Summary, Stats) {
     )
 }
 
-fn cameras_of<C: Wire>(wire: &[u8]) -> PyResult<Vec<C>> {
+fn cameras_of<C: CameraModel>(wire: &[u8]) -> PyResult<Vec<C>> {
     let v = f64s(wire)?;
-    if v.len() % C::LEN != 0 {
+    if v.len() % C::WIRE_LEN != 0 {
         return Err(PyValueError::new_err(
             "cameras: not a whole number of cameras",
         ));
     }
-    Ok(v.chunks_exact(C::LEN).map(C::read).collect())
+    Ok(v.chunks_exact(C::WIRE_LEN).map(C::from_wire).collect())
 }
 
 /// Writes the BAL file of a distributed solve: its cameras (bytes from

@@ -57,6 +57,24 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// A layout from [`Layout::unknowns`] and [`Layout::block_starts`] (a
+    /// distributed solve's shard gets them so), checked.
+    pub(crate) fn from_parts(unknown: Vec<u32>, block_start: Vec<u32>) -> Result<Layout> {
+        let n = block_start.last().copied().unwrap_or(0);
+        let ordered =
+            block_start.windows(2).all(|w| w[0] < w[1]) && block_start.first() == Some(&0);
+        if !ordered || unknown.iter().any(|&u| u >= n) {
+            return Err(Error::InvalidProblem(
+                "parameter blocks: the layout's unknowns are out of order or out of range".into(),
+            ));
+        }
+        Ok(Layout {
+            unknown,
+            num_unknowns: n as usize,
+            block_start,
+        })
+    }
+
     /// The unknown of parameter k of camera κ is `unknown[κ·dim + k]`.
     pub(crate) fn unknowns(&self) -> &[u32] {
         &self.unknown

@@ -2,7 +2,7 @@
 //! machine: the same stop and iteration count exactly, the final cost to
 //! 1e-9 relative, the same cameras and points to the order of the sums.
 
-use lieba::distributed::{self, Shard, Transport, Wire};
+use lieba::distributed::{self, Shard, Transport};
 use lieba::paper::synthetic::{synthetic_bal, SyntheticOptions};
 use lieba::{GaugeAxis, GaugeParams, LinearSolver, Options, Problem, Strategy, Summary};
 use std::path::{Path, PathBuf};
@@ -42,7 +42,7 @@ fn synthetic() -> Problem<lieba::BalCamera> {
 /// The single-machine solve and the distributed one over `count` shards of
 /// the same problem; returns both summaries and the largest difference of
 /// the points.
-fn both<C: Wire + GaugeParams>(
+fn both<C: GaugeParams>(
     problem: &Problem<C>,
     count: usize,
     options: &Options,
@@ -52,7 +52,7 @@ fn both<C: Wire + GaugeParams>(
     let shards = distributed::split(problem, count)
         .unwrap()
         .iter()
-        .map(|part| Shard::from_part(C::MODEL, part, options).unwrap())
+        .map(|part| Shard::from_part(&C::wire_model(), part, options).unwrap())
         .collect();
     let mut transport = InProcess(shards);
     let d = distributed::solve::<C>(&mut transport, options, |_| true).unwrap();
@@ -196,4 +196,71 @@ fn a_shard_that_replies_with_an_error_ends_the_solve_with_it() {
         .err()
         .expect("the failure ends the solve");
     assert!(e.to_string().contains("shard 1 is gone"), "{e}");
+}
+
+#[test]
+fn a_colmap_model_with_a_shared_camera_is_the_same_over_shards_and_written_back() {
+    let path = data("colmap-maupertuis");
+    let options = Options {
+        threads: 1,
+        ..Options::default()
+    };
+    let format = lieba::io::Format::guess_input(&path).unwrap();
+    let (mut scene, _) = lieba::io::read_scene(&path, format).unwrap();
+    struct Plain<'a>(&'a Options);
+    impl lieba::io::SolveColmap for Plain<'_> {
+        fn solve<C: GaugeParams>(
+            &mut self,
+            problem: &mut Problem<C>,
+            _: &[String],
+            _: &[String],
+        ) -> lieba::Result<Summary> {
+            lieba::solve(problem, self.0)
+        }
+    }
+    let (s1, _) = lieba::io::refine_scene(&mut scene, &options, Plain(&options)).unwrap();
+    let dir = std::env::temp_dir().join(format!("lieba-distributed-colmap-{}", std::process::id()));
+    // 4 images: no point's lowest image is the last, so 3 shards at most.
+    for count in [1, 2, 3] {
+        let shards: Vec<Shard> = (0..count)
+            .map(|k| Shard::from_colmap(&path, k, count, &options).unwrap().0)
+            .collect();
+        let model = shards[0].model();
+        assert_eq!(model, "colmap:SIMPLE_PINHOLE");
+        let mut transport = InProcess(shards);
+        let d = distributed::solve_model(&model, &mut transport, &options, &mut |_| true).unwrap();
+        assert_same(&s1, &d.summary, &format!("COLMAP model, {count} shards"));
+        let (mut ids, mut points) = (Vec::new(), Vec::new());
+        for shard in &transport.0 {
+            let (i, x) = shard.points();
+            ids.extend_from_slice(i);
+            points.extend_from_slice(x);
+        }
+        let wire: Vec<f64> = d.cameras.concat();
+        let out = dir.join(format!("shards-{count}"));
+        distributed::output::write_colmap(&path, &out, &options, &wire, &ids, &points).unwrap();
+        let (back, _) = lieba::io::read_scene(&out, format).unwrap();
+        assert_eq!(back.points.len(), scene.points.len());
+        for (a, b) in back.points.iter().zip(&scene.points) {
+            assert_eq!(a.id, b.id);
+            for k in 0..3 {
+                assert!(
+                    (a.xyz[k] - b.xyz[k]).abs() <= 1e-9 * b.xyz[k].abs().max(1.0),
+                    "{count} shards: point {}",
+                    a.id
+                );
+            }
+        }
+        for (a, b) in back.images.iter().zip(&scene.images) {
+            assert_eq!(a.id, b.id);
+        }
+        assert_eq!(back.cameras[0].params.len(), scene.cameras[0].params.len());
+        let rel = (back.cameras[0].params[0] - scene.cameras[0].params[0]).abs()
+            / scene.cameras[0].params[0];
+        assert!(
+            rel < 1e-9,
+            "the shared focal length is refined alike ({rel:e})"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

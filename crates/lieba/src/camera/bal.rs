@@ -182,6 +182,25 @@ impl CameraModel for BalCamera {
             k2: self.k2 + delta[K2],
         }
     }
+
+    const WIRE_LEN: usize = 15;
+    fn to_wire(&self, out: &mut Vec<f64>) {
+        super::mat3_to_wire(&self.r, out);
+        out.extend_from_slice(&self.t);
+        out.extend_from_slice(&[self.f, self.k1, self.k2]);
+    }
+    fn from_wire(v: &[f64]) -> Self {
+        BalCamera {
+            r: super::mat3_from_wire(&v[0..9]),
+            t: [v[9], v[10], v[11]],
+            f: v[12],
+            k1: v[13],
+            k2: v[14],
+        }
+    }
+    fn wire_model() -> String {
+        "bal".into()
+    }
 }
 
 /// Model-specific tests; the generic suite of camera/tests.rs checks the

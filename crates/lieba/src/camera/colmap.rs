@@ -140,4 +140,19 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
         let (r, t) = so3::pose_in_frame(&self.r, &self.t, r, t, s);
         ColmapCamera { r, t, ..*self }
     }
+
+    const WIRE_LEN: usize = 12 + MAX_INTRINSICS;
+    fn to_wire(&self, out: &mut Vec<f64>) {
+        super::mat3_to_wire(&self.r, out);
+        out.extend_from_slice(&self.t);
+        out.extend_from_slice(&self.params);
+    }
+    fn from_wire(v: &[f64]) -> Self {
+        let mut c = ColmapCamera::new(super::mat3_from_wire(&v[0..9]), [v[9], v[10], v[11]], &[]);
+        c.params.copy_from_slice(&v[12..12 + MAX_INTRINSICS]);
+        c
+    }
+    fn wire_model() -> String {
+        format!("colmap:{}", M::NAME)
+    }
 }

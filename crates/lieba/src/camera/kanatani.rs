@@ -242,6 +242,25 @@ impl CameraModel for KanataniCamera {
             r: so3::mul(&so3::exp(&w), &self.r),
         }
     }
+
+    const WIRE_LEN: usize = 15;
+    fn to_wire(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&[self.f, self.u0, self.v0]);
+        out.extend_from_slice(&self.t);
+        super::mat3_to_wire(&self.r, out);
+    }
+    fn from_wire(v: &[f64]) -> Self {
+        KanataniCamera {
+            f: v[0],
+            u0: v[1],
+            v0: v[2],
+            t: [v[3], v[4], v[5]],
+            r: super::mat3_from_wire(&v[6..15]),
+        }
+    }
+    fn wire_model() -> String {
+        "kanatani".into()
+    }
 }
 
 /// Model-specific tests; the generic suite of camera/tests.rs checks the

@@ -63,4 +63,25 @@ pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
     fn rotation(&self) -> crate::so3::Mat3;
     /// The same camera in the world frame X′ = Rᵀ(X − t)/s (Eq. 27).
     fn in_frame(&self, r: &crate::so3::Mat3, t: &[f64; 3], s: f64) -> Self;
+
+    /// How many numbers hold the camera exactly (every field an f64): what
+    /// a distributed solve sends of it ([`CameraModel::to_wire`]).
+    const WIRE_LEN: usize;
+    /// Appends the camera's `WIRE_LEN` numbers.
+    fn to_wire(&self, out: &mut Vec<f64>);
+    /// The camera from its `WIRE_LEN` numbers.
+    fn from_wire(v: &[f64]) -> Self;
+    /// The name a distributed solve's shards rebuild the type from
+    /// (`kanatani`, `bal`, `colmap:OPENCV`, `rig:OPENCV`, …).
+    fn wire_model() -> String;
+}
+
+/// Appends a rotation matrix, row by row.
+pub(crate) fn mat3_to_wire(m: &crate::so3::Mat3, out: &mut Vec<f64>) {
+    m.iter().for_each(|row| out.extend_from_slice(row));
+}
+
+/// A rotation matrix from 9 numbers, row by row.
+pub(crate) fn mat3_from_wire(v: &[f64]) -> crate::so3::Mat3 {
+    [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]]
 }

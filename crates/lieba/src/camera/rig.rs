@@ -204,4 +204,26 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
             ..*self
         }
     }
+
+    const WIRE_LEN: usize = 24 + MAX_INTRINSICS;
+    fn to_wire(&self, out: &mut Vec<f64>) {
+        super::mat3_to_wire(&self.r_f, out);
+        out.extend_from_slice(&self.t_f);
+        super::mat3_to_wire(&self.r_s, out);
+        out.extend_from_slice(&self.t_s);
+        out.extend_from_slice(&self.params);
+    }
+    fn from_wire(v: &[f64]) -> Self {
+        let w = super::mat3_from_wire;
+        let mut c = RigCamera::new(
+            (w(&v[0..9]), [v[9], v[10], v[11]]),
+            (w(&v[12..21]), [v[21], v[22], v[23]]),
+            &[],
+        );
+        c.params.copy_from_slice(&v[24..24 + MAX_INTRINSICS]);
+        c
+    }
+    fn wire_model() -> String {
+        format!("rig:{}", M::NAME)
+    }
 }

@@ -1,8 +1,9 @@
 //! The driver: the cameras, the reduced camera system and the LM loop of
 //! one machine (`lm`), over points that are requests to the shards.
 
-use super::wire::{self, Cursor, Op, Wire, BEHIND, INDEFINITE, MESSAGE, OK, UNDERDETERMINED};
+use super::wire::{self, Cursor, Op, BEHIND, INDEFINITE, MESSAGE, OK, UNDERDETERMINED};
 use crate::blocks::{thread_pool, Chunk, Pattern};
+use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeParams};
 use crate::linear::ReducedSystem;
@@ -10,6 +11,7 @@ use crate::lm::points::{CameraSums, PointSide};
 use crate::lm::trial::Solver;
 use crate::lm::{iterate_with, rms_of};
 use crate::options::Options;
+use crate::problem::Layout;
 use crate::summary::{Counts, IterationRecord, Summary};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -24,10 +26,6 @@ use std::time::Instant;
 pub trait Transport: Send {
     fn call(&mut self, request: &[f64]) -> std::result::Result<Vec<Vec<f64>>, String>;
 }
-
-/// A transport's way of saying the user interrupted (Ctrl-C): the solve
-/// stops at its best state as on one machine.
-pub struct Interrupted;
 
 /// The result of a distributed solve.
 pub struct Distributed<C> {
@@ -62,7 +60,7 @@ struct ShardInfo {
 /// Solves the problem whose points the shards behind `transport` hold:
 /// the same preprocessing, LM loop and summary as [`crate::solve`]. On
 /// return the shards' points are back in the caller's frame.
-pub fn solve<C: Wire + GaugeParams>(
+pub fn solve<C: GaugeParams>(
     transport: &mut dyn Transport,
     options: &Options,
     mut callback: impl FnMut(&IterationRecord) -> bool + Send,
@@ -81,6 +79,7 @@ pub fn solve<C: Wire + GaugeParams>(
     let mut cameras: Vec<C> = Vec::new();
     let mut caller_fixed: Vec<u32> = Vec::new();
     let mut seen_count: Vec<u64> = Vec::new();
+    let mut layout: Option<Layout> = None;
     let (mut np, mut no, mut free_points, mut any_fixed_point) = (0usize, 0usize, 0usize, false);
     let mut shards = Vec::with_capacity(infos.len());
     let mut pair_index: HashMap<(u32, u32), u32> = HashMap::new();
@@ -92,9 +91,10 @@ pub fn solve<C: Wire + GaugeParams>(
         let (p, o, f, a) = (r.index()?, r.index()?, r.index()?, r.one()? != 0.0);
         if s == 0 {
             cameras = (0..nc)
-                .map(|_| r.take(C::LEN).map(C::read))
+                .map(|_| r.take(C::WIRE_LEN).map(C::from_wire))
                 .collect::<Result<_>>()?;
             caller_fixed = r.take(nc)?.iter().map(|&f| f as u32).collect();
+            layout = read_layout(&mut r, nc * dim)?;
             seen_count = vec![0; nc];
         } else if nc != cameras.len() {
             return Err(Error::Distributed(format!(
@@ -103,8 +103,9 @@ pub fn solve<C: Wire + GaugeParams>(
             )));
         }
         if s > 0 {
-            r.take(nc * C::LEN)?;
+            r.take(nc * C::WIRE_LEN)?;
             r.take(nc)?;
+            read_layout(&mut r, nc * dim)?;
         }
         for (k, &n) in r.take(nc)?.iter().enumerate() {
             seen_count[k] += n as u64;
@@ -143,13 +144,20 @@ pub fn solve<C: Wire + GaugeParams>(
         any_fixed_point,
         options.gauge_axis,
     )?;
-    let fixed: Vec<u32> = caller_fixed
+    let mut fixed: Vec<u32> = caller_fixed
         .iter()
         .zip(&gauge.fixed)
         .map(|(a, b)| a | b)
         .collect();
     let all = (1u32 << dim) - 1;
-    let free_camera: usize = fixed.iter().map(|f| (all & !f).count_ones() as usize).sum();
+    // A shared parameter is held in every copy or in none.
+    if let Some(layout) = &layout {
+        layout.unify(&mut fixed, dim);
+    }
+    let free_camera: usize = match &layout {
+        Some(layout) => layout.num_free(&fixed, dim),
+        None => fixed.iter().map(|f| (all & !f).count_ones() as usize).sum(),
+    };
     let num_unknowns = 3 * free_points + free_camera;
     let dof = 2 * no as i64 - (num_unknowns - gauge.free_freedoms.min(num_unknowns)) as i64;
     if no == 0 || num_unknowns == 0 {
@@ -168,7 +176,25 @@ pub fn solve<C: Wire + GaugeParams>(
         point_pairs: Vec::new(),
         max_track: 0,
     };
-    let rcs = ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?;
+    let rcs = match &layout {
+        Some(layout) => ReducedSystem::folded(
+            options.linear_solver,
+            layout.unknowns(),
+            layout.block_starts(),
+            dim,
+            &pattern,
+            threads,
+        )?,
+        None => ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+    };
+    if rcs.shared_plan().is_some() {
+        return Err(Error::Distributed(
+            "the iterative solver over cameras that share parameters is not distributed yet \
+             (its preconditioner needs the shared blocks' own sums): use --linear-solver dense \
+             or sparse"
+                .into(),
+        ));
+    }
     let with_pairs = rcs.needs_pairs();
     let mut prepare = vec![Op::Prepare as u8 as f64, f64::from(u8::from(with_pairs))];
     prepare.push(f64::from(u8::from(any_fixed_point)));
@@ -268,6 +294,84 @@ pub fn solve<C: Wire + GaugeParams>(
     })
 }
 
+/// The shared parameter blocks of shard 0's INFO: 0, or 1, the unknown of
+/// each of the `n` camera parameters, the number of block starts, the starts.
+fn read_layout(r: &mut Cursor, n: usize) -> Result<Option<Layout>> {
+    if r.one()? == 0.0 {
+        return Ok(None);
+    }
+    let unknown = r.take(n)?.iter().map(|&u| u as u32).collect();
+    let m = r.index()?;
+    let starts = r.take(m)?.iter().map(|&b| b as u32).collect();
+    Layout::from_parts(unknown, starts).map(Some)
+}
+
+/// As [`solve`], the camera type named by `model`
+/// ([`CameraModel::wire_model`]: `kanatani`, `bal`, `colmap:MODEL`,
+/// `rig:MODEL`); the cameras come back as their wire numbers.
+pub fn solve_model(
+    model: &str,
+    transport: &mut dyn Transport,
+    options: &Options,
+    callback: &mut (dyn FnMut(&IterationRecord) -> bool + Send),
+) -> Result<Distributed<Vec<f64>>> {
+    fn typed<C: GaugeParams>(
+        t: &mut dyn Transport,
+        options: &Options,
+        callback: &mut (dyn FnMut(&IterationRecord) -> bool + Send),
+    ) -> Result<Distributed<Vec<f64>>> {
+        let d = solve::<C>(t, options, callback)?;
+        Ok(Distributed {
+            cameras: d
+                .cameras
+                .iter()
+                .map(|c| {
+                    let mut v = Vec::with_capacity(C::WIRE_LEN);
+                    c.to_wire(&mut v);
+                    v
+                })
+                .collect(),
+            summary: d.summary,
+            shards: d.shards,
+            bytes_sent: d.bytes_sent,
+            bytes_received: d.bytes_received,
+            requests: d.requests,
+            reduced_system_bytes: d.reduced_system_bytes,
+            shard_counts: d.shard_counts,
+        })
+    }
+    struct Colmap<'a, 'b> {
+        t: &'a mut dyn Transport,
+        options: &'a Options,
+        callback: &'a mut (dyn FnMut(&IterationRecord) -> bool + Send + 'b),
+        rig: bool,
+    }
+    impl crate::intrinsics::ModelVisitor for Colmap<'_, '_> {
+        type Output = Result<Distributed<Vec<f64>>>;
+        fn visit<M: crate::intrinsics::Intrinsics>(self) -> Self::Output {
+            if self.rig {
+                typed::<crate::camera::RigCamera<M>>(self.t, self.options, self.callback)
+            } else {
+                typed::<crate::camera::ColmapCamera<M>>(self.t, self.options, self.callback)
+            }
+        }
+    }
+    match model.split_once(':') {
+        None if model == "kanatani" => typed::<crate::KanataniCamera>(transport, options, callback),
+        None if model == "bal" => typed::<crate::BalCamera>(transport, options, callback),
+        Some((kind @ ("colmap" | "rig"), name)) => crate::intrinsics::AnyModel::from_name(name)?
+            .visit(Colmap {
+                t: transport,
+                options,
+                callback,
+                rig: kind == "rig",
+            }),
+        _ => Err(Error::Distributed(format!(
+            "camera model {model:?}: expected kanatani, bal, colmap:MODEL or rig:MODEL"
+        ))),
+    }
+}
+
 /// Reads a reply's status; a failure becomes the shard's error.
 fn status(r: &mut Cursor, shard: usize) -> Result<()> {
     let s = r.one()?;
@@ -326,7 +430,7 @@ struct Remote<'t, C> {
     failure: Arc<Mutex<Option<Error>>>,
 }
 
-impl<C: Wire> Remote<'_, C> {
+impl<C: CameraModel> Remote<'_, C> {
     /// Sends `op` with `args`; `None` after a failure (recorded, and every
     /// later call short-circuits).
     fn ask(&mut self, op: Op, args: &[&[f64]]) -> Option<Vec<Vec<f64>>> {
@@ -390,7 +494,7 @@ impl<C: Wire> Remote<'_, C> {
     }
 }
 
-impl<C: Wire> PointSide<C> for Remote<'_, C> {
+impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
     fn cameras(&self) -> &[C] {
         &self.cameras
     }

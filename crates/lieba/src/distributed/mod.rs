@@ -29,9 +29,9 @@ pub mod output;
 mod shard;
 pub mod wire;
 
-pub use driver::{solve, Distributed, Interrupted, Transport};
+pub use driver::{solve, solve_model, Distributed, Transport};
 pub use shard::{split, Shard};
-pub use wire::{Op, Wire};
+pub use wire::Op;
 
 /// The shard of each point: the cameras are cut into `count` runs of
 /// consecutive indices (camera clusters) holding about equal numbers of
@@ -51,19 +51,33 @@ pub fn shard_of_points(
             weight[c as usize] += u64::from(n);
         }
     }
+    // Greedy runs: a run closes before a camera when adding it would
+    // overshoot the run's share of the weight left by more than half the
+    // camera's weight, or when the cameras with weight left are just
+    // enough for one per remaining run (so that no shard is empty while
+    // there are cameras enough).
     let total: u64 = weight.iter().sum();
-    let count = count.max(1) as u64;
-    let mut done = 0u64;
-    let cluster: Vec<u32> = weight
-        .iter()
-        .map(|&w| {
-            // The cluster whose share of the weight the camera's middle
-            // falls in.
-            let k = ((2 * done + w) * count / (2 * total.max(1))).min(count - 1);
-            done += w;
-            k as u32
-        })
-        .collect();
+    let mut positive_from = vec![0usize; num_cameras + 1];
+    for c in (0..num_cameras).rev() {
+        positive_from[c] = positive_from[c + 1] + usize::from(weight[c] > 0);
+    }
+    let mut cluster = vec![0u32; num_cameras];
+    let (mut k, mut run, mut before_run, mut done) = (0usize, 0u64, 0u64, 0u64);
+    for c in 0..num_cameras {
+        let w = weight[c];
+        if w > 0 && run > 0 && k + 1 < count {
+            let share = (total - before_run) as f64 / (count - k) as f64;
+            let must = positive_from[c] <= count - k - 1;
+            if must || run as f64 + w as f64 / 2.0 > share {
+                k += 1;
+                run = 0;
+                before_run = done;
+            }
+        }
+        cluster[c] = k as u32;
+        run += w;
+        done += w;
+    }
     first_camera
         .iter()
         .map(|&c| {

@@ -1,8 +1,10 @@
-//! Writing a distributed solve's BAL file without holding its
-//! observations: each shard writes its observations, sorted by point, to a
-//! part file beside the output ([`write_observations`]); the driver merges
-//! the parts as it writes ([`write_bal`]), giving the file that
-//! `lieba solve --output` writes for the same values.
+//! Writing a distributed solve's result without the driver holding the
+//! observations. A BAL file: each shard writes its observations, sorted by
+//! point, to a part file beside the output ([`write_observations`]); the
+//! driver merges the parts as it writes ([`write_bal`]), giving the file
+//! that `lieba solve --output` writes for the same values. A COLMAP model:
+//! a writer (a Ray task, not the driver) reads the model again and writes
+//! it back with the refined values ([`write_colmap`]).
 
 use crate::camera::BalCamera;
 use crate::error::{Error, Result};
@@ -126,4 +128,73 @@ pub fn write_bal(
         }
         Ok(())
     })
+}
+
+/// Writes the COLMAP model `input`, refined by a distributed solve with
+/// `options`, to the directory `output` in `input`'s format: the model is
+/// read again and its problem made again (the same one the shards made),
+/// given the solve's cameras (`cameras`: [`crate::CameraModel::to_wire`]
+/// of each) and points (`points[i]` is the problem's point `ids[i]`; the
+/// others keep their values), and written back as `lieba solve` writes it.
+/// Returns the warnings of reading and writing.
+pub fn write_colmap(
+    input: &Path,
+    output: &Path,
+    options: &crate::options::Options,
+    cameras: &[f64],
+    ids: &[u64],
+    points: &[[f64; 3]],
+) -> Result<Vec<String>> {
+    use crate::io::{ColmapKind, ColmapProblem, Format, ImageCamera, VisitColmap};
+    let format = Format::guess_input(input)?;
+    let (mut scene, mut warnings) = crate::io::read_scene(input, format)?;
+    struct Apply<'a> {
+        scene: &'a mut crate::io::Scene,
+        options: &'a crate::options::Options,
+        cameras: &'a [f64],
+        ids: &'a [u64],
+        points: &'a [[f64; 3]],
+    }
+    impl VisitColmap for Apply<'_> {
+        type Output = Result<()>;
+        fn visit<C: ImageCamera>(self) -> Result<()> {
+            let mut cp = ColmapProblem::<C>::new(self.scene, self.options)?;
+            let p = &mut cp.problem;
+            if self.cameras.len() != p.num_cameras() * C::WIRE_LEN {
+                return Err(Error::Distributed(format!(
+                    "{} camera numbers for a problem of {} cameras of {} numbers",
+                    self.cameras.len(),
+                    p.num_cameras(),
+                    C::WIRE_LEN
+                )));
+            }
+            for (c, v) in p
+                .cameras
+                .iter_mut()
+                .zip(self.cameras.chunks_exact(C::WIRE_LEN))
+            {
+                *c = C::from_wire(v);
+            }
+            for (&i, x) in self.ids.iter().zip(self.points) {
+                let Some(slot) = p.points.get_mut(i as usize) else {
+                    return Err(Error::Distributed(format!(
+                        "point {i} is beyond the problem's {}",
+                        p.num_points()
+                    )));
+                };
+                *slot = *x;
+            }
+            cp.write_back(self.scene)
+        }
+    }
+    ColmapKind::of(&scene)?.visit(Apply {
+        scene: &mut scene,
+        options,
+        cameras,
+        ids,
+        points,
+    })?;
+    std::fs::create_dir_all(output).map_err(|e| Error::io(output, e))?;
+    warnings.extend(crate::io::write_scene(output, format, &scene)?);
+    Ok(warnings)
 }

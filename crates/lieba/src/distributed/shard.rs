@@ -3,24 +3,60 @@
 //! partial sums. Its points live in chunks on its own threads, as on one
 //! machine ([`crate::lm::points::Chunks`]).
 
-use super::wire::{self, Cursor, Op, Wire, BEHIND, INDEFINITE, OK, UNDERDETERMINED};
+use super::wire::{self, Cursor, Op, BEHIND, INDEFINITE, OK, UNDERDETERMINED};
 use crate::blocks::{thread_pool, Chunk, Pattern, PoolLease};
-use crate::camera::{BalCamera, KanataniCamera};
+use crate::camera::{BalCamera, CameraModel, ColmapCamera, KanataniCamera, RigCamera};
 use crate::error::{Error, Result};
 use crate::gauge::{Gauge, GaugeParams};
+use crate::intrinsics::AnyModel;
 use crate::lm::points::{first_non_finite, CameraSums, Chunks, PointSide};
 use crate::options::Options;
 use crate::problem::{Observation, Problem};
 use std::path::Path;
 
-/// A shard of a distributed solve, of either camera model the distributed
-/// solve takes (the paper's camera, BAL's).
-pub enum Shard {
-    Kanatani(Box<ShardOf<KanataniCamera>>),
-    Bal(Box<ShardOf<BalCamera>>),
+/// A shard of a distributed solve, of any camera model (the type is
+/// rebuilt in the shard's process from [`CameraModel::wire_model`]).
+pub struct Shard(Box<dyn AnyShard>);
+
+/// What a shard does, whatever its camera model ([`ShardOf`]).
+trait AnyShard: Send {
+    fn handle(&mut self, request: &[f64]) -> Vec<f64>;
+    fn points(&self) -> (&[u64], &[[f64; 3]]);
+    fn counts(&self) -> (usize, usize);
+    fn observations(&self) -> Vec<(u32, u64, [f64; 2])>;
+    fn model(&self) -> String;
+}
+
+impl<C: GaugeParams> AnyShard for ShardOf<C> {
+    fn handle(&mut self, request: &[f64]) -> Vec<f64> {
+        ShardOf::handle(self, request)
+    }
+    fn points(&self) -> (&[u64], &[[f64; 3]]) {
+        (&self.file_index, &self.problem().points)
+    }
+    fn counts(&self) -> (usize, usize) {
+        (
+            self.problem().num_points(),
+            self.problem().num_observations(),
+        )
+    }
+    fn observations(&self) -> Vec<(u32, u64, [f64; 2])> {
+        self.problem()
+            .observations()
+            .iter()
+            .map(|o| (o.camera, self.file_index[o.point as usize], o.xy))
+            .collect()
+    }
+    fn model(&self) -> String {
+        C::wire_model()
+    }
 }
 
 impl Shard {
+    fn of<C: GaugeParams>(problem: Problem<C>, ids: Vec<u64>, options: &Options) -> Result<Shard> {
+        Ok(Shard(Box::new(ShardOf::new(problem, ids, options)?)))
+    }
+
     /// Shard `index` of `count` of a BAL file: one pass over the
     /// observation lines assigns the points ([`super::shard_of_points`]),
     /// a second reads this shard's points and observations only. Returns
@@ -49,79 +85,117 @@ impl Shard {
         let reader = std::io::BufReader::with_capacity(1 << 20, file);
         let (problem, warnings, file_index) =
             crate::io::bal::read_bal_part(path, reader, len, Some(&keep))?;
-        let shard = ShardOf::new(
-            problem,
-            file_index.into_iter().map(u64::from).collect(),
-            options,
-        )?;
-        Ok((Shard::Bal(Box::new(shard)), warnings))
+        let ids = file_index.into_iter().map(u64::from).collect();
+        Ok((Shard::of(problem, ids, options)?, warnings))
     }
 
-    /// A shard from a part made by [`split`] (the Python package sends
-    /// parts of a problem it holds so).
+    /// Shard `index` of `count` of a COLMAP model (text or binary): the
+    /// shard reads the model, makes the problem COLMAP's bundle adjuster
+    /// would solve with `options` (as `lieba solve` does: refined and held
+    /// parameters, shared cameras, rigs) and keeps its part; the point
+    /// indices are the problem's (`write_colmap` writes the result back).
+    /// Returns the setup's warnings.
+    pub fn from_colmap(
+        path: &Path,
+        index: usize,
+        count: usize,
+        options: &Options,
+    ) -> Result<(Shard, Vec<String>)> {
+        check_index(index, count)?;
+        let (scene, mut warnings) =
+            crate::io::read_scene(path, crate::io::Format::guess_input(path)?)?;
+        struct Part<'a> {
+            scene: &'a crate::io::Scene,
+            options: &'a Options,
+            index: usize,
+            count: usize,
+        }
+        impl crate::io::VisitColmap for Part<'_> {
+            type Output = Result<(Shard, Vec<String>)>;
+            fn visit<C: crate::io::ImageCamera>(self) -> Self::Output {
+                let cp = crate::io::ColmapProblem::<C>::new(self.scene, self.options)?;
+                let ids = assignment(&cp.problem, self.count)?.swap_remove(self.index);
+                let part = encode_part(&cp.problem, &ids);
+                drop(cp);
+                let (problem, ids) = decode_part::<C>(&part)?;
+                Ok((Shard::of(problem, ids, self.options)?, Vec::new()))
+            }
+        }
+        let (shard, w) = crate::io::visit_colmap(
+            &scene,
+            Part {
+                scene: &scene,
+                options,
+                index,
+                count,
+            },
+        )??;
+        warnings.extend(w);
+        Ok((shard, warnings))
+    }
+
+    /// A shard from a part made by [`split`] of a problem of camera model
+    /// `model` ([`CameraModel::wire_model`]).
     pub fn from_part(model: &str, part: &[f64], options: &Options) -> Result<Shard> {
-        match model {
-            "kanatani" => {
-                let (p, ids) = decode_part::<KanataniCamera>(part)?;
-                Ok(Shard::Kanatani(Box::new(ShardOf::new(p, ids, options)?)))
+        struct Build<'a> {
+            part: &'a [f64],
+            options: &'a Options,
+            rig: bool,
+        }
+        impl crate::intrinsics::ModelVisitor for Build<'_> {
+            type Output = Result<Shard>;
+            fn visit<M: crate::intrinsics::Intrinsics>(self) -> Self::Output {
+                if self.rig {
+                    Shard::build::<RigCamera<M>>(self.part, self.options)
+                } else {
+                    Shard::build::<ColmapCamera<M>>(self.part, self.options)
+                }
             }
-            "bal" => {
-                let (p, ids) = decode_part::<BalCamera>(part)?;
-                Ok(Shard::Bal(Box::new(ShardOf::new(p, ids, options)?)))
-            }
-            other => Err(Error::Distributed(format!(
-                "camera model {other:?}: a distributed solve takes 'kanatani' or 'bal'"
+        }
+        let colmap = |name: &str, rig| -> Result<Shard> {
+            AnyModel::from_name(name)?.visit(Build { part, options, rig })
+        };
+        match model.split_once(':') {
+            None if model == "kanatani" => Shard::build::<KanataniCamera>(part, options),
+            None if model == "bal" => Shard::build::<BalCamera>(part, options),
+            Some(("colmap", name)) => colmap(name, false),
+            Some(("rig", name)) => colmap(name, true),
+            _ => Err(Error::Distributed(format!(
+                "camera model {model:?}: expected kanatani, bal, colmap:MODEL or rig:MODEL"
             ))),
         }
     }
 
-    /// The camera model's name ([`Wire::MODEL`]).
-    pub fn model(&self) -> &'static str {
-        match self {
-            Shard::Kanatani(_) => KanataniCamera::MODEL,
-            Shard::Bal(_) => BalCamera::MODEL,
-        }
+    fn build<C: GaugeParams>(part: &[f64], options: &Options) -> Result<Shard> {
+        let (p, ids) = decode_part::<C>(part)?;
+        Shard::of(p, ids, options)
+    }
+
+    /// The camera model's name ([`CameraModel::wire_model`]).
+    pub fn model(&self) -> String {
+        self.0.model()
     }
 
     /// Answers one request; failures are replies too (status first).
     pub fn handle(&mut self, request: &[f64]) -> Vec<f64> {
-        match self {
-            Shard::Kanatani(s) => s.handle(request),
-            Shard::Bal(s) => s.handle(request),
-        }
+        self.0.handle(request)
     }
 
     /// Per point of the shard: its index in the whole problem, and its
     /// coordinates now (the caller's frame after [`Op::Restore`]).
     pub fn points(&self) -> (&[u64], &[[f64; 3]]) {
-        match self {
-            Shard::Kanatani(s) => (&s.file_index, &s.problem().points),
-            Shard::Bal(s) => (&s.file_index, &s.problem().points),
-        }
+        self.0.points()
     }
 
     /// Points and observations of the shard.
     pub fn counts(&self) -> (usize, usize) {
-        match self {
-            Shard::Kanatani(s) => (s.problem().num_points(), s.problem().num_observations()),
-            Shard::Bal(s) => (s.problem().num_points(), s.problem().num_observations()),
-        }
+        self.0.counts()
     }
 
     /// The shard's observations (camera, index of the point in the whole
     /// problem, x, y), by point then camera: for writing the result.
     pub fn observations(&self) -> Vec<(u32, u64, [f64; 2])> {
-        fn of<C: Wire + GaugeParams>(s: &ShardOf<C>) -> Vec<(u32, u64, [f64; 2])> {
-            s.problem()
-                .observations()
-                .iter()
-                .map(|o| (o.camera, s.file_index[o.point as usize], o.xy))
-                .collect()
-        }
-        match self {
-            Shard::Kanatani(s) => of(s),
-            Shard::Bal(s) => of(s),
-        }
+        self.0.observations()
     }
 }
 
@@ -145,7 +219,15 @@ fn empty_shard(path: &Path, index: usize, count: usize) -> Error {
 /// Splits a problem into the parts of `count` shards ([`Shard::from_part`]),
 /// by the assignment of [`super::shard_of_points`]. Points no observation
 /// names go nowhere.
-pub fn split<C: Wire>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<f64>>> {
+pub fn split<C: CameraModel>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<f64>>> {
+    Ok(assignment(problem, count)?
+        .iter()
+        .map(|ids| encode_part(problem, ids))
+        .collect())
+}
+
+/// The points of each of `count` shards ([`super::shard_of_points`]).
+fn assignment<C: CameraModel>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<usize>>> {
     check_index(0, count)?;
     let mut first = vec![u32::MAX; problem.num_points()];
     let mut length = vec![0u32; problem.num_points()];
@@ -155,30 +237,36 @@ pub fn split<C: Wire>(problem: &Problem<C>, count: usize) -> Result<Vec<Vec<f64>
         length[o.point as usize] += 1;
     }
     let shard_of = super::shard_of_points(&first, &length, problem.num_cameras(), count);
-    (0..count)
-        .map(|k| {
-            let ids: Vec<usize> = (0..problem.num_points())
-                .filter(|&a| shard_of[a] == k as u32)
-                .collect();
-            if ids.is_empty() {
-                return Err(Error::Distributed(format!(
-                    "shard {k} of {count} gets no point: use fewer shards"
-                )));
-            }
-            Ok(encode_part(problem, &ids))
-        })
-        .collect()
+    let mut ids = vec![Vec::new(); count];
+    for (a, &k) in shard_of.iter().enumerate() {
+        if k != u32::MAX {
+            ids[k as usize].push(a);
+        }
+    }
+    if let Some(k) = ids.iter().position(|v| v.is_empty()) {
+        let mut lowest: Vec<u32> = first.iter().copied().filter(|&c| c != u32::MAX).collect();
+        lowest.sort_unstable();
+        lowest.dedup();
+        return Err(Error::Distributed(format!(
+            "shard {k} of {count} gets no point (a point goes with its lowest camera, and {} \
+             cameras are one's lowest): use fewer shards",
+            lowest.len()
+        )));
+    }
+    Ok(ids)
 }
 
-/// A part: [nc, np, no, cameras (LEN each), constant bits per camera,
-/// points (3 each), constant flag per point, index in the whole problem
-/// per point, observations (camera, local point, x, y)].
-fn encode_part<C: Wire>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> {
+/// A part: [nc, np, no, cameras (WIRE_LEN each), constant bits per
+/// camera, points (3 each), constant flag per point, index in the whole
+/// problem per point, observations (camera, local point, x, y), then the
+/// shared parameter blocks: 0, or 1, the unknown of each camera parameter
+/// (nc × DIM), the number of block starts and the starts].
+fn encode_part<C: CameraModel>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> {
     let nc = problem.num_cameras();
     let no: usize = ids.iter().map(|&a| problem.observations_of(a).len()).sum();
-    let mut v = Vec::with_capacity(3 + nc * (C::LEN + 1) + ids.len() * 5 + no * 4);
+    let mut v = Vec::with_capacity(3 + nc * (C::WIRE_LEN + 1) + ids.len() * 5 + no * 4);
     v.extend([nc as f64, ids.len() as f64, no as f64]);
-    problem.cameras.iter().for_each(|c| c.write(&mut v));
+    problem.cameras.iter().for_each(|c| c.to_wire(&mut v));
     v.extend(problem.fixed().iter().map(|&f| f as f64));
     ids.iter()
         .for_each(|&a| v.extend_from_slice(&problem.points[a]));
@@ -192,16 +280,31 @@ fn encode_part<C: Wire>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> {
             v.extend([o.camera as f64, l as f64, o.xy[0], o.xy[1]]);
         }
     }
+    push_layout(&mut v, problem.layout());
     v
 }
 
-fn decode_part<C: Wire>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
+/// The shared parameter blocks: 0, or 1, the unknowns, the count of block
+/// starts and the starts.
+fn push_layout(v: &mut Vec<f64>, layout: Option<&crate::problem::Layout>) {
+    match layout {
+        None => v.push(0.0),
+        Some(layout) => {
+            v.push(1.0);
+            v.extend(layout.unknowns().iter().map(|&u| f64::from(u)));
+            v.push(layout.block_starts().len() as f64);
+            v.extend(layout.block_starts().iter().map(|&b| f64::from(b)));
+        }
+    }
+}
+
+fn decode_part<C: CameraModel>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
     let mut r = Cursor::new(v, "shard's part");
     let (nc, np, no) = (r.index()?, r.index()?, r.index()?);
     let cameras: Vec<C> = r
-        .take(nc * C::LEN)?
-        .chunks_exact(C::LEN)
-        .map(C::read)
+        .take(nc * C::WIRE_LEN)?
+        .chunks_exact(C::WIRE_LEN)
+        .map(C::from_wire)
         .collect();
     let fixed: Vec<u32> = r.take(nc)?.iter().map(|&f| f as u32).collect();
     let points: Vec<[f64; 3]> = r
@@ -225,7 +328,17 @@ fn decode_part<C: Wire>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
             xy: [o[2], o[3]],
         });
     }
+    let layout = match r.one()? {
+        0.0 => None,
+        _ => {
+            let unknown = r.take(nc * C::DIM)?.iter().map(|&u| u as u32).collect();
+            let n = r.index()?;
+            let starts = r.take(n)?.iter().map(|&b| b as u32).collect();
+            Some(crate::problem::Layout::from_parts(unknown, starts)?)
+        }
+    };
     let mut problem = Problem::new(cameras, points, observations)?;
+    problem.layout = layout;
     for (k, &mask) in fixed.iter().enumerate() {
         for p in 0..C::DIM {
             if mask & (1 << p) != 0 {
@@ -242,7 +355,7 @@ fn decode_part<C: Wire>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
 }
 
 /// A shard of one camera model.
-pub struct ShardOf<C: Wire + GaugeParams> {
+pub struct ShardOf<C: GaugeParams> {
     options: Options,
     file_index: Vec<u64>,
     /// The cameras the shard's observations see, ascending.
@@ -263,15 +376,9 @@ pub struct ShardOf<C: Wire + GaugeParams> {
     scaled: Vec<f64>,
 }
 
-impl<C: Wire + GaugeParams> ShardOf<C> {
+impl<C: GaugeParams> ShardOf<C> {
     fn new(problem: Problem<C>, file_index: Vec<u64>, options: &Options) -> Result<Self> {
         options.validate()?;
-        if problem.layout().is_some() {
-            return Err(Error::Distributed(
-                "cameras that share parameters are not distributed yet: solve on one machine"
-                    .into(),
-            ));
-        }
         let nc = problem.num_cameras();
         let mut touched: Vec<u32> = problem.observations().iter().map(|o| o.camera).collect();
         touched.sort_unstable();
@@ -338,9 +445,9 @@ impl<C: Wire + GaugeParams> ShardOf<C> {
             Op::SetState => {
                 let nc = self.cameras_new.len();
                 let cams: Vec<C> = r
-                    .take(nc * C::LEN)?
-                    .chunks_exact(C::LEN)
-                    .map(C::read)
+                    .take(nc * C::WIRE_LEN)?
+                    .chunks_exact(C::WIRE_LEN)
+                    .map(C::from_wire)
                     .collect();
                 let p = self.chunks();
                 let np = p.problem.num_points();
@@ -354,7 +461,7 @@ impl<C: Wire + GaugeParams> ShardOf<C> {
             Op::State => {
                 let p = self.problem();
                 let mut out = vec![OK];
-                p.cameras.iter().for_each(|c| c.write(&mut out));
+                p.cameras.iter().for_each(|c| c.to_wire(&mut out));
                 p.points.iter().for_each(|x| out.extend_from_slice(x));
                 Ok(out)
             }
@@ -493,7 +600,7 @@ impl<C: Wire + GaugeParams> ShardOf<C> {
     }
 
     /// [OK, nc, np, no, free points, any constant point, cameras, constant
-    /// bits per camera, observations per camera, touched cameras (count,
+    /// bits per camera, the shared blocks (`push_layout`), observations per camera, touched cameras (count,
     /// ids), camera pairs (count, a b …)].
     fn info(&self) -> Vec<f64> {
         let p = self.problem();
@@ -504,7 +611,7 @@ impl<C: Wire + GaugeParams> ShardOf<C> {
             (None, None) => &[],
         };
         let mut out =
-            Vec::with_capacity(8 + nc * (C::LEN + 2) + self.touched.len() + 2 * pairs.len());
+            Vec::with_capacity(8 + nc * (C::WIRE_LEN + 2) + self.touched.len() + 2 * pairs.len());
         out.extend([
             OK,
             nc as f64,
@@ -513,8 +620,9 @@ impl<C: Wire + GaugeParams> ShardOf<C> {
             p.fixed_points().iter().filter(|f| !**f).count() as f64,
             f64::from(u8::from(p.fixed_points().iter().any(|&f| f))),
         ]);
-        p.cameras.iter().for_each(|c| c.write(&mut out));
+        p.cameras.iter().for_each(|c| c.to_wire(&mut out));
         out.extend(p.fixed().iter().map(|&f| f as f64));
+        push_layout(&mut out, p.layout());
         let mut per_camera = vec![0u64; nc];
         for o in p.observations() {
             per_camera[o.camera as usize] += 1;

@@ -2,7 +2,6 @@
 //! flat arrays of f64 (indices and counts are exact in f64 below 2⁵³), so
 //! that the transport (Ray, through the Python package) moves plain bytes.
 
-use crate::camera::{BalCamera, CameraModel, KanataniCamera};
 use crate::error::{Error, Result};
 
 /// The requests a shard answers; the first number of a request.
@@ -68,57 +67,6 @@ pub(crate) const INDEFINITE: f64 = 2.0;
 pub(crate) const UNDERDETERMINED: f64 = 3.0;
 /// An error given as its message (UTF-8 bytes, one per number).
 pub(crate) const MESSAGE: f64 = 9.0;
-
-/// A camera as numbers on the wire, exactly (every field an f64).
-pub trait Wire: CameraModel {
-    /// The name the Python package uses for the model.
-    const MODEL: &'static str;
-    const LEN: usize;
-    fn write(&self, out: &mut Vec<f64>);
-    fn read(v: &[f64]) -> Self;
-}
-
-fn mat3(v: &[f64]) -> crate::so3::Mat3 {
-    [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]]
-}
-
-impl Wire for KanataniCamera {
-    const MODEL: &'static str = "kanatani";
-    const LEN: usize = 15;
-    fn write(&self, out: &mut Vec<f64>) {
-        out.extend_from_slice(&[self.f, self.u0, self.v0]);
-        out.extend_from_slice(&self.t);
-        self.r.iter().for_each(|row| out.extend_from_slice(row));
-    }
-    fn read(v: &[f64]) -> Self {
-        KanataniCamera {
-            f: v[0],
-            u0: v[1],
-            v0: v[2],
-            t: [v[3], v[4], v[5]],
-            r: mat3(&v[6..15]),
-        }
-    }
-}
-
-impl Wire for BalCamera {
-    const MODEL: &'static str = "bal";
-    const LEN: usize = 15;
-    fn write(&self, out: &mut Vec<f64>) {
-        self.r.iter().for_each(|row| out.extend_from_slice(row));
-        out.extend_from_slice(&self.t);
-        out.extend_from_slice(&[self.f, self.k1, self.k2]);
-    }
-    fn read(v: &[f64]) -> Self {
-        BalCamera {
-            r: mat3(&v[0..9]),
-            t: [v[9], v[10], v[11]],
-            f: v[12],
-            k1: v[13],
-            k2: v[14],
-        }
-    }
-}
 
 /// Reads a reply or request front to back, failing (not panicking) when it
 /// is shorter than its header says.

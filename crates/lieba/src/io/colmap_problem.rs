@@ -858,21 +858,75 @@ pub fn refine_scene(
             Ok((summary, std::mem::take(&mut cp.warnings)))
         }
     }
-    impl<S: SolveColmap> crate::intrinsics::ModelVisitor for Visit<'_, S> {
+    impl<S: SolveColmap> VisitColmap for Visit<'_, S> {
         type Output = Result<(crate::Summary, Vec<String>)>;
-        fn visit<M: Intrinsics>(self) -> Self::Output {
-            let rigs = self.scene.rigs.as_ref();
-            if rigs.is_some_and(|r| r.has_multi_sensor_rig()) {
-                self.run::<RigCamera<M>>()
-            } else {
-                self.run::<ColmapCamera<M>>()
-            }
+        fn visit<C: ImageCamera>(self) -> Self::Output {
+            self.run::<C>()
         }
     }
-    let model = scene_model(scene)?;
-    model.visit(Visit {
+    ColmapKind::of(scene)?.visit(Visit {
         scene,
         options,
         solver,
     })
+}
+
+/// Something done with the problem type of a COLMAP model: [`ColmapCamera`]
+/// or [`RigCamera`] of its camera model ([`visit_colmap`]).
+pub trait VisitColmap {
+    type Output;
+    fn visit<C: ImageCamera>(self) -> Self::Output;
+}
+
+/// Calls `v.visit::<C>()` with the problem type of `scene`: [`RigCamera`]s
+/// of its camera model when it has a rig of several sensors,
+/// [`ColmapCamera`]s otherwise.
+pub fn visit_colmap<V: VisitColmap>(scene: &Scene, v: V) -> Result<V::Output> {
+    Ok(ColmapKind::of(scene)?.visit(v))
+}
+
+/// The problem type of a scene, known before a visitor borrows it
+/// ([`visit_colmap`] for one that only reads it).
+#[derive(Clone, Copy, Debug)]
+pub struct ColmapKind {
+    model: AnyModel,
+    rig: bool,
+}
+
+impl ColmapKind {
+    pub fn of(scene: &Scene) -> Result<ColmapKind> {
+        Ok(ColmapKind {
+            model: scene_model(scene)?,
+            rig: has_rig(scene),
+        })
+    }
+
+    pub fn visit<V: VisitColmap>(self, v: V) -> V::Output {
+        visit_model(self.model, self.rig, v)
+    }
+}
+
+fn has_rig(scene: &Scene) -> bool {
+    scene
+        .rigs
+        .as_ref()
+        .is_some_and(|r| r.has_multi_sensor_rig())
+}
+
+fn visit_model<V: VisitColmap>(model: AnyModel, rig: bool, v: V) -> V::Output {
+    struct Model<V> {
+        v: V,
+        rig: bool,
+    }
+    impl<V: VisitColmap> crate::intrinsics::ModelVisitor for Model<V> {
+        type Output = V::Output;
+        fn visit<M: Intrinsics>(self) -> V::Output {
+            if self.rig {
+                self.v.visit::<RigCamera<M>>()
+            } else {
+                self.v.visit::<ColmapCamera<M>>()
+            }
+        }
+    }
+    model.visit(Model { v, rig })
 }

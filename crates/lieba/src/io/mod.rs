@@ -24,7 +24,10 @@ pub use bundler::{looks_like_bundler, parse_bundler, read_bundler, write_bundler
 pub use colmap::{
     is_colmap_dir, read_colmap_binary, read_colmap_text, write_colmap_binary, write_colmap_text,
 };
-pub use colmap_problem::{refine_scene, scene_model, ColmapProblem, ImageCamera, SolveColmap};
+pub use colmap_problem::{
+    refine_scene, scene_model, visit_colmap, ColmapKind, ColmapProblem, ImageCamera, SolveColmap,
+    VisitColmap,
+};
 pub use format::{conversion_warnings, read_scene, write_ply, write_scene, Format};
 pub use matches::{parse_matches, read_matches};
 pub use npz::{write_npz, NpyArray};
