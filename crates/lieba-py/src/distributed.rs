@@ -3,8 +3,8 @@
 //! driver's LM loop calls a Python transport for each request.
 
 use crate::{array2, camera_rows_kanatani, options_from, to_py, with_signals, Inner, PyProblem};
-use lieba::distributed::{self, Shard, Transport, Wire};
-use lieba::{BalCamera, GaugeParams, KanataniCamera, Options};
+use lieba::distributed::{self, Shard, Transport};
+use lieba::{BalCamera, CameraModel, KanataniCamera};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -57,6 +57,27 @@ impl PyShard {
             .detach(|| Shard::from_bal(&path, index, count, &options))
             .map_err(to_py)?;
         Ok(PyShard { shard, warnings })
+    }
+
+    /// Shard `index` of `count` of the COLMAP model at `path`, read by itself.
+    #[staticmethod]
+    fn from_colmap(
+        py: Python<'_>,
+        path: PathBuf,
+        index: usize,
+        count: usize,
+        options: &Bound<'_, PyDict>,
+    ) -> PyResult<Self> {
+        let options = options_from(options)?;
+        let (shard, warnings) = py
+            .detach(|| Shard::from_colmap(&path, index, count, &options))
+            .map_err(to_py)?;
+        Ok(PyShard { shard, warnings })
+    }
+
+    /// The camera model's name (`kanatani`, `bal`, `colmap:MODEL`, `rig:MODEL`).
+    fn model(&self) -> String {
+        self.shard.model()
     }
 
     /// A shard from a part made by `split`.
@@ -158,10 +179,11 @@ impl Transport for PyTransport {
     }
 }
 
-/// Runs the distributed solve whose shards `transport` reaches. Returns
-/// (summary JSON, stop reason or None, warnings, camera rows as
-/// `lieba.CAMERA_COLUMNS`, cameras as bytes for `refined`/`write_bal_parts`,
-/// statistics).
+/// Runs the distributed solve whose shards `transport` reaches, for camera
+/// model `model` (`_Shard.model()`). Returns (summary JSON, stop reason or
+/// None, warnings, camera rows (`lieba.CAMERA_COLUMNS` for the paper's and
+/// BAL's cameras, the wire numbers for COLMAP's), cameras as bytes for
+/// `refined`/`write_bal_parts`/`write_colmap`, statistics).
 #[pyfunction]
 #[pyo3(signature = (model, transport, options, callback=None))]
 #[allow(clippy::type_complexity)]
@@ -185,85 +207,81 @@ pub fn solve_distributed<'py>(
         callable: transport,
         error: Arc::clone(&error),
     };
-    /// The solve, and what Python keeps of it: the summary and
-    /// statistics, the camera rows, the cameras on the wire.
-    type Kept = ((lieba::Summary, Stats), Vec<f64>, Vec<f64>);
-    fn run<C: GaugeParams>(
-        t: &mut PyTransport,
-        options: &Options,
-        on_trial: &mut (dyn FnMut(&lieba::IterationRecord) -> bool + Send),
-        row: fn(&C) -> Vec<f64>,
-    ) -> lieba::Result<Kept> {
-        let d = distributed::solve::<C>(t, options, on_trial)?;
-        let mut wire = Vec::with_capacity(d.cameras.len() * C::WIRE_LEN);
-        d.cameras.iter().for_each(|c| c.to_wire(&mut wire));
-        let rows = d.cameras.iter().flat_map(row).collect();
-        Ok((strip(d), rows, wire))
-    }
-    let (result, stop, width) = match model {
-        "kanatani" => {
-            let row: fn(&KanataniCamera) -> Vec<f64> = |c| camera_rows_kanatani(c).to_vec();
-            let (r, stop) = with_signals(py, callback, |cb| run(&mut t, &options, cb, row))?;
-            (r, stop, 15)
-        }
-        "bal" => {
-            let row: fn(&BalCamera) -> Vec<f64> = |c| c.to_params().to_vec();
-            let (r, stop) = with_signals(py, callback, |cb| run(&mut t, &options, cb, row))?;
-            (r, stop, 9)
-        }
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "camera model {other:?}: a distributed solve takes 'kanatani' or 'bal'"
-            )))
-        }
-    };
+    let (result, stop) = with_signals(py, callback, |cb| {
+        distributed::solve_model(model, &mut t, &options, cb)
+    })?;
     if let Some(e) = error.lock().ok().and_then(|mut e| e.take()) {
         return Err(e);
     }
-    let (stats, rows, wire) = result.map_err(to_py)?;
-    let summary = &stats.0;
+    let d = result.map_err(to_py)?;
+    let wire: Vec<f64> = d.cameras.concat();
+    let (rows, width): (Vec<f64>, usize) = match model {
+        "kanatani" => (
+            d.cameras
+                .iter()
+                .flat_map(|w| camera_rows_kanatani(&KanataniCamera::from_wire(w)))
+                .collect(),
+            15,
+        ),
+        "bal" => (
+            d.cameras
+                .iter()
+                .flat_map(|w| BalCamera::from_wire(w).to_params())
+                .collect(),
+            9,
+        ),
+        _ => (wire.clone(), d.cameras.first().map_or(0, Vec::len)),
+    };
     let mut warnings: Vec<String> = options.threads_warning().into_iter().collect();
-    warnings.extend(summary.warnings());
-    let json = serde_json::to_string(summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let d = PyDict::new(py);
-    d.set_item("shards", stats.1.shards)?;
-    d.set_item("bytes_sent", stats.1.bytes_sent)?;
-    d.set_item("bytes_received", stats.1.bytes_received)?;
-    d.set_item("requests", stats.1.requests)?;
-    d.set_item("reduced_system_bytes", stats.1.reduced_system_bytes)?;
-    d.set_item("shard_counts", stats.1.shard_counts.clone())?;
+    warnings.extend(d.summary.warnings());
+    let json =
+        serde_json::to_string(&d.summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let stats = PyDict::new(py);
+    stats.set_item("shards", d.shards)?;
+    stats.set_item("bytes_sent", d.bytes_sent)?;
+    stats.set_item("bytes_received", d.bytes_received)?;
+    stats.set_item("requests", d.requests)?;
+    stats.set_item("reduced_system_bytes", d.reduced_system_bytes)?;
+    stats.set_item("shard_counts", d.shard_counts.clone())?;
     Ok((
         json,
         stop,
         warnings,
         array2(py, rows, width)?,
         bytes(py, &wire)?,
-        d,
+        stats,
     ))
 }
 
-/// What the Python side keeps of a solve besides its cameras.
-struct Stats {
-    shards: usize,
-    bytes_sent: u64,
-    bytes_received: u64,
-    requests: u64,
-    reduced_system_bytes: u64,
-    shard_counts: Vec<[usize; 4]>,
+/// Writes the COLMAP model `input` refined by a distributed solve to the
+/// directory `output` (in `input`'s format): `cameras` as bytes from
+/// `solve_distributed`, the points by the problem's indices `ids`.
+/// Returns the warnings.
+#[pyfunction]
+pub fn write_colmap(
+    py: Python<'_>,
+    input: PathBuf,
+    output: PathBuf,
+    options: &Bound<'_, PyDict>,
+    cameras: &[u8],
+    ids: PyReadonlyArray1<u64>,
+    points: PyReadonlyArray2<f64>,
+) -> PyResult<Vec<String>> {
+    let options = options_from(options)?;
+    let cameras = f64s(cameras)?;
+    let ids = ids.as_slice()?.to_vec();
+    let xs = rows3(&points);
+    py.detach(|| distributed::output::write_colmap(&input, &output, &options, &cameras, &ids, &xs))
+        .map_err(to_py)
 }
 
-fn strip<C>(d: distributed::Distributed<C>) -> (lieba::Summary, Stats) {
-    (
-        d.summary,
-        Stats {
-            shards: d.shards,
-            bytes_sent: d.bytes_sent,
-            bytes_received: d.bytes_received,
-            requests: d.requests,
-            reduced_system_bytes: d.reduced_system_bytes,
-            shard_counts: d.shard_counts,
-        },
-    )
+fn rows3(points: &PyReadonlyArray2<f64>) -> Vec<[f64; 3]> {
+    points
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2]])
+        .collect()
 }
 
 fn cameras_of<C: CameraModel>(wire: &[u8]) -> PyResult<Vec<C>> {
@@ -290,12 +308,7 @@ pub fn write_bal_parts(
 ) -> PyResult<()> {
     let cameras = cameras_of::<BalCamera>(cameras)?;
     let ids = ids.as_slice()?.to_vec();
-    let xs: Vec<[f64; 3]> = points
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| [r[0], r[1], r[2]])
-        .collect();
+    let xs = rows3(&points);
     py.detach(|| distributed::output::write_bal(&path, &cameras, &ids, &xs, &parts))
         .map_err(to_py)
 }

@@ -684,6 +684,7 @@ fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(distributed::solve_distributed, m)?)?;
     m.add_function(wrap_pyfunction!(distributed::write_bal_parts, m)?)?;
     m.add_function(wrap_pyfunction!(distributed::refined, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::write_colmap, m)?)?;
     // The distributed solve's requests: name -> (code, changes the state).
     let ops = PyDict::new(m.py());
     for op in lieba::distributed::Op::ALL {

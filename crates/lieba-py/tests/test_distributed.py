@@ -214,3 +214,28 @@ def test_the_shell_command_writes_the_json_and_the_output(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "lieba.distributed", str(tmp_path / "none.bal")],
                          capture_output=True, text=True, timeout=600)
     assert bad.returncode == 1 and "no such file" in bad.stderr
+
+
+MAUPERTUIS = DATA / "colmap-maupertuis"
+
+
+@pytest.mark.parametrize("shards", [1, 3])
+def test_a_colmap_model_is_refined_as_lieba_solve_refines_it(tmp_path, shards):
+    pycolmap = pytest.importorskip("pycolmap")
+    from lieba import colmap
+    single_out, out = tmp_path / "single", tmp_path / "distributed"
+    # The model has 5 images that see a point through 2 keypoints: merged.
+    with pytest.warns(UserWarning, match="several keypoints"):
+        single = colmap.refine(MAUPERTUIS, single_out, threads=1)
+    with pytest.warns(UserWarning, match="several keypoints") as said:
+        result = ld.solve(MAUPERTUIS, shards=shards, output=out, threads=1)
+    assert len([w for w in said if "several keypoints" in str(w.message)]) == 1, "said once"
+    a, b = single, result.summary
+    assert a.iterations == b.iterations and a.termination["reason"] == b.termination["reason"]
+    assert abs(a.final_cost_px2 - b.final_cost_px2) <= 1e-9 * a.final_cost_px2
+    ra, rb = pycolmap.Reconstruction(str(single_out)), pycolmap.Reconstruction(str(out))
+    assert set(ra.points3D) == set(rb.points3D) and set(ra.images) == set(rb.images)
+    for pid, p in ra.points3D.items():
+        np.testing.assert_allclose(rb.points3D[pid].xyz, p.xyz, rtol=1e-9, atol=1e-9)
+    for cid, c in ra.cameras.items():
+        np.testing.assert_allclose(rb.cameras[cid].params, c.params, rtol=1e-9)

@@ -19,7 +19,7 @@ use std::path::Path;
 pub struct Shard(Box<dyn AnyShard>);
 
 /// What a shard does, whatever its camera model ([`ShardOf`]).
-trait AnyShard: Send {
+trait AnyShard: Send + Sync {
     fn handle(&mut self, request: &[f64]) -> Vec<f64>;
     fn points(&self) -> (&[u64], &[[f64; 3]]);
     fn counts(&self) -> (usize, usize);
@@ -113,12 +113,13 @@ impl Shard {
         impl crate::io::VisitColmap for Part<'_> {
             type Output = Result<(Shard, Vec<String>)>;
             fn visit<C: crate::io::ImageCamera>(self) -> Self::Output {
-                let cp = crate::io::ColmapProblem::<C>::new(self.scene, self.options)?;
+                let mut cp = crate::io::ColmapProblem::<C>::new(self.scene, self.options)?;
+                let warnings = std::mem::take(&mut cp.warnings);
                 let ids = assignment(&cp.problem, self.count)?.swap_remove(self.index);
                 let part = encode_part(&cp.problem, &ids);
                 drop(cp);
                 let (problem, ids) = decode_part::<C>(&part)?;
-                Ok((Shard::of(problem, ids, self.options)?, Vec::new()))
+                Ok((Shard::of(problem, ids, self.options)?, warnings))
             }
         }
         let (shard, w) = crate::io::visit_colmap(

@@ -84,8 +84,9 @@ def _peak_rss_bytes() -> int:
 
 class ShardActor:
     """One shard, as a Ray actor (``ray.remote(ShardActor)``): it reads its
-    part itself (``kind`` "bal": `source` is the file's path; "part":
-    `source` is the camera model and `part` the bytes of `_lieba.split`)."""
+    part itself (``kind`` "bal": `source` is the file's path; "colmap": a
+    COLMAP model's directory; "part": `source` is the camera model and
+    `part` the bytes of `_lieba.split`)."""
 
     def __init__(self, kind: str, source: str, part: Optional[bytes], index: int, count: int,
                  options: Dict[str, Any]) -> None:
@@ -96,6 +97,8 @@ class ShardActor:
         try:
             if kind == "bal":
                 self.shard = _lieba._Shard.from_bal(source, index, count, options)
+            elif kind == "colmap":
+                self.shard = _lieba._Shard.from_colmap(source, index, count, options)
             else:
                 self.shard = _lieba._Shard.from_part(source, part, options)
         except Exception as e:  # noqa: BLE001 - raised again by warnings()
@@ -129,6 +132,9 @@ class ShardActor:
 
     def points(self):
         return self.shard.points()
+
+    def model(self) -> str:
+        return self.shard.model()
 
     def write_observations(self, path: str) -> None:
         self.shard.write_observations(path)
@@ -246,12 +252,16 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
     """Bundle-adjusts a problem over `shards` Ray actors.
 
     problem_or_path : a `lieba.Problem` (split here and sent to the shards),
-        or the path of a BAL file (each shard reads its part itself; the
-        driver never holds the observations).
+        the path of a BAL file, or a COLMAP model's directory (text or
+        binary; solved as ``lieba solve`` solves it, shared cameras and rigs
+        included). From a path each shard reads its part itself and the
+        driver never holds the observations.
     address : None starts a Ray on this machine (unless one is running in
         this process); "auto" or "ray://…" joins a cluster.
-    output : a BAL file to write the result to (for a BAL input),
-        atomically, at the end: the same file ``lieba solve --output`` writes.
+    output : where to write the result, at the end, as ``lieba solve
+        --output`` writes it: a BAL file for a BAL input (atomically, merged
+        from the shards' parts), a directory for a COLMAP model (in the
+        input's format, by a Ray task that reads the model again).
     checkpoint_every : a shard's state is kept (in Ray's object store) every
         this many accepted steps; a shard that dies is restarted from its
         source, set to the checkpoint and replayed to where the others are.
@@ -278,22 +288,31 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
             return actor_class.remote("part", model, parts[k], k, int(shards), opts)
     else:
         path = os.path.abspath(os.fspath(problem_or_path))
-        if not os.path.isfile(path):
-            raise OSError(f"{path}: no such file")
-        model = "bal"
+        if not os.path.exists(path):
+            raise OSError(f"{path}: no such file or directory")
+        kind = "colmap" if os.path.isdir(path) else "bal"
 
         def make(k: int):
-            return actor_class.remote("bal", path, None, k, int(shards), opts)
-    if output is not None and model != "bal":
-        raise ValueError("output: a BAL file is written for a BAL problem; for this one use "
-                         "result.problem (lieba.write_reconstruction)")
+            return actor_class.remote(kind, path, None, k, int(shards), opts)
+    if output is not None and given is not None:
+        raise ValueError("output: a BAL file or COLMAP model is written for a problem read from "
+                         "one; for this one use result.problem (lieba.write_reconstruction)")
     t0 = time.perf_counter()
     group = _Group(make, int(shards), checkpoint_every)
     try:
-        for k, notes in enumerate(_get(ray, [a.warnings.remote() for a in group.actors])):
-            for note in notes:
-                warnings.warn(f"shard {k}: {note}", UserWarning, stacklevel=2)
+        notes = _get(ray, [a.warnings.remote() for a in group.actors])
+        # What every shard says (a COLMAP model's setup, read by each) is
+        # said once; the rest names its shard.
+        common = [n for n in notes[0] if all(n in other for other in notes[1:])]
+        for note in common:
+            warnings.warn(note, UserWarning, stacklevel=2)
+        for k, mine in enumerate(notes):
+            for note in mine:
+                if note not in common:
+                    warnings.warn(f"shard {k}: {note}", UserWarning, stacklevel=2)
         load_seconds = time.perf_counter() - t0
+        if given is None:
+            model = ray.get(group.actors[0].model.remote())
         summary_json, stopped_by, notes, camera_rows, camera_wire, stats = \
             _lieba.solve_distributed(model, group, opts, callback)
         for note in notes:
@@ -304,8 +323,14 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
         order = np.argsort(ids, kind="stable")
         ids, xyz = ids[order], xyz[order]
         shard_stats = ray.get([a.stats.remote() for a in group.actors])
-        if output is not None:
+        if output is not None and model == "bal":
             _write_bal(ray, group, os.fspath(output), camera_wire, ids, xyz)
+        elif output is not None:
+            # Not in the driver: a task reads the model again and writes it back.
+            write = ray.remote(_write_colmap).options(num_cpus=cpus_per_shard)
+            for note in _get(ray, write.remote(path, os.fspath(output), opts, camera_wire,
+                                               ray.put(ids), ray.put(xyz))):
+                warnings.warn(note, UserWarning, stacklevel=2)
     finally:
         for a in group.actors:
             ray.kill(a, no_restart=True)
@@ -333,6 +358,13 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
         problem = _P._wrap(_lieba.refined(given._p, camera_wire, full))
     interrupted = summary.termination["reason"] == "interrupted"
     return DistributedResult(summary, camera_rows, xyz, ids, interrupted, stopped_by, stats, problem)
+
+
+def _write_colmap(source: str, output: str, options: Dict[str, Any], cameras: bytes,
+                  ids: np.ndarray, xyz: np.ndarray) -> List[str]:
+    """The COLMAP model `source`, refined, written to `output` (a Ray task)."""
+    return _lieba.write_colmap(source, output, options, cameras,
+                               np.ascontiguousarray(ids, dtype=np.uint64), np.ascontiguousarray(xyz))
 
 
 def _write_bal(ray, group: _Group, output: str, camera_wire: bytes, ids: np.ndarray,

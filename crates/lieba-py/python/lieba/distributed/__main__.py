@@ -1,5 +1,5 @@
 """``python -m lieba.distributed FILE --shards K [--address ADDRESS]``: the
-distributed solve of a BAL file from the shell, with the ``lieba solve``
+distributed solve of a BAL file or a COLMAP model from the shell, with the ``lieba solve``
 options that apply (the solver's, from the library's one list of them) and
 the same ``--json`` and ``--output``. Exit status 0 on success, 1 on an
 error (named on stderr), 130 when interrupted (the best state is written)."""
@@ -15,17 +15,14 @@ import tempfile
 from .. import _lieba
 from . import solve
 
-#: Options of COLMAP models only (`lieba solve` takes them for those).
-_COLMAP_ONLY = {"refine", "constant_images", "constant_cameras", "constant_points", "gauge"}
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m lieba.distributed",
-        description="Exact distributed bundle adjustment of a BAL file over Ray actors "
+        description="Exact distributed bundle adjustment of a BAL file or a COLMAP model over Ray actors "
                     "(docs/distributed.md).")
-    p.add_argument("file", help="a BAL file; every shard reads its part itself (the path must be "
-                                "the same on every machine of the cluster)")
+    p.add_argument("file", help="a BAL file or a COLMAP model's directory; every shard reads its "
+                                "part itself (the path must be the same on every machine of the "
+                                "cluster)")
     p.add_argument("--shards", type=int, default=2, help="number of shards (Ray actors), default 2")
     p.add_argument("--address", default=None,
                    help='Ray cluster: "auto" (this machine is part of one), "ray://HOST:10001"; '
@@ -36,11 +33,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cpus-per-shard", type=float, default=0, metavar="X",
                    help="CPUs Ray reserves per shard, default 0")
     p.add_argument("--json", metavar="PATH", help="write the summary as JSON (as lieba solve)")
-    p.add_argument("--output", metavar="PATH", help="write the refined problem as a BAL file")
+    p.add_argument("--output", metavar="PATH",
+                   help="write the refined problem: a BAL file, or a COLMAP model's directory")
     p.add_argument("--quiet", action="store_true", help="no iteration table")
     for name, kind, default, help_ in _lieba.option_specs():
-        if name in _COLMAP_ONLY:
-            continue
         flag = "--" + name.replace("_", "-")
         text = f"{help_} (default {default})" if default else help_
         if kind == "switch":
@@ -75,7 +71,7 @@ def _write_atomic(path: str, text: str) -> None:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     options = {name: getattr(args, name) for name, *_ in _lieba.option_specs()
-               if name not in _COLMAP_ONLY and getattr(args, name, None) is not None}
+               if getattr(args, name, None) is not None}
 
     def table(r):
         if not args.quiet:
