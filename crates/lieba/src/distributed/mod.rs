@@ -22,7 +22,10 @@
 //! cluster gets about the same number of observations. A shard then touches
 //! its cluster's cameras and the neighbours its points reach, so the
 //! camera-pair blocks it returns are few. Each shard computes the same
-//! assignment from one pass over the observation lines, then reads its part.
+//! assignment from one pass over the observation lines, then reads its part
+//! (a BAL file), or reads the model and keeps its part of the problem (a
+//! COLMAP model). Cameras that share parameters are folded by the driver,
+//! from the layout the shards report.
 
 mod driver;
 pub mod output;
