@@ -43,9 +43,10 @@ pub struct PyShard {
 
 #[pymethods]
 impl PyShard {
-    /// Shard `index` of `count` of the BAL file at `path`, read by itself.
+    /// Shard `index` of `count` of the BAL file or COLMAP model at `path`,
+    /// read by itself.
     #[staticmethod]
-    fn from_bal(
+    fn from_path(
         py: Python<'_>,
         path: PathBuf,
         index: usize,
@@ -54,23 +55,7 @@ impl PyShard {
     ) -> PyResult<Self> {
         let options = options_from(options)?;
         let (shard, warnings) = py
-            .detach(|| Shard::from_bal(&path, index, count, &options))
-            .map_err(to_py)?;
-        Ok(PyShard { shard, warnings })
-    }
-
-    /// Shard `index` of `count` of the COLMAP model at `path`, read by itself.
-    #[staticmethod]
-    fn from_colmap(
-        py: Python<'_>,
-        path: PathBuf,
-        index: usize,
-        count: usize,
-        options: &Bound<'_, PyDict>,
-    ) -> PyResult<Self> {
-        let options = options_from(options)?;
-        let (shard, warnings) = py
-            .detach(|| Shard::from_colmap(&path, index, count, &options))
+            .detach(|| Shard::from_path(&path, index, count, &options))
             .map_err(to_py)?;
         Ok(PyShard { shard, warnings })
     }

@@ -57,6 +57,21 @@ impl Shard {
         Ok(Shard(Box::new(ShardOf::new(problem, ids, options)?)))
     }
 
+    /// Shard `index` of `count` of the BAL file or the COLMAP model (a
+    /// directory) at `path` ([`Shard::from_bal`], [`Shard::from_colmap`]).
+    pub fn from_path(
+        path: &Path,
+        index: usize,
+        count: usize,
+        options: &Options,
+    ) -> Result<(Shard, Vec<String>)> {
+        if path.is_dir() {
+            Shard::from_colmap(path, index, count, options)
+        } else {
+            Shard::from_bal(path, index, count, options)
+        }
+    }
+
     /// Shard `index` of `count` of a BAL file: one pass over the
     /// observation lines assigns the points ([`super::shard_of_points`]),
     /// a second reads this shard's points and observations only. Returns

@@ -89,16 +89,7 @@ pub fn scan_bal(path: &Path) -> Result<BalScan> {
     let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let reader = std::io::BufReader::with_capacity(1 << 20, file);
     let mut lines = text::DataLines::new(path, reader);
-    let Some((header_line, header)) = lines.next()? else {
-        return Err(Error::parse(
-            path,
-            Location::File,
-            "empty file: expected the BAL header",
-        ));
-    };
-    let [nc, np, no] = parse_header(path, header_line, header)?;
-    check_size(path, header_line, [nc, np, no], len)?;
-    let (nc, np, no) = (nc as usize, np as usize, no as usize);
+    let (header_line, [nc, np, no], _) = read_header(path, &mut lines, len)?;
     let mut scan = BalScan {
         num_cameras: nc,
         observations_per_point: vec![0; np],
@@ -137,18 +128,7 @@ pub fn read_bal_part(
 ) -> Result<(Problem<BalCamera>, Vec<String>, Vec<u32>)> {
     let at = |line: usize, message: String| Error::parse(path, Location::Line(line), message);
     let mut lines = text::DataLines::new(path, reader);
-    let Some((header_line, header)) = lines.next()? else {
-        return Err(Error::parse(
-            path,
-            Location::File,
-            "empty file: expected the header 'num_cameras num_points num_observations'",
-        ));
-    };
-    let [nc, np, no] = parse_header(path, header_line, header)?;
-    let num_params = check_size(path, header_line, [nc, np, no], len)?;
-    // The counts are now bounded by the file's length, so they fit in usize
-    // and the capacities below are at most a fraction of the file size.
-    let (nc, np, no) = (nc as usize, np as usize, no as usize);
+    let (header_line, [nc, np, no], num_params) = read_header(path, &mut lines, len)?;
 
     let mut observations = Vec::with_capacity(no);
     // Line numbers only for the warnings, 4 bytes each (files of more
@@ -407,6 +387,27 @@ fn drop_unprojectable(
     }
     let problem = Problem::new(cameras, points, kept)?;
     Ok((problem, warnings, old_index))
+}
+
+/// Reads the header line: returns its line number, the counts (cameras,
+/// points, observations) and the number of parameters. The counts are
+/// bounded by the input's length `len`, so they fit in usize and
+/// capacities sized by them are at most a fraction of the input's size.
+fn read_header<R: std::io::BufRead>(
+    path: &Path,
+    lines: &mut text::DataLines<R>,
+    len: u64,
+) -> Result<(usize, [usize; 3], usize)> {
+    let Some((header_line, header)) = lines.next()? else {
+        return Err(Error::parse(
+            path,
+            Location::File,
+            "empty file: expected the header 'num_cameras num_points num_observations'",
+        ));
+    };
+    let [nc, np, no] = parse_header(path, header_line, header)?;
+    let num_params = check_size(path, header_line, [nc, np, no], len)?;
+    Ok((header_line, [nc as usize, np as usize, no as usize], num_params))
 }
 
 /// The header: exactly 3 non-negative integers, none zero, cameras and

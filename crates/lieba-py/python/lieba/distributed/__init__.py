@@ -84,9 +84,9 @@ def _peak_rss_bytes() -> int:
 
 class ShardActor:
     """One shard, as a Ray actor (``ray.remote(ShardActor)``): it reads its
-    part itself (``kind`` "bal": `source` is the file's path; "colmap": a
-    COLMAP model's directory; "part": `source` is the camera model and
-    `part` the bytes of `_lieba.split`)."""
+    part itself (``kind`` "path": `source` is a BAL file or a COLMAP
+    model's directory; "part": `source` is the camera model and `part` the
+    bytes of `_lieba.split`)."""
 
     def __init__(self, kind: str, source: str, part: Optional[bytes], index: int, count: int,
                  options: Dict[str, Any]) -> None:
@@ -95,10 +95,8 @@ class ShardActor:
         # type; a constructor's would be a bare ActorDiedError).
         self.error: Optional[BaseException] = None
         try:
-            if kind == "bal":
-                self.shard = _lieba._Shard.from_bal(source, index, count, options)
-            elif kind == "colmap":
-                self.shard = _lieba._Shard.from_colmap(source, index, count, options)
+            if kind == "path":
+                self.shard = _lieba._Shard.from_path(source, index, count, options)
             else:
                 self.shard = _lieba._Shard.from_part(source, part, options)
         except Exception as e:  # noqa: BLE001 - raised again by warnings()
@@ -290,10 +288,8 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
         path = os.path.abspath(os.fspath(problem_or_path))
         if not os.path.exists(path):
             raise OSError(f"{path}: no such file or directory")
-        kind = "colmap" if os.path.isdir(path) else "bal"
-
         def make(k: int):
-            return actor_class.remote(kind, path, None, k, int(shards), opts)
+            return actor_class.remote("path", path, None, k, int(shards), opts)
     if output is not None and given is not None:
         raise ValueError("output: a BAL file or COLMAP model is written for a problem read from "
                          "one; for this one use result.problem (lieba.write_reconstruction)")
