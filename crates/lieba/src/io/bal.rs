@@ -407,7 +407,11 @@ fn read_header<R: std::io::BufRead>(
     };
     let [nc, np, no] = parse_header(path, header_line, header)?;
     let num_params = check_size(path, header_line, [nc, np, no], len)?;
-    Ok((header_line, [nc as usize, np as usize, no as usize], num_params))
+    Ok((
+        header_line,
+        [nc as usize, np as usize, no as usize],
+        num_params,
+    ))
 }
 
 /// The header: exactly 3 non-negative integers, none zero, cameras and
