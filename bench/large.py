@@ -15,6 +15,7 @@ libceres-dev is missing), then runs each solver under /usr/bin/time -v:
 
   lieba solve FILE --linear-solver iterative|sparse --threads T
         --max-iterations N --quiet --json J
+        (lieba-chain: --linear-solver iterative --preconditioner chain)
   bench/ceres/build/bal_ceres FILE --linear-solver iterative_schur|sparse_schur
         --threads T --max-iterations N --drop-behind-camera
         --function-tolerance 1e-10
@@ -48,7 +49,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SOLVERS = ("lieba-iterative", "lieba-sparse", "ceres-iterative_schur", "ceres-sparse_schur")
+SOLVERS = ("lieba-iterative", "lieba-chain", "lieba-sparse", "ceres-iterative_schur", "ceres-sparse_schur")
 
 
 def time_v(stderr, key):
@@ -74,17 +75,20 @@ def diffs(times):
 
 
 def run_lieba(binary, path, solver, a):
+    extra = []
+    if solver == "chain":
+        solver, extra = "iterative", ["--preconditioner", "chain"]
     with tempfile.TemporaryDirectory() as d:
         j = Path(d) / "s.json"
         p = subprocess.run(["/usr/bin/time", "-v", str(binary), "solve", str(path), "--linear-solver", solver,
-                            "--threads", str(a.threads), "--max-iterations", str(a.max_iterations),
+                            *extra, "--threads", str(a.threads), "--max-iterations", str(a.max_iterations),
                             "--quiet", "--json", str(j)], capture_output=True, text=True)
         if p.returncode != 0:
             sys.exit(f"lieba {solver} failed:\n{p.stderr}")
         s = json.loads(j.read_text())
     h = s["history"]
     row = dict(history=[(t["cost_px2"], t["seconds"]) for t in h if t["accepted"]],
-               solver=f"lieba {s['linear_solver']}", threads=s["threads"], iterations=s["iterations"],
+               solver=f"lieba {s['linear_solver']}" + (" chain" if extra else ""), threads=s["threads"], iterations=s["iterations"],
                trials=s["linear_solves"], initial=s["initial_cost_px2"], final=s["final_cost_px2"],
                per_iteration=statistics.median(diffs([t["seconds"] for t in h])),
                seconds=s["seconds"]["total"], wall=wall_seconds(p.stderr), rss=rss_mb(p.stderr),

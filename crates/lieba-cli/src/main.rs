@@ -851,12 +851,13 @@ fn bench(args: BenchArgs) -> lieba::Result<()> {
         ("default", Strategy::Default, GaugeAxis::Auto),
     ];
     println!(
-        "Oxford dinosaur: {} cameras, {} points, {} observations; {} threads, {} runs each (reading excluded)",
+        "Oxford dinosaur: {} cameras, {} points, {} observations; {} threads, {} runs each (reading excluded); {} kernels",
         seq.problem.num_cameras(),
         seq.problem.num_points(),
         seq.problem.num_observations(),
         args.threads,
-        args.repeat
+        args.repeat,
+        lieba::simd_level()
     );
     println!(
         "{:<8} {:>5} {:>6} {:>11} {:>10} {:>10} {:>9} {:>9} {:>9} {:>9}",

@@ -8,6 +8,14 @@
 //! changed iteration. The only fields allowed to be new are listed in
 //! `ADDED`.
 //!
+//! The runs compared field by field use the baseline kernels
+//! (`LIEBA_SIMD=baseline`): the x86-64-v3 twins fuse the elimination's
+//! multiply-adds (issue 14, `simd.rs`), which moves the last bits of every
+//! product and so, over a long run, the intermediate values by more than
+//! 1e-9. Each run is repeated with the machine's own kernels, and there the
+//! final cost must agree with the fixture's to 1e-6 relative (or 1e-12 px²
+//! where the cost is at rounding level).
+//!
 //! One fixture was rewritten since, on purpose: `colmap.before.json`
 //! (issue 10). The Maupertuis model's one camera is shared by its 4 images;
 //! f51504b held its focal length (one BAL camera per image), lieba now
@@ -22,27 +30,41 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn run(fixture: &str, args: &[&str]) {
-    let out_dir = std::env::temp_dir().join(format!("lieba-json-{}-{fixture}", std::process::id()));
+/// The summary of `lieba solve --threads 1 ARGS`, with the baseline
+/// kernels or the machine's own.
+fn summary(fixture: &str, args: &[&str], baseline: bool) -> Value {
+    let out_dir = std::env::temp_dir().join(format!(
+        "lieba-json-{}-{fixture}-{baseline}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&out_dir).unwrap();
     let json = out_dir.join("summary.json");
-    let status = Command::new(env!("CARGO_BIN_EXE_lieba"))
-        .current_dir(root())
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lieba"));
+    cmd.current_dir(root())
         .args(["solve", "--threads", "1", "--quiet", "--json"])
         .arg(&json)
         .args(args)
-        .output()
-        .unwrap();
+        .env_remove("LIEBA_SIMD");
+    if baseline {
+        cmd.env("LIEBA_SIMD", "baseline");
+    }
+    let status = cmd.output().unwrap();
     assert!(
         status.status.success(),
         "{fixture}: {}",
         String::from_utf8_lossy(&status.stderr)
     );
     let now: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(out_dir);
+    now
+}
+
+fn run(fixture: &str, args: &[&str]) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
         .join(format!("{fixture}.before.json"));
     let before: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let now = summary(fixture, args, true);
     let mut differences = Vec::new();
     compare("", &before, &now, &mut differences);
     assert!(
@@ -50,7 +72,16 @@ fn run(fixture: &str, args: &[&str]) {
         "{fixture}: the JSON summary changed:\n{}",
         differences.join("\n")
     );
-    let _ = std::fs::remove_dir_all(out_dir);
+    // The machine's own kernels (FMA where it has them): the same minimum.
+    let own = summary(fixture, args, false);
+    let (a, b) = (
+        before["final_cost_px2"].as_f64().unwrap(),
+        own["final_cost_px2"].as_f64().unwrap(),
+    );
+    assert!(
+        (a - b).abs() <= 1e-6 * a.abs().max(b.abs()) + 1e-12,
+        "{fixture}: final ½Σρ² {b} with this machine's kernels, {a} in the fixture"
+    );
 }
 
 /// Top-level fields added after the fixtures were recorded (issue 15: the

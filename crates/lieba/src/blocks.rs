@@ -113,6 +113,98 @@ impl SharedPlan {
     }
 }
 
+/// A chain through the cameras by visibility, cut into clusters of
+/// [`ChainPlan::CLUSTER`] consecutive cameras, for the cluster-tridiagonal
+/// preconditioner of the iterative solver (`linear::iterative`; Kushal &
+/// Agarwal's, with the clusters along the chain). Each camera is followed
+/// by the unvisited camera it shares the most points with (ties to the
+/// lower index), or, when it has none, by the lowest unvisited camera: on a
+/// sequence or a ring this is the capture order. Elimination sums only the
+/// pair blocks within a cluster and between consecutive clusters (the
+/// kept pairs): S's block tridiagonal part over the clusters.
+#[derive(Debug)]
+pub(crate) struct ChainPlan {
+    /// The cameras in chain order.
+    pub order: Vec<u32>,
+    /// Per camera: its position in `order`.
+    pub position: Vec<u32>,
+    /// Per pattern pair: its slot in [`Chunk::s_chain`], or
+    /// [`ChainPlan::NONE`] when the pair is not kept.
+    pub slot: Vec<u32>,
+    /// Per slot: the cameras of its rows (the earlier in the chain) and
+    /// columns.
+    pub slot_cameras: Vec<(u32, u32)>,
+}
+
+impl ChainPlan {
+    pub const NONE: u32 = u32::MAX;
+    /// Cameras per cluster: a point seen by up to 9 consecutive cameras of
+    /// a sequence couples cameras that are at most one cluster apart.
+    pub const CLUSTER: usize = 8;
+
+    pub fn new(pattern: &Pattern, num_cameras: usize) -> Self {
+        let mut shared = vec![0u32; pattern.pairs.len()];
+        for &p in &pattern.point_pairs {
+            shared[p as usize] += 1;
+        }
+        // Neighbours by shared points, most first (then by index).
+        let mut neighbours: Vec<Vec<(u32, u32)>> = vec![Vec::new(); num_cameras];
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            neighbours[a as usize].push((shared[p], b));
+            neighbours[b as usize].push((shared[p], a));
+        }
+        for n in &mut neighbours {
+            n.sort_unstable_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
+        }
+        let mut visited = vec![false; num_cameras];
+        let mut order = Vec::with_capacity(num_cameras);
+        let mut lowest = 0;
+        while order.len() < num_cameras {
+            while visited[lowest] {
+                lowest += 1;
+            }
+            let mut cur = lowest;
+            loop {
+                visited[cur] = true;
+                order.push(cur as u32);
+                match neighbours[cur].iter().find(|&&(_, c)| !visited[c as usize]) {
+                    Some(&(_, c)) => cur = c as usize,
+                    None => break,
+                }
+            }
+        }
+        let mut position = vec![0u32; num_cameras];
+        for (s, &c) in order.iter().enumerate() {
+            position[c as usize] = s as u32;
+        }
+        let cluster = |c: u32| position[c as usize] as usize / Self::CLUSTER;
+        let mut slot_cameras = Vec::new();
+        let slot = pattern
+            .pairs
+            .iter()
+            .map(|&(a, b)| {
+                if cluster(a).abs_diff(cluster(b)) > 1 {
+                    return Self::NONE;
+                }
+                let rows_first = position[a as usize] < position[b as usize];
+                slot_cameras.push(if rows_first { (a, b) } else { (b, a) });
+                (slot_cameras.len() - 1) as u32
+            })
+            .collect();
+        ChainPlan {
+            order,
+            position,
+            slot,
+            slot_cameras,
+        }
+    }
+
+    /// The number of clusters.
+    pub fn num_clusters(&self) -> usize {
+        self.order.len().div_ceil(Self::CLUSTER)
+    }
+}
+
 /// A damped block was not positive definite: the trial fails and the
 /// damping grows. Which block, and where.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -211,9 +303,14 @@ pub(crate) struct Chunk {
     pub shared: Option<Arc<SharedPlan>>,
     pub shared_sum: Vec<f64>, // scratch: one point's Σ_b, 3×n_b per shared block
     pub shared_touched: Vec<u32>, // scratch: the shared blocks one point's views have
-    pub prod: Vec<f64>,       // D per camera: Σ Wᵀ E⁻¹ W v of the last product
-    pub y: Vec<f64>,          // scratch: E⁻¹ W of one point's observations
-    pub h_local: Vec<f64>,    // scratch: (D+3)² residual Hessian of one observation
+    /// With a [`ChainPlan`]: −Σ W_aᵀ E⁻¹ W_b per kept pair's slot ((a, b) =
+    /// its `slot_cameras`), D×D: the only pair blocks the iterative solver
+    /// forms.
+    pub s_chain: Vec<f64>,
+    pub chain: Option<Arc<ChainPlan>>,
+    pub prod: Vec<f64>,    // D per camera: Σ Wᵀ E⁻¹ W v of the last product
+    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations
+    pub h_local: Vec<f64>, // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
     pub dp: Vec<f64>,         // 3 per point
     pub x_new: Vec<[f64; 3]>, // per point
@@ -288,6 +385,8 @@ impl Chunk {
             shared_sum: vec![0.0; shared.as_ref().map_or(0, |p| p.sum_at[p.num_blocks()])],
             shared_touched: Vec::new(),
             shared,
+            s_chain: Vec::new(),
+            chain: None,
             prod: vec![0.0; dim * problem_cameras],
             y: vec![0.0; 3 * dim * pattern.max_track],
             h_local: vec![0.0; (dim + 3) * (dim + 3)],
@@ -371,6 +470,15 @@ impl Chunk {
     }
 }
 
+impl Chunk {
+    /// Elimination will sum the kept pair blocks of `plan` (the chain
+    /// preconditioner).
+    pub fn set_chain(&mut self, plan: Arc<ChainPlan>, dim: usize) {
+        self.s_chain = vec![0.0; dim * dim * plan.slot_cameras.len()];
+        self.chain = Some(plan);
+    }
+}
+
 /// A pool of `threads` worker threads, lent for one solve. Pools are kept
 /// when their solve ends and lent again to the next solve of the same
 /// thread count, so that a process running many solves (Python, the
@@ -444,4 +552,63 @@ pub(crate) fn for_each_chunk(
     f: impl Fn(&mut Chunk) + Send + Sync,
 ) {
     pool.install(|| chunks.par_iter_mut().for_each(f));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chain_follows_the_cameras_by_visibility_not_by_index() {
+        // 40 cameras on a ring, numbered out of ring order: ring position i
+        // holds camera perm[i]. Neighbours on the ring share 3 points, the
+        // next ones 1.
+        let n = 40u32;
+        let perm: Vec<u32> = (0..n).map(|i| (i * 7 + 3) % n).collect();
+        let (mut pairs, mut point_pairs) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            for (d, weight) in [(1, 3), (2, 1)] {
+                let (a, b) = (perm[i as usize], perm[((i + d) % n) as usize]);
+                pairs.push((a.min(b), a.max(b)));
+                for _ in 0..weight {
+                    point_pairs.push((pairs.len() - 1) as u32);
+                }
+            }
+        }
+        let pattern = Pattern {
+            pairs,
+            pair_start: vec![0, point_pairs.len()],
+            point_pairs,
+            max_track: 2,
+        };
+        let plan = ChainPlan::new(&pattern, n as usize);
+        let on_ring = |c: u32| perm.iter().position(|&p| p == c).unwrap() as i64;
+        assert_eq!(plan.order[0], 0);
+        assert_eq!(plan.order.len(), n as usize);
+        for w in plan.order.windows(2) {
+            let d = (on_ring(w[0]) - on_ring(w[1])).rem_euclid(n as i64);
+            assert!(
+                d == 1 || d == n as i64 - 1,
+                "not along the ring: {:?}",
+                plan.order
+            );
+        }
+        // Kept: the pairs within a cluster or between neighbouring clusters
+        // (not the ring's closing pairs, 4 clusters apart).
+        let cluster = |c: u32| plan.position[c as usize] as usize / ChainPlan::CLUSTER;
+        let mut kept = 0;
+        for (p, &(a, b)) in pattern.pairs.iter().enumerate() {
+            let near = cluster(a).abs_diff(cluster(b)) <= 1;
+            assert_eq!(plan.slot[p] != ChainPlan::NONE, near);
+            if near {
+                let s = plan.slot[p] as usize;
+                let (r, c) = plan.slot_cameras[s];
+                assert!(plan.position[r as usize] < plan.position[c as usize]);
+                assert_eq!((r.min(c), r.max(c)), (a, b));
+                kept += 1;
+            }
+        }
+        assert_eq!(kept, plan.slot_cameras.len());
+        assert!(kept < pattern.pairs.len());
+    }
 }

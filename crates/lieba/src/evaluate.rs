@@ -21,11 +21,13 @@ use crate::blocks::Chunk;
 use crate::camera::CameraModel;
 use crate::loss::Loss;
 use crate::problem::Problem;
+use crate::simd::{Fused, MulAdd, Separate};
 
 impl Chunk {
     /// Evaluates residuals, Jacobians and blocks at the problem's state.
     /// `fixed[κ]` has bit k set for every constant parameter of camera κ.
-    pub fn evaluate<C: CameraModel>(
+    #[inline(always)]
+    fn evaluate_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         fixed: &[u32],
@@ -100,17 +102,18 @@ impl Chunk {
                 self.residual[lo * 2 + 1] = rho[1];
                 // E_α += J_pᵀJ_p, g_α += J_pᵀρ
                 for i in 0..3 {
-                    gp[i] += jp[i] * rho[0] + jp[3 + i] * rho[1];
+                    gp[i] = M::add2(gp[i], [jp[i], jp[3 + i]], rho);
                     for j in 0..3 {
-                        e[i * 3 + j] += jp[i] * jp[j] + jp[3 + i] * jp[3 + j];
+                        e[i * 3 + j] =
+                            M::add2(e[i * 3 + j], [jp[i], jp[3 + i]], [jp[j], jp[3 + j]]);
                     }
-                    e_diag[i] += jp[i] * jp[i] + jp[3 + i] * jp[3 + i];
+                    e_diag[i] = M::add2(e_diag[i], [jp[i], jp[3 + i]], [jp[i], jp[3 + i]]);
                 }
                 // W_ακ = J_pᵀJ_c
                 let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
                 for i in 0..3 {
                     for k in 0..dim {
-                        w[i * dim + k] = jp[i] * jc[k] + jp[3 + i] * jc[dim + k];
+                        w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
                     }
                 }
                 // G_κ += J_cᵀJ_c, g_κ += J_cᵀρ
@@ -118,12 +121,13 @@ impl Chunk {
                 let gc = &mut self.gc[cam * dim..(cam + 1) * dim];
                 let gd = &mut self.g_diag_gn[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
-                    gc[k] += jc[k] * rho[0] + jc[dim + k] * rho[1];
-                    gd[k] += jc[k] * jc[k] + jc[dim + k] * jc[dim + k];
+                    gc[k] = M::add2(gc[k], [jc[k], jc[dim + k]], rho);
+                    gd[k] = M::add2(gd[k], [jc[k], jc[dim + k]], [jc[k], jc[dim + k]]);
                     // Only the lower triangle: G_κ is symmetric and only
                     // that half is assembled.
                     for l in 0..=k {
-                        g[k * dim + l] += jc[k] * jc[l] + jc[dim + k] * jc[dim + l];
+                        g[k * dim + l] =
+                            M::add2(g[k * dim + l], [jc[k], jc[dim + k]], [jc[l], jc[dim + l]]);
                     }
                 }
                 if second_order {
@@ -174,7 +178,8 @@ impl Chunk {
     /// ½ Σ ρ² of this chunk's observations with the candidate cameras and
     /// this chunk's candidate points (`x_new`); +∞ when a point is behind a
     /// camera that sees it.
-    pub fn candidate_cost<C: CameraModel>(
+    #[inline(always)]
+    fn candidate_cost_in<C: CameraModel>(
         &self,
         problem: &Problem<C>,
         cameras: &[C],
@@ -199,5 +204,69 @@ impl Chunk {
             }
         }
         cost
+    }
+}
+
+/// The entry points: each runs its x86-64-v3 twin when the CPU has AVX2
+/// and FMA ([`crate::simd`]; the same bits, wider vectors).
+impl Chunk {
+    /// Evaluates residuals, Jacobians and blocks at the problem's state.
+    /// `fixed[κ]` has bit k set for every constant parameter of camera κ.
+    pub fn evaluate<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        fixed: &[u32],
+        loss: &Loss,
+        second_order: bool,
+    ) -> Result<(), BehindCamera> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: the CPU has AVX2 and FMA (simd::v3).
+            return unsafe { v3::evaluate(self, problem, fixed, loss, second_order) };
+        }
+        self.evaluate_in::<C, Separate>(problem, fixed, loss, second_order)
+    }
+
+    /// ½ Σ ρ² of this chunk's observations at the candidate (see
+    /// `candidate_cost_in`).
+    pub fn candidate_cost<C: CameraModel>(
+        &self,
+        problem: &Problem<C>,
+        cameras: &[C],
+        loss: &Loss,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return unsafe { v3::candidate_cost(self, problem, cameras, loss) };
+        }
+        self.candidate_cost_in(problem, cameras, loss)
+    }
+}
+
+/// The x86-64-v3 twins of the kernels above.
+#[cfg(target_arch = "x86_64")]
+mod v3 {
+    use super::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn evaluate<C: CameraModel>(
+        ch: &mut Chunk,
+        problem: &Problem<C>,
+        fixed: &[u32],
+        loss: &Loss,
+        second_order: bool,
+    ) -> Result<(), BehindCamera> {
+        ch.evaluate_in::<C, Fused>(problem, fixed, loss, second_order)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn candidate_cost<C: CameraModel>(
+        ch: &Chunk,
+        problem: &Problem<C>,
+        cameras: &[C],
+        loss: &Loss,
+    ) -> f64 {
+        ch.candidate_cost_in(problem, cameras, loss)
     }
 }

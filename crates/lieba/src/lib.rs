@@ -15,6 +15,7 @@ mod error;
 #[macro_use]
 mod words;
 mod rng;
+mod simd;
 pub mod so3;
 pub mod intrinsics;
 pub mod camera;
@@ -54,8 +55,11 @@ pub use gauge::GaugeParams;
 pub use init::InitReport;
 pub use lm::{solve, solve_with_callback};
 pub use loss::Loss;
-pub use options::{GaugeAxis, GaugeMethod, LinearSolver, Options, Refine, Strategy};
+pub use options::{
+    GaugeAxis, GaugeMethod, LinearSolver, Options, Preconditioner, Refine, Strategy,
+};
 pub use problem::{Observation, Problem};
+pub use simd::level as simd_level;
 pub use summary::{IterationRecord, Seconds, StopMeasure, Summary, Termination};
 pub use words::counted;
 

@@ -58,6 +58,22 @@ words! {
 }
 
 words! {
+    /// The preconditioner of the iterative solver's conjugate gradients
+    /// (`linear::iterative`).
+    #[derive(Default)]
+    pub enum Preconditioner as "preconditioner" {
+        /// Schur–Jacobi: the inverse of S's diagonal camera blocks.
+        #[default]
+        Jacobi = "jacobi",
+        /// S's block tridiagonal part along a chain of the cameras by
+        /// visibility, factored by block Cholesky: for long sequences and
+        /// rings of cameras. Cameras that share parameters keep Schur–Jacobi
+        /// over their parameter blocks; the distributed solve refuses it.
+        Chain = "chain",
+    }
+}
+
+words! {
     /// How the frame of a COLMAP model is fixed (COLMAP's
     /// `BundleAdjustmentGauge`), or lieba's own gauge (`gauge_axis`).
     #[derive(Default)]
@@ -215,6 +231,8 @@ pub struct Options {
     pub loss: Loss,
     /// Solver of the reduced camera system.
     pub linear_solver: LinearSolver,
+    /// The iterative solver's preconditioner.
+    pub preconditioner: Preconditioner,
     /// What is refined; `None`: the input's default ([`Refine`]).
     pub refine: Option<Refine>,
     /// Images whose pose is held (COLMAP image ids; for a BAL file the
@@ -244,6 +262,7 @@ impl Default for Options {
             geodesic_acceleration: true,
             loss: Loss::Trivial,
             linear_solver: LinearSolver::Auto,
+            preconditioner: Preconditioner::Jacobi,
             refine: None,
             constant_images: Vec::new(),
             constant_cameras: Vec::new(),
@@ -383,6 +402,15 @@ pub const SPECS: &[Spec] = &[
                symbolic analysis once) or iterative (Schur–Jacobi preconditioned CG)",
     },
     Spec {
+        name: "preconditioner",
+        flag: "preconditioner",
+        kind: Kind::Choice(Preconditioner::WORDS),
+        default: "jacobi",
+        help: "preconditioner of the iterative solver's CG: jacobi (Schur–Jacobi, S's diagonal \
+               blocks) or chain (S's block tridiagonal part along a chain of the cameras by \
+               visibility: for long sequences and rings)",
+    },
+    Spec {
         name: "refine",
         flag: "refine",
         kind: Kind::List(Refine::WORDS),
@@ -468,6 +496,7 @@ impl Options {
             "strategy" => self.strategy = word(n, &value)?.parse()?,
             "gauge_axis" => self.gauge_axis = word(n, &value)?.parse()?,
             "linear_solver" => self.linear_solver = word(n, &value)?.parse()?,
+            "preconditioner" => self.preconditioner = word(n, &value)?.parse()?,
             "loss" => self.loss = word(n, &value)?.parse()?,
             "epsilon" => self.epsilon_px = number(n, &value)?,
             "function_tolerance" => self.function_tolerance = number(n, &value)?,

@@ -25,9 +25,10 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{Chunk, NotPositiveDefinite, Pattern, SharedPlan};
+use crate::blocks::{ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
 use crate::camera::CameraModel;
 use crate::problem::Problem;
+use crate::simd::{Fused, MulAdd, Separate};
 
 /// Beyond this a point's own damping gives up: its block is not made
 /// definite by any reasonable damping (not finite, or zero scale).
@@ -35,6 +36,7 @@ const MAX_POINT_DAMPING: f64 = 1e16;
 
 /// Inverse of a symmetric 3×3 matrix by Cholesky, `None` unless positive
 /// definite (every pivot above 0 and finite).
+#[inline(always)]
 fn spd_inverse3(m: &[f64; 9]) -> Option<[f64; 9]> {
     let l00 = m[0].sqrt();
     if !(l00 > 0.0) || !l00.is_finite() {
@@ -78,7 +80,8 @@ impl Chunk {
     /// Eliminates this chunk's points with damping λ: fills `e_inv`, and the
     /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
     /// (Σ Wᵀ E⁻¹ g_α).
-    pub fn eliminate<C: CameraModel>(
+    #[inline(always)]
+    fn eliminate_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         pattern: &Pattern,
@@ -98,7 +101,9 @@ impl Chunk {
             self.s_pairs[p * dd..(p + 1) * dd].fill(0.0);
         }
         self.s_shared.fill(0.0);
+        self.s_chain.fill(0.0);
         let shared = self.shared.clone();
+        let chain = self.chain.clone();
         let ranges = problem.point_ranges();
         for a in self.points.clone() {
             let la = a - self.points.start;
@@ -147,9 +152,10 @@ impl Chunk {
                 let y = &mut self.y[i * 3 * dim..(i + 1) * 3 * dim];
                 for r in 0..3 {
                     for k in 0..dim {
-                        y[r * dim + k] = inv[r * 3] * w[k]
-                            + inv[r * 3 + 1] * w[dim + k]
-                            + inv[r * 3 + 2] * w[2 * dim + k];
+                        y[r * dim + k] = M::dot3(
+                            [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                            [w[k], w[dim + k], w[2 * dim + k]],
+                        );
                     }
                 }
                 let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
@@ -157,7 +163,7 @@ impl Chunk {
                     rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
                 }
                 let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                sub_wt_y_lower::<C>(s, w, y);
+                sub_wt_y_lower::<C, M>(s, w, y);
                 if let Some(plan) = &shared {
                     add_shared_columns(
                         plan,
@@ -179,8 +185,32 @@ impl Chunk {
                 );
             }
             // Off-diagonal blocks for every pair i < j of this point's views
-            // (not needed when S is applied matrix-free).
+            // (not needed when S is applied matrix-free, but for the chain
+            // preconditioner's links).
             if !with_pairs {
+                if let Some(chain) = &chain {
+                    let mut pid = pattern.pair_start[a];
+                    for i in 0..count {
+                        for j in i + 1..count {
+                            let s = chain.slot[pattern.point_pairs[pid] as usize];
+                            pid += 1;
+                            if s == ChainPlan::NONE {
+                                continue;
+                            }
+                            let s = s as usize;
+                            // Rows are the slot's first camera's.
+                            let ci = problem.observations[ranges[a] + i].camera;
+                            let (r, c) = if ci == chain.slot_cameras[s].0 {
+                                (i, j)
+                            } else {
+                                (j, i)
+                            };
+                            let w = &self.w[(o0 + r) * 3 * dim..(o0 + r + 1) * 3 * dim];
+                            let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
+                            sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
+                        }
+                    }
+                }
                 continue;
             }
             let mut pid = pattern.pair_start[a];
@@ -190,7 +220,7 @@ impl Chunk {
                     let p = pattern.point_pairs[pid] as usize;
                     pid += 1;
                     let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
-                    sub_wt_y::<C>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
+                    sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                 }
             }
         }
@@ -200,7 +230,8 @@ impl Chunk {
     /// Back substitution (Eq. 31) for this chunk's points given the camera
     /// step `dc` (DIM per camera), into `dp`. Returns
     /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease, and ‖Δp‖².
-    pub fn back_substitute<C: CameraModel>(
+    #[inline(always)]
+    fn back_substitute_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         dc: &[f64],
@@ -209,7 +240,7 @@ impl Chunk {
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp[la * 3], self.gp[la * 3 + 1], self.gp[la * 3 + 2]];
-            let dp = self.point_step(problem, a, g, dc);
+            let dp = self.point_step::<C, M>(problem, a, g, dc);
             for r in 0..3 {
                 self.dp[la * 3 + r] = dp[r];
                 gdp += g[r] * dp[r];
@@ -222,7 +253,8 @@ impl Chunk {
 
     /// −E_α⁻¹ (g + Σ_κ W_ακ Δc_κ) for point α, with the E_α⁻¹ of the last
     /// elimination.
-    fn point_step<C: CameraModel>(
+    #[inline(always)]
+    fn point_step<C: CameraModel, M: MulAdd>(
         &self,
         problem: &Problem<C>,
         a: usize,
@@ -240,7 +272,7 @@ impl Chunk {
             for r in 0..3 {
                 let mut s = 0.0;
                 for k in 0..dim {
-                    s += w[r * dim + k] * d[k];
+                    s = M::mul_add(w[r * dim + k], d[k], s);
                 }
                 b[r] += s;
             }
@@ -254,7 +286,8 @@ impl Chunk {
 
     /// This chunk's part of the matrix-free product: prod_κ = Σ_α W_ακᵀ
     /// E_α⁻¹ (Σ_λ W_αλ v_λ), with the E_α⁻¹ of the last elimination.
-    pub fn schur_product<C: CameraModel>(&mut self, problem: &Problem<C>, v: &[f64]) {
+    #[inline(always)]
+    fn schur_product_in<C: CameraModel, M: MulAdd>(&mut self, problem: &Problem<C>, v: &[f64]) {
         let dim = C::DIM;
         for &k in &self.touched_cameras {
             let k = k as usize;
@@ -272,7 +305,7 @@ impl Chunk {
                 for r in 0..3 {
                     let mut s = 0.0;
                     for k in 0..dim {
-                        s += w[r * dim + k] * x[k];
+                        s = M::mul_add(w[r * dim + k], x[k], s);
                     }
                     y[r] += s;
                 }
@@ -287,7 +320,7 @@ impl Chunk {
                 let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
-                    out[k] += w[k] * z[0] + w[dim + k] * z[1] + w[2 * dim + k] * z[2];
+                    out[k] += M::dot3([w[k], w[dim + k], w[2 * dim + k]], z);
                 }
             }
         }
@@ -318,7 +351,8 @@ impl Chunk {
     ///
     /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
     /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
-    pub fn acceleration_rhs<C: CameraModel>(
+    #[inline(always)]
+    fn acceleration_rhs_in<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         cameras_h: &[C],
@@ -382,7 +416,8 @@ impl Chunk {
     }
 
     /// Geodesic acceleration, second half: Δp₂ = −E⁻¹(gp2 + W Δc₂).
-    pub fn acceleration_back_substitute<C: CameraModel>(
+    #[inline(always)]
+    fn acceleration_back_substitute_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         dc2: &[f64],
@@ -390,17 +425,146 @@ impl Chunk {
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
-            let dp = self.point_step(problem, a, g, dc2);
+            let dp = self.point_step::<C, M>(problem, a, g, dc2);
             self.dp2[la * 3..la * 3 + 3].copy_from_slice(&dp);
         }
     }
 }
 
-/// The lower triangle (l ≤ k) of S −= Wᵀ Y: diagonal blocks are symmetric
-/// and only their lower triangle is assembled.
-#[inline(always)]
+/// The kernels' entry points: each runs its x86-64-v3 twin when the CPU has
+/// AVX2 and FMA ([`crate::simd`]; the same bits, wider vectors).
+impl Chunk {
+    /// Eliminates this chunk's points with damping λ: fills `e_inv`, and the
+    /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
+    /// (Σ Wᵀ E⁻¹ g_α).
+    pub fn eliminate<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        pattern: &Pattern,
+        lambda: f64,
+        adaptive: bool,
+        with_pairs: bool,
+    ) -> Result<(), NotPositiveDefinite> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: the CPU has AVX2 and FMA (simd::v3).
+            return unsafe { v3::eliminate(self, problem, pattern, lambda, adaptive, with_pairs) };
+        }
+        self.eliminate_in::<C, Separate>(problem, pattern, lambda, adaptive, with_pairs)
+    }
+
+    /// Back substitution (Eq. 31) for this chunk's points given the camera
+    /// step `dc`, into `dp`: (g_pᵀΔp, Δpᵀ D_p Δp, ‖Δp‖²).
+    pub fn back_substitute<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        dc: &[f64],
+    ) -> (f64, f64, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return unsafe { v3::back_substitute(self, problem, dc) };
+        }
+        self.back_substitute_in::<C, Separate>(problem, dc)
+    }
+
+    /// This chunk's part of the matrix-free product Σ_α W_ακᵀ E_α⁻¹ W_α v.
+    pub fn schur_product<C: CameraModel>(&mut self, problem: &Problem<C>, v: &[f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return unsafe { v3::schur_product(self, problem, v) };
+        }
+        self.schur_product_in::<C, Separate>(problem, v)
+    }
+
+    /// Geodesic acceleration's right-hand side (see `acceleration_rhs_in`).
+    pub fn acceleration_rhs<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        cameras_h: &[C],
+        dc: &[f64],
+        h: f64,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return unsafe { v3::acceleration_rhs(self, problem, cameras_h, dc, h) };
+        }
+        self.acceleration_rhs_in(problem, cameras_h, dc, h)
+    }
+
+    /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
+    pub fn acceleration_back_substitute<C: CameraModel>(
+        &mut self,
+        problem: &Problem<C>,
+        dc2: &[f64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return unsafe { v3::acceleration_back_substitute(self, problem, dc2) };
+        }
+        self.acceleration_back_substitute_in::<C, Separate>(problem, dc2)
+    }
+}
+
+/// The x86-64-v3 twins: the kernels above inlined into functions compiled
+/// with AVX2 and FMA enabled.
+#[cfg(target_arch = "x86_64")]
+mod v3 {
+    use super::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn eliminate<C: CameraModel>(
+        ch: &mut Chunk,
+        problem: &Problem<C>,
+        pattern: &Pattern,
+        lambda: f64,
+        adaptive: bool,
+        with_pairs: bool,
+    ) -> Result<(), NotPositiveDefinite> {
+        ch.eliminate_in::<C, Fused>(problem, pattern, lambda, adaptive, with_pairs)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn back_substitute<C: CameraModel>(
+        ch: &mut Chunk,
+        problem: &Problem<C>,
+        dc: &[f64],
+    ) -> (f64, f64, f64) {
+        ch.back_substitute_in::<C, Fused>(problem, dc)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn schur_product<C: CameraModel>(ch: &mut Chunk, problem: &Problem<C>, v: &[f64]) {
+        ch.schur_product_in::<C, Fused>(problem, v)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn acceleration_rhs<C: CameraModel>(
+        ch: &mut Chunk,
+        problem: &Problem<C>,
+        cameras_h: &[C],
+        dc: &[f64],
+        h: f64,
+    ) {
+        ch.acceleration_rhs_in(problem, cameras_h, dc, h)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn acceleration_back_substitute<C: CameraModel>(
+        ch: &mut Chunk,
+        problem: &Problem<C>,
+        dc2: &[f64],
+    ) {
+        ch.acceleration_back_substitute_in::<C, Fused>(problem, dc2)
+    }
+}
+
 /// Adds camera `cam`'s W columns of its shared blocks to their column sums
 /// Σ_b (3×n_b, row-major), noting the blocks touched.
+#[inline(always)]
 fn add_shared_columns(
     plan: &SharedPlan,
     cam: usize,
@@ -455,30 +619,33 @@ fn sub_shared_blocks(
     touched.clear();
 }
 
-fn sub_wt_y_lower<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
+/// The lower triangle (l ≤ k) of S −= Wᵀ Y: diagonal blocks are symmetric
+/// and only their lower triangle is assembled.
+#[inline(always)]
+fn sub_wt_y_lower<C: CameraModel, M: MulAdd>(s: &mut [f64], w: &[f64], y: &[f64]) {
     let dim = C::DIM;
     // Exact lengths up front, so that the loops run without bounds checks.
     let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
     for k in 0..dim {
-        let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
+        let wk = [w[k], w[dim + k], w[2 * dim + k]];
         let row = &mut s[k * dim..k * dim + k + 1];
         for (l, v) in row.iter_mut().enumerate() {
-            *v -= w0 * y[l] + w1 * y[dim + l] + w2 * y[2 * dim + l];
+            *v = M::sub3(*v, wk, [y[l], y[dim + l], y[2 * dim + l]]);
         }
     }
 }
 
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
 #[inline(always)]
-fn sub_wt_y<C: CameraModel>(s: &mut [f64], w: &[f64], y: &[f64]) {
+fn sub_wt_y<C: CameraModel, M: MulAdd>(s: &mut [f64], w: &[f64], y: &[f64]) {
     let dim = C::DIM;
     let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
     let (y0, y1, y2) = (&y[..dim], &y[dim..2 * dim], &y[2 * dim..]);
     for k in 0..dim {
-        let (w0, w1, w2) = (w[k], w[dim + k], w[2 * dim + k]);
+        let wk = [w[k], w[dim + k], w[2 * dim + k]];
         let row = &mut s[k * dim..(k + 1) * dim];
         for l in 0..dim {
-            row[l] -= w0 * y0[l] + w1 * y1[l] + w2 * y2[l];
+            row[l] = M::sub3(row[l], wk, [y0[l], y1[l], y2[l]]);
         }
     }
 }

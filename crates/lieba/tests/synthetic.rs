@@ -402,3 +402,43 @@ fn the_synthetic_bal_generator_is_seeded_and_solvable() {
         .is_err()
     );
 }
+
+#[test]
+fn the_chain_preconditioner_needs_far_fewer_cg_steps_on_a_ring_and_reaches_the_same_minimum() {
+    // 60 cameras on a ring, each point seen by 5 consecutive cameras: the
+    // long chain of couplings that Schur–Jacobi does not see.
+    let o = lieba::paper::synthetic::SyntheticOptions {
+        cameras: 60,
+        points: 3000,
+        views: 5,
+        noise_px: 1.0,
+        seed: 11,
+    };
+    let (p0, _, _) = lieba::paper::synthetic::synthetic_bal(&o).unwrap();
+    let run = |solver, preconditioner| {
+        let mut p = p0.clone();
+        let options = Options {
+            threads: 2,
+            linear_solver: solver,
+            preconditioner,
+            max_iterations: 12,
+            ..Options::default()
+        };
+        let s = lieba::solve(&mut p, &options).unwrap();
+        let cg: usize = s.history.iter().map(|h| h.linear_iterations).sum();
+        (s.final_cost_px2, cg, s.history.len())
+    };
+    use lieba::{LinearSolver, Preconditioner};
+    let (sparse, _, _) = run(LinearSolver::Sparse, Preconditioner::Jacobi);
+    let (jacobi, cg_jacobi, _) = run(LinearSolver::Iterative, Preconditioner::Jacobi);
+    let (chain, cg_chain, _) = run(LinearSolver::Iterative, Preconditioner::Chain);
+    for c in [jacobi, chain] {
+        assert!((c - sparse).abs() / sparse < 1e-6, "{c} vs sparse {sparse}");
+    }
+    assert!(
+        3 * cg_chain < cg_jacobi,
+        "CG steps: chain {cg_chain}, Schur–Jacobi {cg_jacobi}"
+    );
+    // Deterministic for a thread count.
+    assert_eq!(run(LinearSolver::Iterative, Preconditioner::Chain).0, chain);
+}

@@ -352,7 +352,8 @@ def solve(problem: Problem, strategy: str = "default", *,
         epsilon, function_tolerance, f0, max_iterations, threads,
         initial_damping, exact_hessian, geodesic_acceleration, loss (None or
         "huber:A", "cauchy:A", "soft_l1:A", Ceres' definitions, A in pixels)
-        and linear_solver ("auto", "dense", "sparse" or "iterative"). None
+        linear_solver ("auto", "dense", "sparse" or "iterative") and
+        preconditioner ("jacobi" or "chain", the iterative solver's). None
         means the default. A bad name or value raises ValueError naming it.
         Results are bit-for-bit repeatable for a given thread count.
     callback : called with the initial state (iteration 0) and after every

@@ -120,6 +120,7 @@ def solve(
     geodesic_acceleration: Optional[bool] = ...,
     loss: Optional[str] = ...,
     linear_solver: Optional[str] = ...,
+    preconditioner: Optional[str] = ...,
     refine: Optional[Union[str, List[str]]] = ...,
     constant_images: Optional[Union[str, List[int]]] = ...,
     constant_cameras: Optional[Union[str, List[int]]] = ...,

@@ -185,8 +185,22 @@ pub fn solve<C: GaugeParams>(
             &pattern,
             threads,
         )?,
-        None => ReducedSystem::new(options.linear_solver, nc, dim, &pattern, threads)?,
+        None => ReducedSystem::new(
+            options.linear_solver,
+            options.preconditioner,
+            nc,
+            dim,
+            &pattern,
+            threads,
+        )?,
     };
+    if rcs.chain_plan().is_some() {
+        return Err(Error::Distributed(
+            "the chain preconditioner is not distributed yet (the shards do not sum its link \
+             blocks): use --preconditioner jacobi"
+                .into(),
+        ));
+    }
     if rcs.shared_plan().is_some() {
         return Err(Error::Distributed(
             "the iterative solver over cameras that share parameters is not distributed yet \

@@ -9,9 +9,33 @@
 //! is one pass over the observations (the caller supplies it). The
 //! iteration stops when ‖r‖ ≤ η‖b‖ (an inexact Newton step; η = 0.1, the
 //! forcing term Ceres uses) or after `MAX_ITERATIONS`.
+//!
+//! With the chain preconditioner ([`crate::blocks::ChainPlan`]) M is S's
+//! block tridiagonal part over clusters of consecutive cameras of the
+//! chain instead: each cluster's block S_qq (its cameras' diagonal blocks
+//! and the pair blocks between them) and the blocks S_q,q−1 between
+//! neighbouring clusters (the links), which point elimination sums beside
+//! the diagonal blocks. M is factored by block Cholesky,
+//!
+//! ```text
+//!     L_00 L_00ᵀ = S_00,   L_q,q−1 = S_q,q−1 L_q−1,q−1⁻ᵀ,
+//!     L_qq L_qqᵀ = S_qq − L_q,q−1 L_q,q−1ᵀ,
+//! ```
+//!
+//! and z = M⁻¹ r is one forward and one backward block substitution. On a
+//! long sequence or ring, where Schur–Jacobi sees no coupling between
+//! cameras and CG needs a step per camera of the chain to carry a change
+//! along it, M carries it along the whole chain at once. A link whose
+//! Schur complement is not positive definite (the block tridiagonal part
+//! of an SPD matrix need not be) is dropped: the chain restarts there with
+//! the cluster's own block S_qq, a principal submatrix of S. So M is SPD
+//! whenever S is; where S is not (it can be with the exact Hessian), a
+//! cluster block that is not fails the trial as a camera block of
+//! Schur–Jacobi would, and the damping grows.
 
 use super::{small, CameraBlocks};
-use crate::blocks::NotPositiveDefinite;
+use crate::blocks::{ChainPlan, NotPositiveDefinite};
+use std::sync::Arc;
 
 /// Relative residual at which CG stops.
 const FORCING: f64 = 0.1;
@@ -36,6 +60,26 @@ pub(crate) struct IterativeSystem {
     /// CG steps of the last solve, plus those of its re-solves
     /// (geodesic acceleration).
     pub last_iterations: usize,
+    /// The chain preconditioner's factor, when it is the preconditioner.
+    chain: Option<ChainFactor>,
+}
+
+/// The block Cholesky factor of S's block tridiagonal part over the
+/// chain's clusters.
+struct ChainFactor {
+    plan: Arc<ChainPlan>,
+    /// Per cluster q: L_qq (n_q×n_q, lower triangle; n_q = D × its cameras).
+    diag: Vec<Vec<f64>>,
+    /// Per cluster q ≥ 1: L_q,q−1 (n_q×n_q−1); before factoring, S_q−1,q.
+    sub: Vec<Vec<f64>>,
+    /// Whether cluster q is linked to q − 1.
+    linked: Vec<bool>,
+    /// Scratch: one cluster's right-hand side.
+    v: Vec<f64>,
+    /// Scratch: one link's L_q,q−1 as it is solved for, and a cluster
+    /// block kept while its link is tried (each up to (8·D)²).
+    x: Vec<f64>,
+    saved: Vec<f64>,
 }
 
 impl IterativeSystem {
@@ -75,12 +119,245 @@ impl IterativeSystem {
             q: vec![0.0; n],
             scratch: vec![0.0; largest * largest],
             last_iterations: 0,
+            chain: None,
+        }
+    }
+
+    /// The chain preconditioner along `plan` instead of Schur–Jacobi (a
+    /// system of one block per camera).
+    pub fn with_chain(num_cameras: usize, dim: usize, plan: Arc<ChainPlan>) -> Self {
+        let mut s = Self::new(num_cameras, dim);
+        let nq = plan.num_clusters();
+        let size = |q: usize| dim * cluster_cameras(&plan, q).len();
+        s.chain = Some(ChainFactor {
+            diag: (0..nq).map(|q| vec![0.0; size(q) * size(q)]).collect(),
+            sub: (0..nq)
+                .map(|q| {
+                    if q == 0 {
+                        Vec::new()
+                    } else {
+                        vec![0.0; size(q) * size(q - 1)]
+                    }
+                })
+                .collect(),
+            linked: vec![false; nq],
+            v: vec![0.0; dim * ChainPlan::CLUSTER],
+            x: vec![0.0; (dim * ChainPlan::CLUSTER).pow(2)],
+            saved: vec![0.0; (dim * ChainPlan::CLUSTER).pow(2)],
+            plan,
+        });
+        s
+    }
+
+    /// The chain the preconditioner follows, if it is the chain's.
+    pub fn chain_plan(&self) -> Option<Arc<ChainPlan>> {
+        self.chain.as_ref().map(|c| Arc::clone(&c.plan))
+    }
+
+    /// M's block Cholesky factor over the clusters (the module's comment).
+    fn factor_chain(&mut self, blocks: &CameraBlocks) -> Result<(), NotPositiveDefinite> {
+        let dim = self.dim;
+        let dd = dim * dim;
+        let chain = self.chain.as_mut().unwrap();
+        let plan = Arc::clone(&chain.plan);
+        let cl = ChainPlan::CLUSTER;
+        let fixed = |c: u32, k: usize| blocks.fixed[c as usize] & (1 << k) != 0;
+        // The diagonal blocks of S, and b.
+        for (q, d) in chain.diag.iter_mut().enumerate() {
+            let cams = cluster_cameras(&plan, q);
+            let n = dim * cams.len();
+            d.fill(0.0);
+            for (i, &c) in cams.iter().enumerate() {
+                let c = c as usize;
+                for k in 0..dim {
+                    for l in 0..=k {
+                        let v = blocks.diagonal(c, k, l);
+                        d[(i * dim + k) * n + i * dim + l] = v;
+                        d[(i * dim + l) * n + i * dim + k] = v;
+                    }
+                    self.b[c * dim + k] = blocks.rhs(c, k);
+                }
+            }
+        }
+        for sub in &mut chain.sub {
+            sub.fill(0.0);
+        }
+        // The kept pairs: within a cluster into its diagonal block (both
+        // triangles), between clusters q and q + 1 into S_q,q+1 (in `sub`
+        // of q + 1, rows q's).
+        for (s, &(a, b)) in plan.slot_cameras.iter().enumerate() {
+            let (pa, pb) = (
+                plan.position[a as usize] as usize,
+                plan.position[b as usize] as usize,
+            );
+            let (qa, qb) = (pa / cl, pb / cl);
+            let (ia, ib) = (pa % cl, pb % cl);
+            let na = dim * cluster_cameras(&plan, qa).len();
+            let nb = dim * cluster_cameras(&plan, qb).len();
+            for k in 0..dim {
+                if fixed(a, k) {
+                    continue;
+                }
+                for l in 0..dim {
+                    if fixed(b, l) {
+                        continue;
+                    }
+                    let v: f64 = blocks
+                        .chunks
+                        .iter()
+                        .filter(|ch| !ch.s_chain.is_empty())
+                        .map(|ch| ch.s_chain[s * dd + k * dim + l])
+                        .sum();
+                    if qa == qb {
+                        let d = &mut chain.diag[qa];
+                        d[(ia * dim + k) * na + ib * dim + l] += v;
+                        d[(ib * dim + l) * na + ia * dim + k] += v;
+                    } else {
+                        chain.sub[qb][(ia * dim + k) * nb + ib * dim + l] += v;
+                    }
+                }
+            }
+        }
+        // Block Cholesky, cluster by cluster (no allocation: the LM loop
+        // calls this every trial).
+        let ChainFactor {
+            diag,
+            sub,
+            linked,
+            x,
+            saved,
+            ..
+        } = chain;
+        for q in 0..diag.len() {
+            let n = diag[q].len().isqrt();
+            linked[q] = false;
+            if q > 0 && sub[q].iter().any(|&v| v != 0.0) {
+                let np = diag[q - 1].len().isqrt();
+                // X = L_q,q−1 = S_q,q−1 L⁻ᵀ: row r of X solves L xᵀ = column
+                // r of B = S_q−1,q (np×n).
+                let (b, lp, x) = (&sub[q], &diag[q - 1], &mut x[..n * np]);
+                for r in 0..n {
+                    for i in 0..np {
+                        let mut v = b[i * n + r];
+                        for k in 0..i {
+                            v -= lp[i * np + k] * x[r * np + k];
+                        }
+                        x[r * np + i] = v / lp[i * np + i];
+                    }
+                }
+                sub[q].copy_from_slice(x);
+                let (d, saved) = (&mut diag[q], &mut saved[..n * n]);
+                saved.copy_from_slice(d);
+                for k in 0..n {
+                    for l in 0..=k {
+                        let mut v = d[k * n + l];
+                        for i in 0..np {
+                            v -= x[k * np + i] * x[l * np + i];
+                        }
+                        d[k * n + l] = v;
+                    }
+                }
+                if small::cholesky_in_place(d, n, 0.0).is_ok() {
+                    linked[q] = true;
+                    continue;
+                }
+                d.copy_from_slice(saved);
+            }
+            small::cholesky_in_place(&mut diag[q], n, 0.0).map_err(|j| {
+                NotPositiveDefinite::CameraBlock {
+                    camera: cluster_cameras(&plan, q)[j / dim] as usize,
+                }
+            })?;
+        }
+        Ok(())
+    }
+
+    /// z = M⁻¹ r over the clusters: L y = r forward, Lᵀ z = y backward.
+    fn precondition_chain(&mut self) {
+        let dim = self.dim;
+        let chain = self.chain.as_mut().unwrap();
+        let plan = &chain.plan;
+        let nq = chain.diag.len();
+        let v = &mut chain.v;
+        // Forward: y_q = L_qq⁻¹ (r_q − L_q,q−1 y_q−1), into z.
+        for q in 0..nq {
+            let cams = cluster_cameras(plan, q);
+            let n = dim * cams.len();
+            for (i, &c) in cams.iter().enumerate() {
+                let c = c as usize;
+                v[i * dim..(i + 1) * dim].copy_from_slice(&self.r[c * dim..(c + 1) * dim]);
+            }
+            if chain.linked[q] {
+                let prev = cluster_cameras(plan, q - 1);
+                let np = dim * prev.len();
+                let x = &chain.sub[q];
+                for k in 0..n {
+                    let mut t = 0.0;
+                    for (j, &c) in prev.iter().enumerate() {
+                        let c = c as usize;
+                        for i in 0..dim {
+                            t += x[k * np + j * dim + i] * self.z[c * dim + i];
+                        }
+                    }
+                    v[k] -= t;
+                }
+            }
+            let l = &chain.diag[q];
+            for i in 0..n {
+                let mut t = v[i];
+                for k in 0..i {
+                    t -= l[i * n + k] * v[k];
+                }
+                v[i] = t / l[i * n + i];
+            }
+            for (i, &c) in cams.iter().enumerate() {
+                let c = c as usize;
+                self.z[c * dim..(c + 1) * dim].copy_from_slice(&v[i * dim..(i + 1) * dim]);
+            }
+        }
+        // Backward: z_q = L_qq⁻ᵀ (y_q − L_q+1,qᵀ z_q+1).
+        for q in (0..nq).rev() {
+            let cams = cluster_cameras(plan, q);
+            let n = dim * cams.len();
+            for (i, &c) in cams.iter().enumerate() {
+                let c = c as usize;
+                v[i * dim..(i + 1) * dim].copy_from_slice(&self.z[c * dim..(c + 1) * dim]);
+            }
+            if q + 1 < nq && chain.linked[q + 1] {
+                let next = cluster_cameras(plan, q + 1);
+                let x = &chain.sub[q + 1];
+                for (j, &c) in next.iter().enumerate() {
+                    let c = c as usize;
+                    for r in 0..dim {
+                        let zr = self.z[c * dim + r];
+                        let row = &x[(j * dim + r) * n..(j * dim + r + 1) * n];
+                        for i in 0..n {
+                            v[i] -= row[i] * zr;
+                        }
+                    }
+                }
+            }
+            let l = &chain.diag[q];
+            for i in (0..n).rev() {
+                let mut t = v[i];
+                for k in i + 1..n {
+                    t -= l[k * n + i] * v[k];
+                }
+                v[i] = t / l[i * n + i];
+            }
+            for (i, &c) in cams.iter().enumerate() {
+                let c = c as usize;
+                self.z[c * dim..(c + 1) * dim].copy_from_slice(&v[i * dim..(i + 1) * dim]);
+            }
         }
     }
 
     /// The preconditioner from the diagonal blocks G_κ + λD_κ − Σ Wᵀ E⁻¹ W,
     /// and b = −g_c + Σ Wᵀ E⁻¹ g_α.
     pub fn assemble(&mut self, blocks: &CameraBlocks) -> Result<(), NotPositiveDefinite> {
+        if self.chain.is_some() {
+            return self.factor_chain(blocks);
+        }
         let dim = self.dim;
         let dd = dim * dim;
         for c in 0..blocks.fixed.len() {
@@ -184,8 +461,11 @@ impl IterativeSystem {
         &self.x
     }
 
-    /// z = M⁻¹ r, block by block.
+    /// z = M⁻¹ r, block by block (or along the chain).
     fn precondition(&mut self) {
+        if self.chain.is_some() {
+            return self.precondition_chain();
+        }
         for i in 0..self.block_start.len() - 1 {
             let (start, n) = (
                 self.block_start[i],
@@ -202,6 +482,12 @@ impl IterativeSystem {
             }
         }
     }
+}
+
+/// The cameras of cluster q, in chain order.
+fn cluster_cameras(plan: &ChainPlan, q: usize) -> &[u32] {
+    let cl = ChainPlan::CLUSTER;
+    &plan.order[q * cl..((q + 1) * cl).min(plan.order.len())]
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

@@ -11,7 +11,7 @@ pub(crate) mod sparse;
 use crate::blocks::NotPositiveDefinite;
 use crate::blocks::{Chunk, Pattern};
 use crate::error::{Error, Result};
-pub(crate) use crate::options::LinearSolver;
+pub(crate) use crate::options::{LinearSolver, Preconditioner};
 use dense::DenseSystem;
 use folded::FoldedSystem;
 use iterative::IterativeSystem;
@@ -141,6 +141,7 @@ impl ReducedSystem {
 
     pub fn new(
         choice: LinearSolver,
+        preconditioner: Preconditioner,
         num_cameras: usize,
         dim: usize,
         pattern: &Pattern,
@@ -168,9 +169,14 @@ impl ReducedSystem {
             LinearSolver::Dense => {
                 ReducedSystem::Dense(DenseSystem::new(num_cameras, dim, threads))
             }
-            LinearSolver::Iterative => {
-                ReducedSystem::Iterative(IterativeSystem::new(num_cameras, dim))
-            }
+            LinearSolver::Iterative => ReducedSystem::Iterative(match preconditioner {
+                Preconditioner::Jacobi => IterativeSystem::new(num_cameras, dim),
+                Preconditioner::Chain => IterativeSystem::with_chain(
+                    num_cameras,
+                    dim,
+                    std::sync::Arc::new(crate::blocks::ChainPlan::new(pattern, num_cameras)),
+                ),
+            }),
             _ => ReducedSystem::Sparse(SparseSystem::new(num_cameras, dim, pattern, threads)?),
         })
     }
@@ -205,6 +211,15 @@ impl ReducedSystem {
     pub fn shared_plan(&self) -> Option<std::sync::Arc<crate::blocks::SharedPlan>> {
         match self {
             ReducedSystem::Folded(s) => s.shared_plan(),
+            _ => None,
+        }
+    }
+
+    /// The chain whose link blocks point elimination must sum (the chain
+    /// preconditioner).
+    pub fn chain_plan(&self) -> Option<std::sync::Arc<crate::blocks::ChainPlan>> {
+        match self {
+            ReducedSystem::Iterative(s) => s.chain_plan(),
             _ => None,
         }
     }

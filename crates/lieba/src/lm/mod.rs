@@ -127,13 +127,18 @@ pub(crate) fn local_solver<C: CameraModel, B: std::ops::DerefMut<Target = Proble
     let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(&*problem);
     let rcs = reduced_system::<C>(&problem, options, &pattern, threads)?;
-    let chunks = Chunk::split(
+    let mut chunks = Chunk::split(
         &*problem,
         &pattern,
         threads,
         rcs.needs_pairs(),
         rcs.shared_plan(),
     );
+    if let Some(plan) = rcs.chain_plan() {
+        for ch in &mut chunks {
+            ch.set_chain(Arc::clone(&plan), C::DIM);
+        }
+    }
     let points = Chunks {
         pool: Arc::clone(&pool),
         pattern,
@@ -170,7 +175,14 @@ fn reduced_system<C: CameraModel>(
             pattern,
             threads,
         ),
-        None => ReducedSystem::new(options.linear_solver, nc, dim, pattern, threads),
+        None => ReducedSystem::new(
+            options.linear_solver,
+            options.preconditioner,
+            nc,
+            dim,
+            pattern,
+            threads,
+        ),
     }
 }
 

@@ -78,8 +78,13 @@ pub(crate) trait PointSide<C: CameraModel>: Send {
     /// The candidate points X + α·ΔX with the candidate cameras; its cost
     /// (+∞ when a point is behind a camera).
     fn candidate(&mut self, cameras_new: &[C], alpha: f64) -> f64;
+    /// The candidate points X + α·ΔX with the candidate cameras, where its
+    /// cost is not needed (geodesic acceleration's finite difference).
+    fn move_candidate(&mut self, cameras_new: &[C], alpha: f64) {
+        self.candidate(cameras_new, alpha);
+    }
     /// Geodesic acceleration's right-hand side into the partials' `gc2`
-    /// and `rhs2` (after `candidate(cameras_new, h)`).
+    /// and `rhs2` (after `move_candidate(cameras_new, h)`).
     fn acceleration_rhs(&mut self, cameras_new: &[C], dc: &[f64], h: f64);
     /// The point parts Δp₂ for the camera part `dc2`; adds ‖Δp‖²_D and
     /// ‖Δp₂‖²_D into `norms`.
@@ -178,6 +183,13 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
             c.candidate_cost = c.candidate_cost(problem, cameras_new, loss);
         });
         self.chunks.iter().map(|c| c.candidate_cost).sum()
+    }
+
+    fn move_candidate(&mut self, _cameras_new: &[C], alpha: f64) {
+        let problem = &*self.problem;
+        for_each_chunk(&self.pool, &mut self.chunks, |c| {
+            c.move_points(problem, alpha)
+        });
     }
 
     fn acceleration_rhs(&mut self, cameras_new: &[C], dc: &[f64], h: f64) {

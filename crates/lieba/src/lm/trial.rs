@@ -184,7 +184,8 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     fn accelerate(&mut self) -> f64 {
         const H: f64 = 0.1;
         let dim = C::DIM;
-        self.candidate(H);
+        self.retract(H);
+        self.points.move_candidate(&self.cameras_new, H);
         self.points.acceleration_rhs(&self.cameras_new, &self.dc, H);
         let parts = self.points.partials();
         for i in 0..self.dc2.len() {
@@ -249,6 +250,12 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     /// Forms the candidate state + α·Δ (cameras on the manifold) from the
     /// last step and returns its cost (+∞ when a point is behind a camera).
     fn candidate(&mut self, alpha: f64) -> f64 {
+        self.retract(alpha);
+        self.points.candidate(&self.cameras_new, alpha)
+    }
+
+    /// The candidate cameras (on the manifold) at α·Δ.
+    fn retract(&mut self, alpha: f64) {
         let dim = C::DIM;
         for (k, cam) in self.points.cameras().iter().enumerate() {
             for i in 0..dim {
@@ -256,7 +263,6 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
             }
             self.cameras_new[k] = cam.retract(&self.scaled);
         }
-        self.points.candidate(&self.cameras_new, alpha)
     }
 
     pub(crate) fn accept(&mut self) {
