@@ -11,7 +11,8 @@ static ALLOCATOR: alloc::Reporting = alloc::Reporting;
 
 use clap::{Args, Parser, Subcommand};
 use lieba::init::Sequence;
-use lieba::{CameraModel, GaugeAxis, IterationRecord, Options, Strategy, Summary};
+use lieba::refine::AnyProblem;
+use lieba::{GaugeAxis, IterationRecord, Options, Strategy, Summary};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -332,11 +333,11 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             drop(reading);
             terminal::warnings(&warnings, verbosity);
             let mut scene = scene;
-            let solver = ColmapSolve {
+            let mut solver = ColmapSolve {
                 args: &args,
                 options: &options,
             };
-            lieba::io::refine_scene(&mut scene, &options, solver)?;
+            lieba::refine::refine_scene(&mut scene, &options, &mut solver)?;
             if let Some(dir) = &args.output {
                 convert::write_scene_to(dir, format, &scene)?;
             }
@@ -380,17 +381,17 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
     Ok(())
 }
 
-/// The CLI's solve of a COLMAP model's problem (lieba::io::refine_scene):
+/// The CLI's solve of a COLMAP model's problem (lieba::refine::refine_scene):
 /// the table, the summary and the report, with what was held.
 struct ColmapSolve<'a> {
     args: &'a SolveArgs,
     options: &'a Options,
 }
 
-impl lieba::io::SolveColmap for ColmapSolve<'_> {
-    fn solve<C: lieba::GaugeParams>(
+impl lieba::refine::SolveColmap for ColmapSolve<'_> {
+    fn solve(
         &mut self,
-        problem: &mut lieba::Problem<C>,
+        problem: &mut dyn AnyProblem,
         held: &[String],
         warnings: &[String],
     ) -> lieba::Result<Summary> {
@@ -411,9 +412,11 @@ fn refuse_colmap_only_options(options: &Options) -> lieba::Result<()> {
 
 /// The constants of --fix, the solve with its table, the summary (printed
 /// and --json) and the --report, for every input. `held`: what the input's
-/// setup held and why, for the summary.
-fn solve_reported<C: lieba::GaugeParams>(
-    problem: &mut lieba::Problem<C>,
+/// setup held and why, for the summary. The problem is erased
+/// (lieba::refine): this crate compiles no solver of its own per camera
+/// model.
+fn solve_reported(
+    problem: &mut dyn AnyProblem,
     args: &SolveArgs,
     options: &Options,
     initialisation: Option<lieba::InitReport>,
@@ -421,7 +424,7 @@ fn solve_reported<C: lieba::GaugeParams>(
 ) -> lieba::Result<Summary> {
     let verbosity = args.verbosity();
     fix_all(problem, &args.fix)?;
-    let initial = args.report.is_some().then(|| problem.clone());
+    let initial = args.report.is_some().then(|| problem.boxed_clone());
     // --covariance's own arguments are checked before the solve is spent.
     let cross = covariance_cross(&args.cross)?;
     if let Some(s) = args.sigma {
@@ -456,9 +459,8 @@ fn solve_reported<C: lieba::GaugeParams>(
     let covariance = match &args.covariance {
         Some(_) => {
             let _phase = Phase::start("computing the covariance", verbosity);
-            Some(lieba::covariance(
-                problem,
-                &lieba::CovarianceOptions {
+            Some(
+                problem.covariance(&lieba::CovarianceOptions {
                     gauge: lieba::CovarianceGauge::parse(&args.covariance_gauge)
                         .expect("clap checks the gauge"),
                     sigma: args.sigma,
@@ -466,8 +468,8 @@ fn solve_reported<C: lieba::GaugeParams>(
                     loss: options.loss,
                     threads: options.resolved_threads(),
                     selected_inverse: None,
-                },
-            )?)
+                })?,
+            )
         }
         None => None,
     };
@@ -489,7 +491,7 @@ fn solve_reported<C: lieba::GaugeParams>(
     if let (Some(path), Some(initial)) = (&args.report, &initial) {
         write_report(
             path,
-            initial,
+            initial.as_ref(),
             problem,
             &summary,
             covariance.as_ref(),
@@ -522,15 +524,16 @@ fn covariance_cross(
 }
 
 /// Holds the named parameters constant in every camera.
-fn fix_all<C: CameraModel>(problem: &mut lieba::Problem<C>, names: &[String]) -> lieba::Result<()> {
+fn fix_all(problem: &mut dyn AnyProblem, names: &[String]) -> lieba::Result<()> {
+    let params = problem.param_names();
     for name in names {
-        let k = C::PARAM_NAMES
+        let k = params
             .iter()
             .position(|p| p == name)
             .ok_or_else(|| lieba::Error::Option {
                 name: "fix",
                 value: name.clone(),
-                expected: format!("one of {}", C::PARAM_NAMES.join(", ")),
+                expected: format!("one of {}", params.join(", ")),
             })?;
         for c in 0..problem.num_cameras() {
             problem.fix(c, k)?;
@@ -540,8 +543,8 @@ fn fix_all<C: CameraModel>(problem: &mut lieba::Problem<C>, names: &[String]) ->
 }
 
 /// Solves with the live iteration table (unless quiet).
-fn run_solve<C: lieba::GaugeParams>(
-    problem: &mut lieba::Problem<C>,
+fn run_solve(
+    problem: &mut dyn AnyProblem,
     options: &Options,
     verbosity: Verbosity,
 ) -> lieba::Result<Summary> {
@@ -585,7 +588,7 @@ fn run_solve<C: lieba::GaugeParams>(
     // Ordering, symbolic analysis, the first evaluation and the first trial
     // come before the first row: a spinner covers them on large problems.
     let mut first = Some(Phase::start("preparing and evaluating", verbosity));
-    lieba::solve_with_callback(problem, options, |r: &IterationRecord| {
+    problem.solve(options, &mut |r: &IterationRecord| {
         first.take();
         if !quiet {
             let _ = writeln!(out, "{}", table.row(r));
@@ -594,10 +597,10 @@ fn run_solve<C: lieba::GaugeParams>(
     })
 }
 
-fn write_report<C: CameraModel>(
+fn write_report(
     path: &Path,
-    initial: &lieba::Problem<C>,
-    solved: &lieba::Problem<C>,
+    initial: &dyn AnyProblem,
+    solved: &dyn AnyProblem,
     summary: &Summary,
     covariance: Option<&lieba::Covariance>,
     verbosity: Verbosity,
@@ -609,7 +612,7 @@ fn write_report<C: CameraModel>(
         lieba::counted(summary.num_points, "point"),
         lieba::counted(summary.num_observations, "observation")
     );
-    lieba::report::write_report(path, &title, initial, solved, summary, covariance)?;
+    solved.write_report(path, &title, initial, summary, covariance)?;
     if verbosity != Verbosity::Quiet {
         println!("wrote {}", path.display());
     }

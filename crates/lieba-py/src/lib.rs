@@ -385,7 +385,7 @@ where
 
 /// Refines the COLMAP model in `input` (text or binary, `format` "colmap"
 /// or "colmap-bin", or None to guess) the way COLMAP's bundle adjuster
-/// would (lieba::io::refine_scene) and writes it to `output` in the same
+/// would (lieba::refine::refine_scene) and writes it to `output` in the same
 /// format. Returns (summary JSON, stop reason or None, warnings).
 #[pyfunction]
 #[pyo3(signature = (input, output, options, format=None, callback=None))]
@@ -417,23 +417,23 @@ fn solve_colmap(
         options: &'a Options,
         on_trial: &'a mut (dyn FnMut(&IterationRecord) -> bool + Send + 'b),
     }
-    impl lieba::io::SolveColmap for Solve<'_, '_> {
-        fn solve<C: lieba::GaugeParams>(
+    impl lieba::refine::SolveColmap for Solve<'_, '_> {
+        fn solve(
             &mut self,
-            problem: &mut lieba::Problem<C>,
+            problem: &mut dyn lieba::refine::AnyProblem,
             _held: &[String],
             _warnings: &[String],
         ) -> lieba::Result<lieba::Summary> {
-            lieba::solve_with_callback(problem, self.options, &mut *self.on_trial)
+            problem.solve(self.options, &mut *self.on_trial)
         }
     }
     let scene_ref = &mut scene;
     let opts = &options;
     let (result, stop) = with_signals(py, callback, move |on_trial| {
-        lieba::io::refine_scene(
+        lieba::refine::refine_scene(
             scene_ref,
             opts,
-            Solve {
+            &mut Solve {
                 options: opts,
                 on_trial,
             },

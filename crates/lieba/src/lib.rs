@@ -45,6 +45,9 @@ pub mod covariance;
 // The HTML report: the `report` feature (lieba-cli and lieba-py turn it on).
 #[cfg(feature = "report")]
 pub mod report;
+// A problem of a camera model known at run time, and the COLMAP model's
+// solve through it:
+pub mod refine;
 // The paper's reproductions, built on the above:
 pub mod paper;
 

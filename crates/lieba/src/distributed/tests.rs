@@ -1,5 +1,5 @@
 //! The sharding rule (the solve's equality with one machine is
-//! tests/distributed.rs).
+//! tests/refine/distributed.rs).
 
 use super::shard_of_points;
 

@@ -821,56 +821,6 @@ fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     crate::so3::dot(&d, &d).sqrt()
 }
 
-/// Runs the solve of a COLMAP model's problem, whatever its camera model
-/// and whether its images are rig cameras: what [`refine_scene`] calls
-/// with the problem in the scene's model, what it holds and why, and the
-/// warnings of its setup.
-pub trait SolveColmap {
-    fn solve<C: crate::gauge::GaugeParams>(
-        &mut self,
-        problem: &mut Problem<C>,
-        held: &[String],
-        warnings: &[String],
-    ) -> Result<crate::Summary>;
-}
-
-/// Refines `scene` in place the way COLMAP's bundle adjuster would
-/// ([`ColmapProblem`] in the scene's camera model, of [`RigCamera`]s when
-/// it has a rig of several sensors, of [`ColmapCamera`]s otherwise; solved
-/// by `solver`, written back). Returns the summary, with what was held
-/// (`Summary::held`), and the setup's warnings.
-pub fn refine_scene(
-    scene: &mut Scene,
-    options: &Options,
-    solver: impl SolveColmap,
-) -> Result<(crate::Summary, Vec<String>)> {
-    struct Visit<'a, S> {
-        scene: &'a mut Scene,
-        options: &'a Options,
-        solver: S,
-    }
-    impl<S: SolveColmap> Visit<'_, S> {
-        fn run<C: ImageCamera>(mut self) -> Result<(crate::Summary, Vec<String>)> {
-            let mut cp = ColmapProblem::<C>::new(self.scene, self.options)?;
-            let mut summary = self.solver.solve(&mut cp.problem, &cp.held, &cp.warnings)?;
-            summary.held = std::mem::take(&mut cp.held);
-            cp.write_back(self.scene)?;
-            Ok((summary, std::mem::take(&mut cp.warnings)))
-        }
-    }
-    impl<S: SolveColmap> VisitColmap for Visit<'_, S> {
-        type Output = Result<(crate::Summary, Vec<String>)>;
-        fn visit<C: ImageCamera>(self) -> Self::Output {
-            self.run::<C>()
-        }
-    }
-    ColmapKind::of(scene)?.visit(Visit {
-        scene,
-        options,
-        solver,
-    })
-}
-
 /// Something done with the problem type of a COLMAP model: [`ColmapCamera`]
 /// or [`RigCamera`] of its camera model ([`visit_colmap`]).
 pub trait VisitColmap {

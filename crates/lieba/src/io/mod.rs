@@ -25,8 +25,7 @@ pub use colmap::{
     is_colmap_dir, read_colmap_binary, read_colmap_text, write_colmap_binary, write_colmap_text,
 };
 pub use colmap_problem::{
-    refine_scene, scene_model, visit_colmap, ColmapKind, ColmapProblem, ImageCamera, SolveColmap,
-    VisitColmap,
+    scene_model, visit_colmap, ColmapKind, ColmapProblem, ImageCamera, VisitColmap,
 };
 pub use format::{conversion_warnings, read_scene, write_ply, write_scene, Format};
 pub use matches::{parse_matches, read_matches};

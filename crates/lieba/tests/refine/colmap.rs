@@ -591,18 +591,18 @@ fn a_rig_of_two_sensors_is_solved_to_the_noise_and_keeps_its_constraint() {
     assert!(((rms - summary.final_rms_px) / rms).abs() < 1e-9, "{rms}");
     // The same through refine_scene's dispatch.
     struct Solve;
-    impl lieba::io::SolveColmap for Solve {
-        fn solve<C: lieba::GaugeParams>(
+    impl lieba::refine::SolveColmap for Solve {
+        fn solve(
             &mut self,
-            problem: &mut lieba::Problem<C>,
+            problem: &mut dyn lieba::refine::AnyProblem,
             _: &[String],
             _: &[String],
         ) -> lieba::Result<lieba::Summary> {
-            lieba::solve(problem, &options())
+            problem.solve(&options(), &mut |_| true)
         }
     }
     let mut again = s.clone();
-    let (summary2, _) = lieba::io::refine_scene(&mut again, &options(), Solve).unwrap();
+    let (summary2, _) = lieba::refine::refine_scene(&mut again, &options(), &mut Solve).unwrap();
     assert_eq!(summary2.final_rms_px, summary.final_rms_px);
     assert_eq!(again.rigs, out.rigs);
 }

@@ -208,17 +208,17 @@ fn a_colmap_model_with_a_shared_camera_is_the_same_over_shards_and_written_back(
     let format = lieba::io::Format::guess_input(&path).unwrap();
     let (mut scene, _) = lieba::io::read_scene(&path, format).unwrap();
     struct Plain<'a>(&'a Options);
-    impl lieba::io::SolveColmap for Plain<'_> {
-        fn solve<C: GaugeParams>(
+    impl lieba::refine::SolveColmap for Plain<'_> {
+        fn solve(
             &mut self,
-            problem: &mut Problem<C>,
+            problem: &mut dyn lieba::refine::AnyProblem,
             _: &[String],
             _: &[String],
         ) -> lieba::Result<Summary> {
-            lieba::solve(problem, self.0)
+            problem.solve(self.0, &mut |_| true)
         }
     }
-    let (s1, _) = lieba::io::refine_scene(&mut scene, &options, Plain(&options)).unwrap();
+    let (s1, _) = lieba::refine::refine_scene(&mut scene, &options, &mut Plain(&options)).unwrap();
     let dir = std::env::temp_dir().join(format!("lieba-distributed-colmap-{}", std::process::id()));
     // 4 images: no point's lowest image is the last, so 3 shards at most.
     for count in [1, 2, 3] {
