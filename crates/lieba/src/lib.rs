@@ -5,7 +5,8 @@
 //!
 //! The modules below are listed in the order data flows through a solve:
 //! read → initial values → options, gauge and preprocessing → evaluate →
-//! Schur → linear solve → strategy and LM → summary → covariance → report. The paper's
+//! Schur → linear solve → strategy and LM → summary → covariance → report
+//! (and [`refine`], a problem of a camera model known at run time). The paper's
 //! reproductions (the two-view pipeline, its experiment and the synthetic
 //! generator) are in [`paper`], built on that core.
 

@@ -2,7 +2,7 @@
 //! object-safe trait: what [`refine_scene`] hands a front end's solve of a
 //! COLMAP model.
 //!
-//! Why erased: `refine_scene` builds the problem in one of 38 camera types
+//! Why erased: `refine_scene` builds the problem in one of 36 camera types
 //! (18 COLMAP models, with or without a rig). Were the front end's solve
 //! generic over the type, every crate that implements it (the CLI, the
 //! Python module, tests) would compile the whole solver once per type
@@ -34,7 +34,7 @@ pub trait AnyProblem: Send {
         options: &Options,
         callback: &mut (dyn FnMut(&IterationRecord) -> bool + Send),
     ) -> Result<Summary>;
-    /// [`crate::covariance`].
+    /// [`crate::covariance()`].
     fn covariance(&self, options: &CovarianceOptions) -> Result<Covariance>;
     fn boxed_clone(&self) -> Box<dyn AnyProblem>;
     fn as_any(&self) -> &dyn Any;
