@@ -479,6 +479,41 @@ fn threads_beyond_the_cores_are_capped_with_a_warning() {
 }
 
 #[test]
+fn the_preconditioner_is_recorded_and_an_unused_one_is_reported() {
+    let dir = scratch("preconditioner");
+    let json = dir.join("s.json");
+    let run = |solver: &str| {
+        let o = lieba(&[
+            "solve",
+            "--linear-solver",
+            solver,
+            "--preconditioner",
+            "chain",
+            "--max-iterations",
+            "2",
+            "--quiet",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (stderr(&o), s)
+    };
+    let (err, s) = run("iterative");
+    assert_eq!(s["preconditioner"], "chain");
+    assert!(!err.contains("not used"), "{err}");
+    // A factorisation has no preconditioner: the option is reported, not
+    // silently dropped.
+    let (err, s) = run("sparse");
+    assert!(s["preconditioner"].is_null(), "{s}");
+    assert!(
+        err.contains("preconditioner chain not used") && err.contains("--linear-solver iterative"),
+        "{err}"
+    );
+}
+
+#[test]
 fn an_unwritable_output_is_refused_before_the_solve() {
     let dir = scratch("unwritable");
     let file = dir.join("a-file");

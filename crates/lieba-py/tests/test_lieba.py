@@ -66,6 +66,16 @@ def test_arrays_round_trip_to_the_same_solution(dino):
     np.testing.assert_array_equal(again.points, dino.points)
 
 
+def test_the_preconditioner_is_recorded_and_an_unused_one_is_reported(dino):
+    r = lieba.solve(dino, threads=1, max_iterations=2, linear_solver="iterative",
+                    preconditioner="chain")
+    assert r.summary.to_dict()["preconditioner"] == "chain"
+    with pytest.warns(UserWarning, match="preconditioner chain not used"):
+        r = lieba.solve(dino, threads=1, max_iterations=2, linear_solver="dense",
+                        preconditioner="chain")
+    assert r.summary.to_dict()["preconditioner"] is None
+
+
 def test_default_strategy_reaches_the_minimum(dino):
     r = lieba.solve(dino, threads=2)
     assert r.summary.termination["reason"] == "function_tolerance"

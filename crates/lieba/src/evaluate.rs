@@ -18,7 +18,7 @@
 
 use crate::blocks::BehindCamera;
 use crate::blocks::Chunk;
-use crate::camera::CameraModel;
+use crate::camera::{CameraModel, MAX_DIM};
 use crate::loss::Loss;
 use crate::problem::Problem;
 use crate::simd::{Fused, MulAdd, Separate};
@@ -35,6 +35,7 @@ impl Chunk {
         second_order: bool,
     ) -> Result<(), BehindCamera> {
         let dim = C::DIM;
+        const { assert!(C::DIM <= MAX_DIM) };
         for &k in &self.touched_cameras {
             let k = k as usize;
             self.g[k * dim * dim..(k + 1) * dim * dim].fill(0.0);
@@ -55,8 +56,11 @@ impl Chunk {
                 let o = &problem.observations[oi];
                 let lo = oi - self.obs.start;
                 let cam = o.camera as usize;
-                let jc = &mut self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-                let jp: &mut [f64; 6] = (&mut self.jp[lo * 6..lo * 6 + 6]).try_into().unwrap();
+                // The Jacobians are formed in locals (see `jc_copy` below).
+                let mut jc_local = [0.0; 2 * MAX_DIM];
+                let jc = &mut jc_local[..2 * dim];
+                let mut jp_local = [0.0; 6];
+                let jp = &mut jp_local;
                 let pred = problem.cameras[cam]
                     .project_with_jacobians(xa, jc, jp)
                     .ok_or(BehindCamera {
@@ -98,6 +102,15 @@ impl Chunk {
                     rho = [scale * rho[0], scale * rho[1]];
                     self.weight[lo] = scale;
                 }
+                // Copies whose address never left this function: the
+                // locals' did (into the camera model), so the compiler had
+                // to assume that a store into the blocks below might change
+                // them, reloaded them after every store and ran the block
+                // products scalar. These cannot alias the chunk's arrays.
+                let (jc_copy, jp) = (jc_local, jp_local);
+                let jc = &jc_copy[..2 * dim];
+                self.jc[lo * 2 * dim..(lo + 1) * 2 * dim].copy_from_slice(jc);
+                self.jp[lo * 6..lo * 6 + 6].copy_from_slice(&jp);
                 self.residual[lo * 2] = rho[0];
                 self.residual[lo * 2 + 1] = rho[1];
                 // E_α += J_pᵀJ_p, g_α += J_pᵀρ
@@ -120,15 +133,23 @@ impl Chunk {
                 let g = &mut self.g[cam * dim * dim..(cam + 1) * dim * dim];
                 let gc = &mut self.gc[cam * dim..(cam + 1) * dim];
                 let gd = &mut self.g_diag_gn[cam * dim..(cam + 1) * dim];
+                // The whole block is summed, though G_κ is symmetric and
+                // only its lower triangle is read: rows of fixed length
+                // vectorise, where the triangle's rows of length k + 1 ran
+                // scalar, bounds-checked, and took 45 % of the evaluation
+                // (perf on dubrovnik). The lower triangle's sums are the
+                // same operations in the same order as before.
+                let (jc0, jc1) = (&jc[..dim], &jc[dim..2 * dim]);
                 for k in 0..dim {
-                    gc[k] = M::add2(gc[k], [jc[k], jc[dim + k]], rho);
-                    gd[k] = M::add2(gd[k], [jc[k], jc[dim + k]], [jc[k], jc[dim + k]]);
-                    // Only the lower triangle: G_κ is symmetric and only
-                    // that half is assembled.
-                    for l in 0..=k {
-                        g[k * dim + l] =
-                            M::add2(g[k * dim + l], [jc[k], jc[dim + k]], [jc[l], jc[dim + l]]);
+                    let a = [jc0[k], jc1[k]];
+                    gc[k] = M::add2(gc[k], a, rho);
+                    gd[k] = M::add2(gd[k], a, a);
+                    let row = &mut g[k * dim..(k + 1) * dim];
+                    let mut acc = [0.0; MAX_DIM];
+                    for l in 0..dim {
+                        acc[l] = M::add2(row[l], a, [jc0[l], jc1[l]]);
                     }
+                    row.copy_from_slice(&acc[..dim]);
                 }
                 if second_order {
                     let h = &mut self.h_local;

@@ -26,7 +26,7 @@
 //! the Gauss–Newton part, which is never negative.
 
 use crate::blocks::{ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
-use crate::camera::CameraModel;
+use crate::camera::{CameraModel, MAX_DIM};
 use crate::problem::Problem;
 use crate::simd::{Fused, MulAdd, Separate};
 
@@ -90,6 +90,7 @@ impl Chunk {
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
         let dim = C::DIM;
+        const { assert!(C::DIM <= MAX_DIM) };
         let dd = dim * dim;
         for &k in &self.touched_cameras {
             let k = k as usize;
@@ -148,8 +149,16 @@ impl Chunk {
             // Y_i = E⁻¹ W_i, and the diagonal blocks and right-hand side.
             for i in 0..count {
                 let cam = problem.observations[ranges[a] + i].camera as usize;
-                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
-                let y = &mut self.y[i * 3 * dim..(i + 1) * 3 * dim];
+                let w_block = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                // W and Y are worked on in local copies, which no store
+                // into the sums can alias: on the chunk's arrays the
+                // compiler reloaded them after every store and ran these
+                // products scalar.
+                let mut w_copy = [0.0; 3 * MAX_DIM];
+                w_copy[..3 * dim].copy_from_slice(w_block);
+                let w = &w_copy[..3 * dim];
+                let mut y_copy = [0.0; 3 * MAX_DIM];
+                let y = &mut y_copy[..3 * dim];
                 for r in 0..3 {
                     for k in 0..dim {
                         y[r * dim + k] = M::dot3(
@@ -158,18 +167,24 @@ impl Chunk {
                         );
                     }
                 }
+                self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
+                let y = &y_copy[..3 * dim];
                 let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
                     rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
                 }
+                // The whole block, though only its lower triangle is read
+                // (S is symmetric): full rows vectorise, the triangle's
+                // rows of length k + 1 did not. The lower triangle's sums
+                // are the same operations as before.
                 let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                sub_wt_y_lower::<C, M>(s, w, y);
+                sub_wt_y::<C, M>(s, w, y);
                 if let Some(plan) = &shared {
                     add_shared_columns(
                         plan,
                         cam,
                         dim,
-                        w,
+                        w_block,
                         &mut self.shared_sum,
                         &mut self.shared_touched,
                     );
@@ -289,6 +304,7 @@ impl Chunk {
     #[inline(always)]
     fn schur_product_in<C: CameraModel, M: MulAdd>(&mut self, problem: &Problem<C>, v: &[f64]) {
         let dim = C::DIM;
+        const { assert!(C::DIM <= MAX_DIM) };
         for &k in &self.touched_cameras {
             let k = k as usize;
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
@@ -317,7 +333,10 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                // A local copy, which the stores into `prod` cannot alias.
+                let mut w_copy = [0.0; 3 * MAX_DIM];
+                w_copy[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
                     out[k] += M::dot3([w[k], w[dim + k], w[2 * dim + k]], z);
@@ -360,6 +379,7 @@ impl Chunk {
         h: f64,
     ) {
         let dim = C::DIM;
+        const { assert!(C::DIM <= MAX_DIM) };
         for &k in &self.touched_cameras {
             let k = k as usize;
             self.gc2[k * dim..(k + 1) * dim].fill(0.0);
@@ -376,8 +396,12 @@ impl Chunk {
                 let lo = oi - self.obs.start;
                 let cam = o.camera as usize;
                 let pred = cameras_h[cam].project(&xh).unwrap_or([f64::NAN; 2]);
-                let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-                let jp = &self.jp[lo * 6..lo * 6 + 6];
+                // Local copies, which the stores into the sums cannot alias
+                // (as in the elimination).
+                let mut jc_copy = [0.0; 2 * MAX_DIM];
+                jc_copy[..2 * dim].copy_from_slice(&self.jc[lo * 2 * dim..(lo + 1) * 2 * dim]);
+                let jc = &jc_copy[..2 * dim];
+                let jp: [f64; 6] = self.jp[lo * 6..lo * 6 + 6].try_into().unwrap();
                 let d = &dc[cam * dim..(cam + 1) * dim];
                 let mut rvv = [0.0; 2];
                 for r in 0..2 {
@@ -389,8 +413,9 @@ impl Chunk {
                     let rh = self.weight[lo] * (pred[r] - o.xy[r]);
                     rvv[r] = (2.0 / h) * ((rh - self.residual[lo * 2 + r]) / h - jd);
                 }
+                let gc2 = &mut self.gc2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
-                    self.gc2[cam * dim + k] += jc[k] * rvv[0] + jc[dim + k] * rvv[1];
+                    gc2[k] += jc[k] * rvv[0] + jc[dim + k] * rvv[1];
                 }
                 for i in 0..3 {
                     gp2[i] += jp[i] * rvv[0] + jp[3 + i] * rvv[1];
@@ -406,10 +431,12 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let mut w_copy = [0.0; 3 * MAX_DIM];
+                w_copy[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w = &w_copy[..3 * dim];
+                let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
-                    self.rhs2[cam * dim + k] +=
-                        w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    rhs2[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
                 }
             }
         }
@@ -619,22 +646,6 @@ fn sub_shared_blocks(
     touched.clear();
 }
 
-/// The lower triangle (l ≤ k) of S −= Wᵀ Y: diagonal blocks are symmetric
-/// and only their lower triangle is assembled.
-#[inline(always)]
-fn sub_wt_y_lower<C: CameraModel, M: MulAdd>(s: &mut [f64], w: &[f64], y: &[f64]) {
-    let dim = C::DIM;
-    // Exact lengths up front, so that the loops run without bounds checks.
-    let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
-    for k in 0..dim {
-        let wk = [w[k], w[dim + k], w[2 * dim + k]];
-        let row = &mut s[k * dim..k * dim + k + 1];
-        for (l, v) in row.iter_mut().enumerate() {
-            *v = M::sub3(*v, wk, [y[l], y[dim + l], y[2 * dim + l]]);
-        }
-    }
-}
-
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
 #[inline(always)]
 fn sub_wt_y<C: CameraModel, M: MulAdd>(s: &mut [f64], w: &[f64], y: &[f64]) {
@@ -673,7 +684,8 @@ pub(crate) fn apply_schur(
                 out[i] = v[i];
                 continue;
             }
-            // G is stored as its lower triangle.
+            // Only G's lower triangle is read (its upper one is summed
+            // too, but not needed).
             let mut s = lambda * gd[i] * v[i];
             for l in 0..dim {
                 let gkl = if l <= k {

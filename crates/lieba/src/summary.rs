@@ -4,7 +4,7 @@
 
 use crate::init::InitReport;
 use crate::loss::Loss;
-use crate::options::{GaugeAxis, LinearSolver, Strategy};
+use crate::options::{GaugeAxis, LinearSolver, Preconditioner, Strategy};
 use crate::words::counted;
 use serde::Serialize;
 
@@ -129,6 +129,9 @@ pub struct Summary {
     /// The solver the reduced camera system got: `dense`, `sparse` or
     /// `iterative` (never `auto`).
     pub linear_solver: LinearSolver,
+    /// The iterative solver's preconditioner (`jacobi` or `chain`); null
+    /// for a dense or sparse factorisation.
+    pub preconditioner: Option<Preconditioner>,
     pub threads: usize,
     pub num_cameras: usize,
     pub num_points: usize,
@@ -177,6 +180,11 @@ pub struct Summary {
     /// caller that made the problem.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub held: Vec<String>,
+    /// Options that this solve could not follow, one line each (the chain
+    /// preconditioner asked for where the solver is not the iterative one).
+    /// Reported by [`Summary::warnings`].
+    #[serde(skip)]
+    pub(crate) ignored: Vec<String>,
 }
 
 /// What the LM iterations produced, for the summary.
@@ -191,6 +199,8 @@ pub(crate) struct Outcome {
     pub seconds: Seconds,
     /// The solver the reduced camera system got.
     pub linear_solver: LinearSolver,
+    /// The iterative solver's preconditioner, `None` for a factorisation.
+    pub preconditioner: Option<Preconditioner>,
     /// The stopping rule's measure and threshold.
     pub stop: (StopMeasure, f64),
 }
@@ -230,10 +240,30 @@ impl Summary {
         rms: (f64, f64),
     ) -> Summary {
         let f0 = options.f0;
+        let mut ignored = Vec::new();
+        if options.preconditioner != Preconditioner::Jacobi
+            && outcome.preconditioner != Some(options.preconditioner)
+        {
+            let reason = match outcome.preconditioner {
+                Some(_) => "cameras that share parameters keep Schur–Jacobi over their \
+                            parameter blocks"
+                    .to_string(),
+                None => format!(
+                    "it preconditions the iterative solver, and the reduced camera system \
+                     got the {} one (--linear-solver iterative to use it)",
+                    outcome.linear_solver
+                ),
+            };
+            ignored.push(format!(
+                "preconditioner {} not used: {reason}",
+                options.preconditioner
+            ));
+        }
         Summary {
             strategy: options.strategy,
             loss: options.loss,
             linear_solver: outcome.linear_solver,
+            preconditioner: outcome.preconditioner,
             threads: counts.threads,
             num_cameras: counts.num_cameras,
             num_points: counts.num_points,
@@ -261,6 +291,7 @@ impl Summary {
             history: outcome.history,
             initialisation: None,
             held: Vec::new(),
+            ignored,
         }
     }
 
@@ -268,7 +299,7 @@ impl Summary {
     /// found no step at all (stuck: the damping ran to its limit before one
     /// trial lowered the cost).
     pub fn warnings(&self) -> Vec<String> {
-        let mut out = Vec::new();
+        let mut out = self.ignored.clone();
         if let Termination::DampingLimit { damping, .. } = self.termination {
             if self.iterations == 0 {
                 out.push(format!(
@@ -351,8 +382,15 @@ impl Summary {
         }
         let _ = writeln!(
             out,
-            "  strategy     {}, loss {}, {} reduced camera system, {} threads",
-            self.strategy, self.loss, self.linear_solver, self.threads
+            "  strategy     {}, loss {}, {} reduced camera system{}, {} threads",
+            self.strategy,
+            self.loss,
+            self.linear_solver,
+            match self.preconditioner {
+                Some(p) => format!(" ({p} preconditioner)"),
+                None => String::new(),
+            },
+            self.threads
         );
         let _ = writeln!(
             out,

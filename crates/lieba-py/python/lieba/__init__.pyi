@@ -43,6 +43,8 @@ class Summary:
     linear_solves: int
     termination: Dict[str, Any]
     strategy: str
+    linear_solver: str  # "dense" | "sparse" | "iterative"
+    preconditioner: Optional[str]  # "jacobi" | "chain"; None unless iterative
     threads: int
     seconds: Dict[str, float]
     num_cameras: int

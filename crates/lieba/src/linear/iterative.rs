@@ -35,6 +35,7 @@
 
 use super::{small, CameraBlocks};
 use crate::blocks::{ChainPlan, NotPositiveDefinite};
+use crate::options::Preconditioner;
 use std::sync::Arc;
 
 /// Relative residual at which CG stops.
@@ -147,6 +148,15 @@ impl IterativeSystem {
             plan,
         });
         s
+    }
+
+    /// The preconditioner this system applies.
+    pub fn preconditioner(&self) -> Preconditioner {
+        if self.chain.is_some() {
+            Preconditioner::Chain
+        } else {
+            Preconditioner::Jacobi
+        }
     }
 
     /// The chain the preconditioner follows, if it is the chain's.

@@ -18,8 +18,9 @@ use iterative::IterativeSystem;
 use sparse::SparseSystem;
 
 /// The pieces the reduced camera system is assembled from, shared by the
-/// three solvers: the camera blocks G_κ (lower triangles), the damping, the
-/// camera gradient, the constant parameters and the chunks' partial sums.
+/// three solvers: the camera blocks G_κ (only their lower triangles are
+/// read), the damping, the camera gradient, the constant parameters and the
+/// chunks' partial sums.
 /// Entries of a constant parameter are those of the identity (its step is
 /// exactly 0).
 pub(crate) struct CameraBlocks<'a> {
@@ -187,6 +188,19 @@ impl ReducedSystem {
             ReducedSystem::Sparse(_) => LinearSolver::Sparse,
             ReducedSystem::Iterative(_) => LinearSolver::Iterative,
             ReducedSystem::Folded(s) => s.kind(),
+        }
+    }
+
+    /// The preconditioner of the iterative solver, `None` for a dense or
+    /// sparse factorisation. Cameras that share parameters keep
+    /// Schur–Jacobi over their parameter blocks.
+    pub fn preconditioner(&self) -> Option<Preconditioner> {
+        match self {
+            ReducedSystem::Iterative(s) => Some(s.preconditioner()),
+            ReducedSystem::Folded(s) => {
+                (s.kind() == LinearSolver::Iterative).then_some(Preconditioner::Jacobi)
+            }
+            _ => None,
         }
     }
 

@@ -315,6 +315,7 @@ pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
         cost,
         seconds,
         linear_solver: solver.rcs.kind(),
+        preconditioner: solver.rcs.preconditioner(),
         stop: rule.stop_measure(),
     })
 }

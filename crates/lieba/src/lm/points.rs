@@ -14,8 +14,8 @@ use std::ops::DerefMut;
 use std::sync::Arc;
 
 /// The camera blocks' sums over all points at the last evaluation: G_κ
-/// (lower triangles, D×D per camera), the diagonal of its Gauss–Newton
-/// part (the damping scale) and the camera gradient.
+/// (D×D per camera; only the lower triangles are read), the diagonal of
+/// its Gauss–Newton part (the damping scale) and the camera gradient.
 pub(crate) struct CameraSums {
     pub g: Vec<f64>,
     pub g_diag_gn: Vec<f64>,
