@@ -482,9 +482,13 @@ fn threads_beyond_the_cores_are_capped_with_a_warning() {
 fn the_preconditioner_is_recorded_and_an_unused_one_is_reported() {
     let dir = scratch("preconditioner");
     let json = dir.join("s.json");
-    let run = |solver: &str| {
-        let o = lieba(&[
-            "solve",
+    let model = data("colmap-maupertuis");
+    let run = |solver: &str, input: Option<&Path>| {
+        let mut args = vec!["solve"];
+        if let Some(p) = input {
+            args.push(p.to_str().unwrap());
+        }
+        args.extend_from_slice(&[
             "--linear-solver",
             solver,
             "--preconditioner",
@@ -495,20 +499,29 @@ fn the_preconditioner_is_recorded_and_an_unused_one_is_reported() {
             "--json",
             json.to_str().unwrap(),
         ]);
+        let o = lieba(&args);
         assert!(o.status.success(), "{}", stderr(&o));
         let s: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         (stderr(&o), s)
     };
-    let (err, s) = run("iterative");
+    let (err, s) = run("iterative", None);
     assert_eq!(s["preconditioner"], "chain");
     assert!(!err.contains("not used"), "{err}");
     // A factorisation has no preconditioner: the option is reported, not
     // silently dropped.
-    let (err, s) = run("sparse");
+    let (err, s) = run("sparse", None);
     assert!(s["preconditioner"].is_null(), "{s}");
     assert!(
         err.contains("preconditioner chain not used") && err.contains("--linear-solver iterative"),
+        "{err}"
+    );
+    // Cameras that share parameters (one COLMAP camera for every image)
+    // keep Schur–Jacobi over their parameter blocks, and say so.
+    let (err, s) = run("iterative", Some(&model));
+    assert_eq!(s["preconditioner"], "jacobi");
+    assert!(
+        err.contains("preconditioner chain not used: cameras that share parameters"),
         "{err}"
     );
 }

@@ -201,6 +201,8 @@ pub(crate) struct Outcome {
     pub linear_solver: LinearSolver,
     /// The iterative solver's preconditioner, `None` for a factorisation.
     pub preconditioner: Option<Preconditioner>,
+    /// Whether the cameras share parameters (the folded system).
+    pub shared_parameters: bool,
     /// The stopping rule's measure and threshold.
     pub stop: (StopMeasure, f64),
 }
@@ -244,15 +246,15 @@ impl Summary {
         if options.preconditioner != Preconditioner::Jacobi
             && outcome.preconditioner != Some(options.preconditioner)
         {
-            let reason = match outcome.preconditioner {
-                Some(_) => "cameras that share parameters keep Schur–Jacobi over their \
-                            parameter blocks"
-                    .to_string(),
-                None => format!(
+            let reason = if outcome.shared_parameters {
+                "cameras that share parameters keep Schur–Jacobi over their parameter blocks"
+                    .to_string()
+            } else {
+                format!(
                     "it preconditions the iterative solver, and the reduced camera system \
-                     got the {} one (--linear-solver iterative to use it)",
+                     got the {} one (--linear-solver iterative to use it, on one machine)",
                     outcome.linear_solver
-                ),
+                )
             };
             ignored.push(format!(
                 "preconditioner {} not used: {reason}",
@@ -295,9 +297,9 @@ impl Summary {
         }
     }
 
-    /// What the user must be told about this solve's result: a solve that
-    /// found no step at all (stuck: the damping ran to its limit before one
-    /// trial lowered the cost).
+    /// What the user must be told about this solve: options it could not
+    /// follow (`ignored`), and a solve that found no step at all (stuck:
+    /// the damping ran to its limit before one trial lowered the cost).
     pub fn warnings(&self) -> Vec<String> {
         let mut out = self.ignored.clone();
         if let Termination::DampingLimit { damping, .. } = self.termination {

@@ -20,18 +20,18 @@ pub use colmap::ColmapCamera;
 pub use kanatani::KanataniCamera;
 pub use rig::RigCamera;
 
-/// A camera model with analytic derivatives.
-///
-/// A camera's state lives on a manifold (its rotation is a matrix); its
-/// correction is a vector δ of `DIM` numbers in the tangent space, applied
-/// by [`CameraModel::retract`]. The Jacobians are those of the predicted
-/// pixel (x, y) with respect to δ at δ = 0 and to the world point.
 /// The most parameters a camera model has (a rig's camera of
 /// RAD_TAN_THIN_PRISM_FISHEYE: 12 of the rig and sensor poses, 16 of the
 /// model): the size of the kernels' local copies of a Jacobian or a W
 /// block. `DIM ≤ MAX_DIM` is checked at compile time where they are made.
 pub(crate) const MAX_DIM: usize = 28;
 
+/// A camera model with analytic derivatives.
+///
+/// A camera's state lives on a manifold (its rotation is a matrix); its
+/// correction is a vector δ of `DIM` numbers in the tangent space, applied
+/// by [`CameraModel::retract`]. The Jacobians are those of the predicted
+/// pixel (x, y) with respect to δ at δ = 0 and to the world point.
 pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
     /// Number of tangent-space parameters.
     const DIM: usize;

@@ -316,6 +316,7 @@ pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
         seconds,
         linear_solver: solver.rcs.kind(),
         preconditioner: solver.rcs.preconditioner(),
+        shared_parameters: matches!(solver.rcs, ReducedSystem::Folded(_)),
         stop: rule.stop_measure(),
     })
 }
