@@ -150,12 +150,8 @@ impl Chunk {
             for i in 0..count {
                 let cam = problem.observations[ranges[a] + i].camera as usize;
                 let w_block = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
-                // W and Y are worked on in local copies, which no store
-                // into the sums can alias: on the chunk's arrays the
-                // compiler reloaded them after every store and ran these
-                // products scalar.
-                let mut w_copy = [0.0; 3 * MAX_DIM];
-                w_copy[..3 * dim].copy_from_slice(w_block);
+                // W and Y in locals (see `local`).
+                let w_copy: [f64; 3 * MAX_DIM] = local(w_block);
                 let w = &w_copy[..3 * dim];
                 let mut y_copy = [0.0; 3 * MAX_DIM];
                 let y = &mut y_copy[..3 * dim];
@@ -333,9 +329,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                // A local copy, which the stores into `prod` cannot alias.
-                let mut w_copy = [0.0; 3 * MAX_DIM];
-                w_copy[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -396,10 +390,7 @@ impl Chunk {
                 let lo = oi - self.obs.start;
                 let cam = o.camera as usize;
                 let pred = cameras_h[cam].project(&xh).unwrap_or([f64::NAN; 2]);
-                // Local copies, which the stores into the sums cannot alias
-                // (as in the elimination).
-                let mut jc_copy = [0.0; 2 * MAX_DIM];
-                jc_copy[..2 * dim].copy_from_slice(&self.jc[lo * 2 * dim..(lo + 1) * 2 * dim]);
+                let jc_copy: [f64; 2 * MAX_DIM] = local(&self.jc[lo * 2 * dim..(lo + 1) * 2 * dim]);
                 let jc = &jc_copy[..2 * dim];
                 let jp: [f64; 6] = self.jp[lo * 6..lo * 6 + 6].try_into().unwrap();
                 let d = &dc[cam * dim..(cam + 1) * dim];
@@ -431,8 +422,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let mut w_copy = [0.0; 3 * MAX_DIM];
-                w_copy[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -644,6 +634,19 @@ fn sub_shared_blocks(
         sum.fill(0.0);
     }
     touched.clear();
+}
+
+/// A copy of `block` in the first entries of a local array, for the
+/// kernels that read a chunk's J or W while they store into its sums: no
+/// store can alias a local whose address never left the function, so the
+/// compiler keeps the block in registers and vectorises the products. Read
+/// from the chunk's arrays, it was reloaded after every store and the
+/// products ran scalar (perf on dubrovnik).
+#[inline(always)]
+fn local<const N: usize>(block: &[f64]) -> [f64; N] {
+    let mut out = [0.0; N];
+    out[..block.len()].copy_from_slice(block);
+    out
 }
 
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
