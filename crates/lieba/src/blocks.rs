@@ -11,6 +11,11 @@
 //!     g_α  = Σ_κ J_pᵀ ρ,  g_κ = Σ_α J_cᵀ ρ
 //! ```
 //!
+//! W is kept in this product form: J_c and J_p are stored, and W is formed
+//! from them where it is read ([`Chunk::w_block`]). W is stored itself only
+//! with the exact Hessian, whose curvature terms change it, and for the
+//! iterative solver, whose matrix-free product reads it twice per CG step.
+//!
 //! plus the camera–camera blocks of the reduced system, one per co-visible
 //! pair (κ < λ). The gradient and Gauss–Newton Hessian of method.md §3 are
 //! these times 2/f0²; the common factor cancels in every LM step.
@@ -21,10 +26,12 @@
 //! sharing, and the partial sums are added in chunk order: the result is
 //! the same on every run with the same thread count.
 
-use crate::camera::CameraModel;
+use crate::camera::{CameraModel, MAX_DIM};
 use crate::problem::Problem;
+use crate::simd::{Fused, MulAdd, Separate};
 use rayon::prelude::*;
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -244,7 +251,7 @@ pub(crate) struct Pattern {
 
 impl Pattern {
     pub fn new<C: CameraModel>(problem: &Problem<C>) -> Self {
-        let mut index: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut index = PairIndex::new(problem.num_cameras());
         let mut pairs = Vec::new();
         let mut pair_start = Vec::with_capacity(problem.num_points() + 1);
         let mut point_pairs = Vec::new();
@@ -256,11 +263,7 @@ impl Pattern {
             for i in 0..obs.len() {
                 for j in i + 1..obs.len() {
                     let key = (obs[i].camera, obs[j].camera);
-                    let id = *index.entry(key).or_insert_with(|| {
-                        pairs.push(key);
-                        (pairs.len() - 1) as u32
-                    });
-                    point_pairs.push(id);
+                    point_pairs.push(index.id(key, &mut pairs));
                 }
             }
             pair_start.push(point_pairs.len());
@@ -274,6 +277,79 @@ impl Pattern {
     }
 }
 
+/// The number of each camera pair, in the order pairs are first seen (so
+/// the numbering does not depend on how it is looked up). A table of
+/// nc × nc slots for up to [`PairIndex::TABLE_CAMERAS`] cameras (4 MB at
+/// most, of which only the pages of pairs that occur are touched), a hash
+/// map beyond. std's SipHash took 5.5 ms of dubrovnik's set-up (16
+/// cameras, 200 000 lookups).
+enum PairIndex {
+    /// id + 1 of pair (a, b) at a·nc + b; 0 = not seen yet.
+    Table {
+        nc: usize,
+        slots: Vec<u32>,
+    },
+    Map(HashMap<u64, u32, BuildHasherDefault<PairHasher>>),
+}
+
+impl PairIndex {
+    const TABLE_CAMERAS: usize = 1024;
+
+    fn new(nc: usize) -> Self {
+        if nc <= Self::TABLE_CAMERAS {
+            PairIndex::Table {
+                nc,
+                slots: vec![0; nc * nc],
+            }
+        } else {
+            PairIndex::Map(HashMap::default())
+        }
+    }
+
+    /// The number of `key`, appended to `pairs` when it is new.
+    #[inline]
+    fn id(&mut self, key: (u32, u32), pairs: &mut Vec<(u32, u32)>) -> u32 {
+        let mut fresh = || {
+            pairs.push(key);
+            (pairs.len() - 1) as u32
+        };
+        match self {
+            PairIndex::Table { nc, slots } => {
+                let slot = &mut slots[key.0 as usize * *nc + key.1 as usize];
+                if *slot == 0 {
+                    *slot = fresh() + 1;
+                }
+                *slot - 1
+            }
+            PairIndex::Map(map) => {
+                let packed = (u64::from(key.0) << 32) | u64::from(key.1);
+                *map.entry(packed).or_insert_with(fresh)
+            }
+        }
+    }
+}
+
+/// A multiplicative hash of one u64 (the packed camera pair): the keys are
+/// not chosen by an adversary, and SipHash's resistance costs several
+/// times more per lookup.
+#[derive(Default)]
+struct PairHasher(u64);
+
+impl Hasher for PairHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        let h = (self.0 ^ x ^ (x >> 29)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = h ^ (h >> 32);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
 /// The blocks of one contiguous range of points.
 #[derive(Debug)]
 pub(crate) struct Chunk {
@@ -283,8 +359,17 @@ pub(crate) struct Chunk {
     pub residual: Vec<f64>, // 2
     pub jc: Vec<f64>,       // 2×D
     pub jp: Vec<f64>,       // 6
-    pub w: Vec<f64>,        // 3×D
-    pub weight: Vec<f64>,   // 1: the robust loss's residual scaling
+    /// 3×D per observation, W_ακ, only when the evaluation adds
+    /// second-order terms (they change W) or `store_w`; otherwise empty, and
+    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_block`]).
+    pub w: Vec<f64>,
+    /// Whether W is stored without second-order terms too: for the
+    /// matrix-free product of the iterative solver (chunks without
+    /// camera-pair blocks), which reads every W twice per CG step, where
+    /// forming it each time cost 10–35 % of the iterative solve on
+    /// dubrovnik and ladybug.
+    pub store_w: bool,
+    pub weight: Vec<f64>, // 1: the robust loss's residual scaling
     // Per point (indexed from points.start).
     pub e: Vec<f64>,            // 3×3
     pub e_diag_gn: Vec<f64>,    // 3: diag of J_pᵀJ_p, the damping scale
@@ -309,7 +394,8 @@ pub(crate) struct Chunk {
     pub s_chain: Vec<f64>,
     pub chain: Option<Arc<ChainPlan>>,
     pub prod: Vec<f64>,    // D per camera: Σ Wᵀ E⁻¹ W v of the last product
-    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations
+    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations (chain links)
+    pub w_point: Vec<f64>, // scratch: W of one point's observations
     pub h_local: Vec<f64>, // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
     pub dp: Vec<f64>,         // 3 per point
@@ -345,23 +431,24 @@ impl Chunk {
         cameras_of_obs: impl Iterator<Item = u32>,
     ) -> Self {
         let (np, no) = (points.len(), obs.len());
-        let mut touched_cameras: Vec<u32> = cameras_of_obs.collect();
-        touched_cameras.sort_unstable();
-        touched_cameras.dedup();
+        let touched_cameras = ascending_distinct(problem_cameras, cameras_of_obs);
         // The iterative solver never forms camera-pair blocks: no storage.
-        let mut touched_pairs: Vec<u32> = if with_pairs {
-            pattern.point_pairs[pattern.pair_start[points.start]..pattern.pair_start[points.end]]
-                .to_vec()
+        let touched_pairs = if with_pairs {
+            let range = pattern.pair_start[points.start]..pattern.pair_start[points.end];
+            ascending_distinct(
+                pattern.pairs.len(),
+                pattern.point_pairs[range].iter().copied(),
+            )
         } else {
             Vec::new()
         };
-        touched_pairs.sort_unstable();
-        touched_pairs.dedup();
         Chunk {
             residual: vec![0.0; 2 * no],
             jc: vec![0.0; 2 * dim * no],
             jp: vec![0.0; 6 * no],
-            w: vec![0.0; 3 * dim * no],
+            w: Vec::new(),
+            store_w: !with_pairs,
+            w_point: vec![0.0; 3 * dim * pattern.max_track],
             weight: vec![1.0; no],
             e: vec![0.0; 9 * np],
             e_diag_gn: vec![0.0; 3 * np],
@@ -471,6 +558,72 @@ impl Chunk {
 }
 
 impl Chunk {
+    /// W_ακ (3×D, row-major) of local observation `lo`, in a local array.
+    /// Without second-order terms it is not stored but formed from the
+    /// stored J_c and J_p, by the same operations (the same bits) as the
+    /// evaluation formed it when it was stored: 3·D doubles less per
+    /// observation (18 MB on dubrovnik, and their page faults in the first
+    /// evaluation), for 3·D multiply-adds where it is read.
+    #[inline(always)]
+    pub(crate) fn w_block<M: MulAdd>(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
+        if self.w.is_empty() {
+            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+            let jp = &self.jp[lo * 6..lo * 6 + 6];
+            Self::w_of_jacobians::<M>(jc, jp, dim)
+        } else {
+            let mut w = [0.0; 3 * MAX_DIM];
+            w[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+            w
+        }
+    }
+
+    /// [`Chunk::w_block`] outside the kernels (the covariance): with the
+    /// multiply-adds of the kernels this machine runs, so that W has their
+    /// bits.
+    pub(crate) fn w_block_here(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
+        if crate::simd::v3() {
+            self.w_block::<Fused>(lo, dim)
+        } else {
+            self.w_block::<Separate>(lo, dim)
+        }
+    }
+
+    /// W = J_pᵀJ_c for one observation's J_c (2×D) and J_p (2×3).
+    #[inline(always)]
+    pub(crate) fn w_of_jacobians<M: MulAdd>(
+        jc: &[f64],
+        jp: &[f64],
+        dim: usize,
+    ) -> [f64; 3 * MAX_DIM] {
+        let mut w = [0.0; 3 * MAX_DIM];
+        for i in 0..3 {
+            for k in 0..dim {
+                w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
+            }
+        }
+        w
+    }
+}
+
+/// The distinct values of `values` (each below `n`) in ascending order: a
+/// sort and dedup's result. Marks in a table of n when there are many
+/// values (the sorts took 4 ms of dubrovnik's set-up); sorts when they
+/// are few next to n (a chunk's pairs among all of a large problem's).
+fn ascending_distinct(n: usize, values: impl Iterator<Item = u32>) -> Vec<u32> {
+    let mut values: Vec<u32> = values.collect();
+    if values.len() < n / 8 {
+        values.sort_unstable();
+        values.dedup();
+        return values;
+    }
+    let mut seen = vec![false; n];
+    for v in values {
+        seen[v as usize] = true;
+    }
+    (0..n as u32).filter(|&v| seen[v as usize]).collect()
+}
+
+impl Chunk {
     /// Elimination will sum the kept pair blocks of `plan` (the chain
     /// preconditioner).
     pub fn set_chain(&mut self, plan: Arc<ChainPlan>, dim: usize) {
@@ -557,6 +710,47 @@ pub(crate) fn for_each_chunk(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table (up to 1024 cameras) and the map (beyond) number the
+    /// pairs alike: in the order they are first seen.
+    #[test]
+    fn the_pair_table_and_the_pair_map_number_pairs_alike() {
+        let nc = 300u32;
+        let keys: Vec<(u32, u32)> = (0..20_000u32)
+            .map(|i| {
+                let a = (i * 7919) % nc;
+                let b = (a + 1 + (i * 104_729) % 40) % nc;
+                (a.min(b), a.max(b))
+            })
+            .filter(|(a, b)| a != b)
+            .collect();
+        let mut table = PairIndex::new(nc as usize);
+        assert!(matches!(table, PairIndex::Table { .. }));
+        let mut map = PairIndex::Map(HashMap::default());
+        let (mut from_table, mut from_map) = (Vec::new(), Vec::new());
+        let ids_table: Vec<u32> = keys.iter().map(|&k| table.id(k, &mut from_table)).collect();
+        let ids_map: Vec<u32> = keys.iter().map(|&k| map.id(k, &mut from_map)).collect();
+        assert_eq!(ids_table, ids_map);
+        assert_eq!(from_table, from_map);
+        // Ids are first-seen order, and each pair appears once.
+        let mut distinct = from_table.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(distinct.len(), from_table.len());
+        assert_eq!(from_table[ids_table[0] as usize], keys[0]);
+        assert!(matches!(PairIndex::new(2000), PairIndex::Map(_)));
+    }
+
+    #[test]
+    fn ascending_distinct_is_a_sort_and_dedup() {
+        for (n, len) in [(10usize, 1000usize), (100_000, 50)] {
+            let values: Vec<u32> = (0..len).map(|i| ((i * 7919) % n) as u32).collect();
+            let mut expected = values.clone();
+            expected.sort_unstable();
+            expected.dedup();
+            assert_eq!(ascending_distinct(n, values.into_iter()), expected);
+        }
+    }
 
     #[test]
     fn the_chain_follows_the_cameras_by_visibility_not_by_index() {

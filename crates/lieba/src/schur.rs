@@ -146,12 +146,18 @@ impl Chunk {
             ];
             let o0 = ranges[a] - self.obs.start;
             let count = ranges[a + 1] - ranges[a];
-            // Y_i = E⁻¹ W_i, and the diagonal blocks and right-hand side.
-            for i in 0..count {
-                let cam = problem.observations[ranges[a] + i].camera as usize;
-                let w_block = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+            let pair_start = pattern.pair_start[a];
+            let chain_links = !with_pairs && chain.is_some();
+            // Per observation j: Y_j = E⁻¹ W_j, camera j's diagonal block
+            // and right-hand side, and the off-diagonal blocks of the pairs
+            // (i, j), i < j, of this point's views, −W_iᵀ Y_j: W_i from the
+            // point's scratch, where each W goes once formed. (Not needed
+            // when S is applied matrix-free, but for the chain
+            // preconditioner's links below.)
+            for j in 0..count {
+                let cam = problem.observations[ranges[a] + j].camera as usize;
                 // W and Y in locals (see `local`).
-                let w_copy: [f64; 3 * MAX_DIM] = local(w_block);
+                let w_copy = self.w_block::<M>(o0 + j, dim);
                 let w = &w_copy[..3 * dim];
                 let mut y_copy = [0.0; 3 * MAX_DIM];
                 let y = &mut y_copy[..3 * dim];
@@ -163,8 +169,10 @@ impl Chunk {
                         );
                     }
                 }
-                self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
                 let y = &y_copy[..3 * dim];
+                if chain_links {
+                    self.y[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(y);
+                }
                 let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
                     rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
@@ -180,10 +188,23 @@ impl Chunk {
                         plan,
                         cam,
                         dim,
-                        w_block,
+                        w,
                         &mut self.shared_sum,
                         &mut self.shared_touched,
                     );
+                }
+                if with_pairs {
+                    for i in 0..j {
+                        // (i, j)'s place among the point's pairs, which
+                        // the pattern numbers i-major.
+                        let at = i * count - i * (i + 1) / 2 + (j - i - 1);
+                        let p = pattern.point_pairs[pair_start + at] as usize;
+                        let wi = &self.w_point[i * 3 * dim..(i + 1) * 3 * dim];
+                        sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
+                    }
+                }
+                if with_pairs || chain_links {
+                    self.w_point[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(w);
                 }
             }
             if let Some(plan) = &shared {
@@ -195,43 +216,28 @@ impl Chunk {
                     &mut self.shared_touched,
                 );
             }
-            // Off-diagonal blocks for every pair i < j of this point's views
-            // (not needed when S is applied matrix-free, but for the chain
-            // preconditioner's links).
-            if !with_pairs {
-                if let Some(chain) = &chain {
-                    let mut pid = pattern.pair_start[a];
-                    for i in 0..count {
-                        for j in i + 1..count {
-                            let s = chain.slot[pattern.point_pairs[pid] as usize];
-                            pid += 1;
-                            if s == ChainPlan::NONE {
-                                continue;
-                            }
-                            let s = s as usize;
-                            // Rows are the slot's first camera's.
-                            let ci = problem.observations[ranges[a] + i].camera;
-                            let (r, c) = if ci == chain.slot_cameras[s].0 {
-                                (i, j)
-                            } else {
-                                (j, i)
-                            };
-                            let w = &self.w[(o0 + r) * 3 * dim..(o0 + r + 1) * 3 * dim];
-                            let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
-                            sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
+            // The chain preconditioner's links: the pair blocks it keeps.
+            if let Some(chain) = chain.as_ref().filter(|_| chain_links) {
+                let mut pid = pair_start;
+                for i in 0..count {
+                    for j in i + 1..count {
+                        let s = chain.slot[pattern.point_pairs[pid] as usize];
+                        pid += 1;
+                        if s == ChainPlan::NONE {
+                            continue;
                         }
+                        let s = s as usize;
+                        // Rows are the slot's first camera's.
+                        let ci = problem.observations[ranges[a] + i].camera;
+                        let (r, c) = if ci == chain.slot_cameras[s].0 {
+                            (i, j)
+                        } else {
+                            (j, i)
+                        };
+                        let w = &self.w_point[r * 3 * dim..(r + 1) * 3 * dim];
+                        let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
+                        sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                     }
-                }
-                continue;
-            }
-            let mut pid = pattern.pair_start[a];
-            for i in 0..count {
-                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
-                for j in i + 1..count {
-                    let p = pattern.point_pairs[pid] as usize;
-                    pid += 1;
-                    let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
-                    sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                 }
             }
         }
@@ -278,7 +284,8 @@ impl Chunk {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
-            let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            let w_copy = self.w_block::<M>(lo, dim);
+            let w = &w_copy[..3 * dim];
             let d = &dc[cam * dim..(cam + 1) * dim];
             for r in 0..3 {
                 let mut s = 0.0;
@@ -306,13 +313,15 @@ impl Chunk {
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
         }
         let ranges = problem.point_ranges();
+        // W is stored for the matrix-free product (`Chunk::store_w`).
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let w_copy = self.w_block::<M>(lo, dim);
+                let w = &w_copy[..3 * dim];
                 let x = &v[cam * dim..(cam + 1) * dim];
                 for r in 0..3 {
                     let mut s = 0.0;
@@ -329,7 +338,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w_copy = self.w_block::<M>(lo, dim);
                 let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -365,7 +374,7 @@ impl Chunk {
     /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
     /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
     #[inline(always)]
-    fn acceleration_rhs_in<C: CameraModel>(
+    fn acceleration_rhs_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         cameras_h: &[C],
@@ -422,7 +431,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let w_copy = self.w_block::<M>(lo, dim);
                 let w = &w_copy[..3 * dim];
                 let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -508,7 +517,7 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::acceleration_rhs(self, problem, cameras_h, dc, h) };
         }
-        self.acceleration_rhs_in(problem, cameras_h, dc, h)
+        self.acceleration_rhs_in::<C, Separate>(problem, cameras_h, dc, h)
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
@@ -566,7 +575,7 @@ mod v3 {
         dc: &[f64],
         h: f64,
     ) {
-        ch.acceleration_rhs_in(problem, cameras_h, dc, h)
+        ch.acceleration_rhs_in::<C, Fused>(problem, cameras_h, dc, h)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -733,6 +742,7 @@ pub(crate) mod schur_equals_dense {
     use crate::camera::{CameraModel, KanataniCamera};
     use crate::linear::dense::DenseSystem;
     use crate::problem::{Observation, Problem};
+    use crate::simd::Separate;
     use crate::so3;
 
     /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
@@ -774,18 +784,59 @@ pub(crate) mod schur_equals_dense {
 
     #[test]
     fn schur_path_equals_a_dense_solve_of_the_full_normal_equations() {
+        schur_path_matches_the_full_system(false);
+    }
+
+    /// With the residual curvature (the exact Hessian) W is stored, since
+    /// the curvature changes it; without, it is formed from J_c and J_p.
+    /// Both must give the full system's step.
+    #[test]
+    fn with_second_order_terms_the_schur_path_equals_the_full_exact_system() {
+        schur_path_matches_the_full_system(true);
+    }
+
+    #[test]
+    fn w_is_stored_only_with_second_order_terms() {
+        let problem = problem();
+        let d = KanataniCamera::DIM;
+        let pattern = Pattern::new(&problem);
+        let mut ch = Chunk::split(&problem, &pattern, 1, true, None).remove(0);
+        let fixed = vec![0u32; problem.num_cameras()];
+        let trivial = crate::loss::Loss::Trivial;
+        ch.evaluate(&problem, &fixed, &trivial, true).unwrap();
+        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
+        let curved = ch.w_block::<Separate>(0, d);
+        ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
+        assert!(ch.w.is_empty());
+        let formed = ch.w_block::<Separate>(0, d);
+        let jc = &ch.jc[..2 * d];
+        let jp = &ch.jp[..6];
+        for i in 0..3 {
+            for k in 0..d {
+                let jtj = jp[i] * jc[k] + jp[3 + i] * jc[d + k];
+                assert_eq!(formed[i * d + k], jtj);
+            }
+        }
+        assert!(
+            (0..3 * d).any(|i| curved[i] != formed[i]),
+            "the curvature terms changed W"
+        );
+    }
+
+    fn schur_path_matches_the_full_system(second_order: bool) {
         let problem = problem();
         let d = KanataniCamera::DIM;
         let (nc, np) = (problem.num_cameras(), problem.num_points());
         let mut fixed = vec![0u32; nc];
         fixed[0] = 0b111_111_000; // camera 1's t and ω, as the gauge does
         fixed[1] = 1 << 4;
-        let lambda = 1e-3;
+        // The residual curvature makes S indefinite at λ = 1e-3 here.
+        let lambda = if second_order { 1.0 } else { 1e-3 };
         let pattern = Pattern::new(&problem);
         let mut chunks = Chunk::split(&problem, &pattern, 3, true, None);
         let (mut g, mut gd, mut gc) = (vec![0.0; d * d * nc], vec![0.0; d * nc], vec![0.0; d * nc]);
         for ch in &mut chunks {
-            ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, false)
+            ch.evaluate(&problem, &fixed, &crate::loss::Loss::Trivial, second_order)
                 .unwrap();
         }
         for ch in &chunks {
@@ -824,10 +875,36 @@ pub(crate) mod schur_equals_dense {
         let n = d * nc + 3 * np;
         let mut h = faer::Mat::<f64>::zeros(n, n);
         let mut b = faer::Mat::<f64>::zeros(n, 1);
+        // The damping scales the Gauss–Newton diagonal, also with the
+        // curvature added.
+        let mut diag_gn = vec![0.0; n];
         for ch in &chunks {
             for oi in ch.obs.clone() {
                 let o = &problem.observations[oi];
                 let lo = oi - ch.obs.start;
+                let index = |k: usize| {
+                    if k < d {
+                        o.camera as usize * d + k
+                    } else {
+                        d * nc + 3 * o.point as usize + k - d
+                    }
+                };
+                if second_order {
+                    let m = d + 3;
+                    let mut hr = vec![0.0; m * m];
+                    let rho = [ch.residual[lo * 2], ch.residual[lo * 2 + 1]];
+                    let cam = &problem.cameras[o.camera as usize];
+                    assert!(cam.add_residual_hessian(
+                        &problem.points[o.point as usize],
+                        rho,
+                        &mut hr
+                    ));
+                    for k in 0..m {
+                        for l in 0..m {
+                            h[(index(k), index(l))] += hr[k * m + l];
+                        }
+                    }
+                }
                 let mut row = vec![(0usize, 0.0f64); d + 3];
                 for r in 0..2 {
                     for k in 0..d {
@@ -839,6 +916,7 @@ pub(crate) mod schur_equals_dense {
                     let res = ch.residual[lo * 2 + r];
                     for &(i, vi) in &row {
                         b[(i, 0)] -= vi * res;
+                        diag_gn[i] += vi * vi;
                         for &(j, vj) in &row {
                             h[(i, j)] += vi * vj;
                         }
@@ -846,8 +924,8 @@ pub(crate) mod schur_equals_dense {
                 }
             }
         }
-        for i in 0..n {
-            h[(i, i)] *= 1.0 + lambda;
+        for (i, gn) in diag_gn.iter().enumerate() {
+            h[(i, i)] += lambda * gn;
         }
         for c in 0..nc {
             for k in 0..d {
