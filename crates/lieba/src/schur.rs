@@ -313,15 +313,22 @@ impl Chunk {
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
         }
         let ranges = problem.point_ranges();
-        // W is stored for the matrix-free product (`Chunk::store_w`).
+        // W is stored for the matrix-free product (`Chunk::store_w`) and
+        // read in place here; formed (`w_block`) only if it is not.
+        let stored = !self.w.is_empty();
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy = self.w_block::<M>(lo, dim);
-                let w = &w_copy[..3 * dim];
+                let formed;
+                let w = if stored {
+                    &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
+                } else {
+                    formed = self.w_block::<M>(lo, dim);
+                    &formed[..3 * dim]
+                };
                 let x = &v[cam * dim..(cam + 1) * dim];
                 for r in 0..3 {
                     let mut s = 0.0;
