@@ -148,62 +148,98 @@ impl Chunk {
             let count = ranges[a + 1] - ranges[a];
             let pair_start = pattern.pair_start[a];
             let chain_links = !with_pairs && chain.is_some();
-            // Per observation j: Y_j = E⁻¹ W_j, camera j's diagonal block
-            // and right-hand side, and the off-diagonal blocks of the pairs
-            // (i, j), i < j, of this point's views, −W_iᵀ Y_j: W_i from the
-            // point's scratch, where each W goes once formed. (Not needed
-            // when S is applied matrix-free, but for the chain
-            // preconditioner's links below.)
-            for j in 0..count {
-                let cam = problem.observations[ranges[a] + j].camera as usize;
-                // W and Y in locals (see `local`).
-                let w_copy = self.w_block::<M>(o0 + j, dim);
-                let w = &w_copy[..3 * dim];
-                let mut y_copy = [0.0; 3 * MAX_DIM];
-                let y = &mut y_copy[..3 * dim];
-                for r in 0..3 {
+            if !with_pairs {
+                // Matrix-free S (the iterative solver): Y_i = E⁻¹ W_i, the
+                // diagonal blocks and right-hand side, as in round 2; the
+                // loop with the pairs below, run here, made this path 50 %
+                // slower on the ring (perf not taken; kept apart).
+                for i in 0..count {
+                    let cam = problem.observations[ranges[a] + i].camera as usize;
+                    let w_copy = self.w_block::<M>(o0 + i, dim);
+                    let w = &w_copy[..3 * dim];
+                    let mut y_copy = [0.0; 3 * MAX_DIM];
+                    let y = &mut y_copy[..3 * dim];
+                    for r in 0..3 {
+                        for k in 0..dim {
+                            y[r * dim + k] = M::dot3(
+                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                                [w[k], w[dim + k], w[2 * dim + k]],
+                            );
+                        }
+                    }
+                    if chain_links {
+                        self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
+                        self.w_point[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(w);
+                    }
+                    let y = &y_copy[..3 * dim];
+                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
                     for k in 0..dim {
-                        y[r * dim + k] = M::dot3(
-                            [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                            [w[k], w[dim + k], w[2 * dim + k]],
+                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    }
+                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                    sub_wt_y::<C, M>(s, w, y);
+                    if let Some(plan) = &shared {
+                        add_shared_columns(
+                            plan,
+                            cam,
+                            dim,
+                            w,
+                            &mut self.shared_sum,
+                            &mut self.shared_touched,
                         );
                     }
                 }
-                let y = &y_copy[..3 * dim];
-                if chain_links {
-                    self.y[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(y);
-                }
-                let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
-                for k in 0..dim {
-                    rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
-                }
-                // The whole block, though only its lower triangle is read
-                // (S is symmetric): full rows vectorise, the triangle's
-                // rows of length k + 1 did not. The lower triangle's sums
-                // are the same operations as before.
-                let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                sub_wt_y::<C, M>(s, w, y);
-                if let Some(plan) = &shared {
-                    add_shared_columns(
-                        plan,
-                        cam,
-                        dim,
-                        w,
-                        &mut self.shared_sum,
-                        &mut self.shared_touched,
-                    );
-                }
-                if with_pairs {
+            }
+            // Assembled S: per observation j, Y_j = E⁻¹ W_j, camera j's
+            // diagonal block and right-hand side, and the off-diagonal
+            // blocks of the pairs (i, j), i < j, of this point's views,
+            // −W_iᵀ Y_j: W_i from the point's scratch, where each W goes
+            // once formed.
+            if with_pairs {
+                for j in 0..count {
+                    let cam = problem.observations[ranges[a] + j].camera as usize;
+                    // W and Y in locals (see `local`).
+                    let w_copy = self.w_block::<M>(o0 + j, dim);
+                    let w = &w_copy[..3 * dim];
+                    let mut y_copy = [0.0; 3 * MAX_DIM];
+                    let y = &mut y_copy[..3 * dim];
+                    for r in 0..3 {
+                        for k in 0..dim {
+                            y[r * dim + k] = M::dot3(
+                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                                [w[k], w[dim + k], w[2 * dim + k]],
+                            );
+                        }
+                    }
+                    let y = &y_copy[..3 * dim];
+                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+                    for k in 0..dim {
+                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    }
+                    // The whole block, though only its lower triangle is read
+                    // (S is symmetric): full rows vectorise, the triangle's
+                    // rows of length k + 1 did not. The lower triangle's sums
+                    // are the same operations as before.
+                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                    sub_wt_y::<C, M>(s, w, y);
+                    if let Some(plan) = &shared {
+                        add_shared_columns(
+                            plan,
+                            cam,
+                            dim,
+                            w,
+                            &mut self.shared_sum,
+                            &mut self.shared_touched,
+                        );
+                    }
                     for i in 0..j {
-                        // (i, j)'s place among the point's pairs, which
-                        // the pattern numbers i-major.
+                        // (i, j)'s place among the point's pairs, which the
+                        // pattern numbers i-major.
                         let at = i * count - i * (i + 1) / 2 + (j - i - 1);
                         let p = pattern.point_pairs[pair_start + at] as usize;
                         let wi = &self.w_point[i * 3 * dim..(i + 1) * 3 * dim];
                         sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
                     }
-                }
-                if with_pairs || chain_links {
                     self.w_point[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(w);
                 }
             }
