@@ -11,11 +11,6 @@
 //!     g_α  = Σ_κ J_pᵀ ρ,  g_κ = Σ_α J_cᵀ ρ
 //! ```
 //!
-//! W is kept in this product form: J_c and J_p are stored, and W is formed
-//! from them where it is read ([`Chunk::w_block`]). W is stored itself only
-//! with the exact Hessian, whose curvature terms change it, and for the
-//! iterative solver, whose matrix-free product reads it twice per CG step.
-//!
 //! plus the camera–camera blocks of the reduced system, one per co-visible
 //! pair (κ < λ). The gradient and Gauss–Newton Hessian of method.md §3 are
 //! these times 2/f0²; the common factor cancels in every LM step.
@@ -26,9 +21,8 @@
 //! sharing, and the partial sums are added in chunk order: the result is
 //! the same on every run with the same thread count.
 
-use crate::camera::{CameraModel, MAX_DIM};
+use crate::camera::CameraModel;
 use crate::problem::Problem;
-use crate::simd::{Fused, MulAdd, Separate};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -359,17 +353,8 @@ pub(crate) struct Chunk {
     pub residual: Vec<f64>, // 2
     pub jc: Vec<f64>,       // 2×D
     pub jp: Vec<f64>,       // 6
-    /// 3×D per observation, W_ακ, only when the evaluation adds
-    /// second-order terms (they change W) or `store_w`; otherwise empty, and
-    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_block`]).
-    pub w: Vec<f64>,
-    /// Whether W is stored without second-order terms too: for the
-    /// matrix-free product of the iterative solver (chunks without
-    /// camera-pair blocks), which reads every W twice per CG step, where
-    /// forming it each time cost 10–35 % of the iterative solve on
-    /// dubrovnik and ladybug.
-    pub store_w: bool,
-    pub weight: Vec<f64>, // 1: the robust loss's residual scaling
+    pub w: Vec<f64>,        // 3×D
+    pub weight: Vec<f64>,   // 1: the robust loss's residual scaling
     // Per point (indexed from points.start).
     pub e: Vec<f64>,            // 3×3
     pub e_diag_gn: Vec<f64>,    // 3: diag of J_pᵀJ_p, the damping scale
@@ -394,8 +379,7 @@ pub(crate) struct Chunk {
     pub s_chain: Vec<f64>,
     pub chain: Option<Arc<ChainPlan>>,
     pub prod: Vec<f64>,    // D per camera: Σ Wᵀ E⁻¹ W v of the last product
-    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations (chain links)
-    pub w_point: Vec<f64>, // scratch: W of one point's observations
+    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations
     pub h_local: Vec<f64>, // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
     pub dp: Vec<f64>,         // 3 per point
@@ -446,9 +430,7 @@ impl Chunk {
             residual: vec![0.0; 2 * no],
             jc: vec![0.0; 2 * dim * no],
             jp: vec![0.0; 6 * no],
-            w: Vec::new(),
-            store_w: !with_pairs,
-            w_point: vec![0.0; 3 * dim * pattern.max_track],
+            w: vec![0.0; 3 * dim * no],
             weight: vec![1.0; no],
             e: vec![0.0; 9 * np],
             e_diag_gn: vec![0.0; 3 * np],
@@ -554,54 +536,6 @@ impl Chunk {
             start = end;
         }
         chunks
-    }
-}
-
-impl Chunk {
-    /// W_ακ (3×D, row-major) of local observation `lo`, in a local array.
-    /// Without second-order terms it is not stored but formed from the
-    /// stored J_c and J_p, by the same operations (the same bits) as the
-    /// evaluation formed it when it was stored: 3·D doubles less per
-    /// observation (18 MB on dubrovnik, and their page faults in the first
-    /// evaluation), for 3·D multiply-adds where it is read.
-    #[inline(always)]
-    pub(crate) fn w_block<M: MulAdd>(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
-        if self.w.is_empty() {
-            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-            let jp = &self.jp[lo * 6..lo * 6 + 6];
-            Self::w_of_jacobians::<M>(jc, jp, dim)
-        } else {
-            let mut w = [0.0; 3 * MAX_DIM];
-            w[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
-            w
-        }
-    }
-
-    /// [`Chunk::w_block`] outside the kernels (the covariance): with the
-    /// multiply-adds of the kernels this machine runs, so that W has their
-    /// bits.
-    pub(crate) fn w_block_here(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
-        if crate::simd::v3() {
-            self.w_block::<Fused>(lo, dim)
-        } else {
-            self.w_block::<Separate>(lo, dim)
-        }
-    }
-
-    /// W = J_pᵀJ_c for one observation's J_c (2×D) and J_p (2×3).
-    #[inline(always)]
-    pub(crate) fn w_of_jacobians<M: MulAdd>(
-        jc: &[f64],
-        jp: &[f64],
-        dim: usize,
-    ) -> [f64; 3 * MAX_DIM] {
-        let mut w = [0.0; 3 * MAX_DIM];
-        for i in 0..3 {
-            for k in 0..dim {
-                w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
-            }
-        }
-        w
     }
 }
 

@@ -146,101 +146,44 @@ impl Chunk {
             ];
             let o0 = ranges[a] - self.obs.start;
             let count = ranges[a + 1] - ranges[a];
-            let pair_start = pattern.pair_start[a];
-            let chain_links = !with_pairs && chain.is_some();
-            if !with_pairs {
-                // Matrix-free S (the iterative solver): Y_i = E⁻¹ W_i, the
-                // diagonal blocks and right-hand side, as in round 2; the
-                // loop with the pairs below, run here, made this path 50 %
-                // slower on the ring (perf not taken; kept apart).
-                for i in 0..count {
-                    let cam = problem.observations[ranges[a] + i].camera as usize;
-                    let w_copy = self.w_block::<M>(o0 + i, dim);
-                    let w = &w_copy[..3 * dim];
-                    let mut y_copy = [0.0; 3 * MAX_DIM];
-                    let y = &mut y_copy[..3 * dim];
-                    for r in 0..3 {
-                        for k in 0..dim {
-                            y[r * dim + k] = M::dot3(
-                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                                [w[k], w[dim + k], w[2 * dim + k]],
-                            );
-                        }
-                    }
-                    if chain_links {
-                        self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
-                        self.w_point[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(w);
-                    }
-                    let y = &y_copy[..3 * dim];
-                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+            // Y_i = E⁻¹ W_i, and the diagonal blocks and right-hand side.
+            for i in 0..count {
+                let cam = problem.observations[ranges[a] + i].camera as usize;
+                let w_block = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                // W and Y in locals (see `local`).
+                let w_copy: [f64; 3 * MAX_DIM] = local(w_block);
+                let w = &w_copy[..3 * dim];
+                let mut y_copy = [0.0; 3 * MAX_DIM];
+                let y = &mut y_copy[..3 * dim];
+                for r in 0..3 {
                     for k in 0..dim {
-                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
-                    }
-                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                    sub_wt_y::<C, M>(s, w, y);
-                    if let Some(plan) = &shared {
-                        add_shared_columns(
-                            plan,
-                            cam,
-                            dim,
-                            w,
-                            &mut self.shared_sum,
-                            &mut self.shared_touched,
+                        y[r * dim + k] = M::dot3(
+                            [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                            [w[k], w[dim + k], w[2 * dim + k]],
                         );
                     }
                 }
-            }
-            // Assembled S: per observation j, Y_j = E⁻¹ W_j, camera j's
-            // diagonal block and right-hand side, and the off-diagonal
-            // blocks of the pairs (i, j), i < j, of this point's views,
-            // −W_iᵀ Y_j: W_i from the point's scratch, where each W goes
-            // once formed.
-            if with_pairs {
-                for j in 0..count {
-                    let cam = problem.observations[ranges[a] + j].camera as usize;
-                    // W and Y in locals (see `local`).
-                    let w_copy = self.w_block::<M>(o0 + j, dim);
-                    let w = &w_copy[..3 * dim];
-                    let mut y_copy = [0.0; 3 * MAX_DIM];
-                    let y = &mut y_copy[..3 * dim];
-                    for r in 0..3 {
-                        for k in 0..dim {
-                            y[r * dim + k] = M::dot3(
-                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                                [w[k], w[dim + k], w[2 * dim + k]],
-                            );
-                        }
-                    }
-                    let y = &y_copy[..3 * dim];
-                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
-                    for k in 0..dim {
-                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
-                    }
-                    // The whole block, though only its lower triangle is read
-                    // (S is symmetric): full rows vectorise, the triangle's
-                    // rows of length k + 1 did not. The lower triangle's sums
-                    // are the same operations as before.
-                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                    sub_wt_y::<C, M>(s, w, y);
-                    if let Some(plan) = &shared {
-                        add_shared_columns(
-                            plan,
-                            cam,
-                            dim,
-                            w,
-                            &mut self.shared_sum,
-                            &mut self.shared_touched,
-                        );
-                    }
-                    for i in 0..j {
-                        // (i, j)'s place among the point's pairs, which the
-                        // pattern numbers i-major.
-                        let at = i * count - i * (i + 1) / 2 + (j - i - 1);
-                        let p = pattern.point_pairs[pair_start + at] as usize;
-                        let wi = &self.w_point[i * 3 * dim..(i + 1) * 3 * dim];
-                        sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
-                    }
-                    self.w_point[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(w);
+                self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
+                let y = &y_copy[..3 * dim];
+                let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+                for k in 0..dim {
+                    rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                }
+                // The whole block, though only its lower triangle is read
+                // (S is symmetric): full rows vectorise, the triangle's
+                // rows of length k + 1 did not. The lower triangle's sums
+                // are the same operations as before.
+                let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                sub_wt_y::<C, M>(s, w, y);
+                if let Some(plan) = &shared {
+                    add_shared_columns(
+                        plan,
+                        cam,
+                        dim,
+                        w_block,
+                        &mut self.shared_sum,
+                        &mut self.shared_touched,
+                    );
                 }
             }
             if let Some(plan) = &shared {
@@ -252,28 +195,43 @@ impl Chunk {
                     &mut self.shared_touched,
                 );
             }
-            // The chain preconditioner's links: the pair blocks it keeps.
-            if let Some(chain) = chain.as_ref().filter(|_| chain_links) {
-                let mut pid = pair_start;
-                for i in 0..count {
-                    for j in i + 1..count {
-                        let s = chain.slot[pattern.point_pairs[pid] as usize];
-                        pid += 1;
-                        if s == ChainPlan::NONE {
-                            continue;
+            // Off-diagonal blocks for every pair i < j of this point's views
+            // (not needed when S is applied matrix-free, but for the chain
+            // preconditioner's links).
+            if !with_pairs {
+                if let Some(chain) = &chain {
+                    let mut pid = pattern.pair_start[a];
+                    for i in 0..count {
+                        for j in i + 1..count {
+                            let s = chain.slot[pattern.point_pairs[pid] as usize];
+                            pid += 1;
+                            if s == ChainPlan::NONE {
+                                continue;
+                            }
+                            let s = s as usize;
+                            // Rows are the slot's first camera's.
+                            let ci = problem.observations[ranges[a] + i].camera;
+                            let (r, c) = if ci == chain.slot_cameras[s].0 {
+                                (i, j)
+                            } else {
+                                (j, i)
+                            };
+                            let w = &self.w[(o0 + r) * 3 * dim..(o0 + r + 1) * 3 * dim];
+                            let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
+                            sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                         }
-                        let s = s as usize;
-                        // Rows are the slot's first camera's.
-                        let ci = problem.observations[ranges[a] + i].camera;
-                        let (r, c) = if ci == chain.slot_cameras[s].0 {
-                            (i, j)
-                        } else {
-                            (j, i)
-                        };
-                        let w = &self.w_point[r * 3 * dim..(r + 1) * 3 * dim];
-                        let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
-                        sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                     }
+                }
+                continue;
+            }
+            let mut pid = pattern.pair_start[a];
+            for i in 0..count {
+                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                for j in i + 1..count {
+                    let p = pattern.point_pairs[pid] as usize;
+                    pid += 1;
+                    let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
+                    sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                 }
             }
         }
@@ -320,8 +278,7 @@ impl Chunk {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
-            let w_copy = self.w_block::<M>(lo, dim);
-            let w = &w_copy[..3 * dim];
+            let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
             let d = &dc[cam * dim..(cam + 1) * dim];
             for r in 0..3 {
                 let mut s = 0.0;
@@ -349,22 +306,13 @@ impl Chunk {
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
         }
         let ranges = problem.point_ranges();
-        // W is stored for the matrix-free product (`Chunk::store_w`) and
-        // read in place here; formed (`w_block`) only if it is not.
-        let stored = !self.w.is_empty();
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let formed;
-                let w = if stored {
-                    &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
-                } else {
-                    formed = self.w_block::<M>(lo, dim);
-                    &formed[..3 * dim]
-                };
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
                 let x = &v[cam * dim..(cam + 1) * dim];
                 for r in 0..3 {
                     let mut s = 0.0;
@@ -381,7 +329,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy = self.w_block::<M>(lo, dim);
+                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -417,7 +365,7 @@ impl Chunk {
     /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
     /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
     #[inline(always)]
-    fn acceleration_rhs_in<C: CameraModel, M: MulAdd>(
+    fn acceleration_rhs_in<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         cameras_h: &[C],
@@ -474,7 +422,7 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy = self.w_block::<M>(lo, dim);
+                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -560,7 +508,7 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::acceleration_rhs(self, problem, cameras_h, dc, h) };
         }
-        self.acceleration_rhs_in::<C, Separate>(problem, cameras_h, dc, h)
+        self.acceleration_rhs_in(problem, cameras_h, dc, h)
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
@@ -618,7 +566,7 @@ mod v3 {
         dc: &[f64],
         h: f64,
     ) {
-        ch.acceleration_rhs_in::<C, Fused>(problem, cameras_h, dc, h)
+        ch.acceleration_rhs_in(problem, cameras_h, dc, h)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -785,7 +733,6 @@ pub(crate) mod schur_equals_dense {
     use crate::camera::{CameraModel, KanataniCamera};
     use crate::linear::dense::DenseSystem;
     use crate::problem::{Observation, Problem};
-    use crate::simd::Separate;
     use crate::so3;
 
     /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
@@ -830,40 +777,11 @@ pub(crate) mod schur_equals_dense {
         schur_path_matches_the_full_system(false);
     }
 
-    /// With the residual curvature (the exact Hessian) W is stored, since
-    /// the curvature changes it; without, it is formed from J_c and J_p.
-    /// Both must give the full system's step.
+    /// With the residual curvature (the exact Hessian) added to G, W and E,
+    /// the Schur path must still give the full system's step.
     #[test]
     fn with_second_order_terms_the_schur_path_equals_the_full_exact_system() {
         schur_path_matches_the_full_system(true);
-    }
-
-    #[test]
-    fn w_is_stored_only_with_second_order_terms() {
-        let problem = problem();
-        let d = KanataniCamera::DIM;
-        let pattern = Pattern::new(&problem);
-        let mut ch = Chunk::split(&problem, &pattern, 1, true, None).remove(0);
-        let fixed = vec![0u32; problem.num_cameras()];
-        let trivial = crate::loss::Loss::Trivial;
-        ch.evaluate(&problem, &fixed, &trivial, true).unwrap();
-        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
-        let curved = ch.w_block::<Separate>(0, d);
-        ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
-        assert!(ch.w.is_empty());
-        let formed = ch.w_block::<Separate>(0, d);
-        let jc = &ch.jc[..2 * d];
-        let jp = &ch.jp[..6];
-        for i in 0..3 {
-            for k in 0..d {
-                let jtj = jp[i] * jc[k] + jp[3 + i] * jc[d + k];
-                assert_eq!(formed[i * d + k], jtj);
-            }
-        }
-        assert!(
-            (0..3 * d).any(|i| curved[i] != formed[i]),
-            "the curvature terms changed W"
-        );
     }
 
     fn schur_path_matches_the_full_system(second_order: bool) {
@@ -937,11 +855,8 @@ pub(crate) mod schur_equals_dense {
                     let mut hr = vec![0.0; m * m];
                     let rho = [ch.residual[lo * 2], ch.residual[lo * 2 + 1]];
                     let cam = &problem.cameras[o.camera as usize];
-                    assert!(cam.add_residual_hessian(
-                        &problem.points[o.point as usize],
-                        rho,
-                        &mut hr
-                    ));
+                    let x = &problem.points[o.point as usize];
+                    assert!(cam.add_residual_hessian(x, rho, &mut hr));
                     for k in 0..m {
                         for l in 0..m {
                             h[(index(k), index(l))] += hr[k * m + l];
