@@ -543,7 +543,7 @@ impl Chunk {
 /// sort and dedup's result. Marks in a table of n when there are many
 /// values (the sorts took 4 ms of dubrovnik's set-up); sorts when they
 /// are few next to n (a chunk's pairs among all of a large problem's).
-fn ascending_distinct(n: usize, values: impl Iterator<Item = u32>) -> Vec<u32> {
+pub(crate) fn ascending_distinct(n: usize, values: impl Iterator<Item = u32>) -> Vec<u32> {
     let mut values: Vec<u32> = values.collect();
     if values.len() < n / 8 {
         values.sort_unstable();

@@ -396,9 +396,8 @@ impl<C: GaugeParams> ShardOf<C> {
     fn new(problem: Problem<C>, file_index: Vec<u64>, options: &Options) -> Result<Self> {
         options.validate()?;
         let nc = problem.num_cameras();
-        let mut touched: Vec<u32> = problem.observations().iter().map(|o| o.camera).collect();
-        touched.sort_unstable();
-        touched.dedup();
+        let touched =
+            crate::blocks::ascending_distinct(nc, problem.observations().iter().map(|o| o.camera));
         let pattern = Pattern::new(&problem);
         Ok(ShardOf {
             options: options.clone(),
