@@ -344,6 +344,17 @@ impl Hasher for PairHasher {
     }
 }
 
+/// What one observation costs a chunk in a trial, in units of the work one
+/// camera pair costs the elimination. The evaluation, the back
+/// substitution, geodesic acceleration's passes and the candidate's cost
+/// run over the observations; only the elimination runs over the pairs.
+/// Timing each chunk's share of every parallel stage on ladybug (49
+/// cameras, 2 threads) put the ratio between 7 and 13. With the weight of
+/// one that the split used before, one of ladybug's two chunks worked 40 %
+/// longer than the other, and every stage waited for it (BENCHMARKS.md,
+/// "Round 4").
+const OBSERVATION_WORK: usize = 10;
+
 /// The blocks of one contiguous range of points.
 #[derive(Debug)]
 pub(crate) struct Chunk {
@@ -494,8 +505,9 @@ impl Chunk {
     }
 
     /// Splits the problem's points into `n` contiguous chunks of about equal
-    /// work: a point costs its observations plus its camera pairs (the
-    /// Schur complement's work grows with the square of the track length).
+    /// work: a point costs [`OBSERVATION_WORK`] per observation plus one per
+    /// camera pair when the pair blocks are formed (the Schur complement's
+    /// work grows with the square of the track length).
     /// `with_pairs`: whether elimination will form camera-pair blocks (not for the
     /// iterative solver); `shared`: the shared blocks whose exact diagonal
     /// blocks elimination sums (the folded iterative solver).
@@ -508,8 +520,10 @@ impl Chunk {
     ) -> Vec<Chunk> {
         let ranges = problem.point_ranges();
         let np = problem.num_points();
+        let pairs = usize::from(with_pairs);
         let work = |a: usize| {
-            (ranges[a + 1] - ranges[a]) + (pattern.pair_start[a + 1] - pattern.pair_start[a])
+            OBSERVATION_WORK * (ranges[a + 1] - ranges[a])
+                + pairs * (pattern.pair_start[a + 1] - pattern.pair_start[a])
         };
         let total: usize = (0..np).map(work).sum();
         let mut chunks = Vec::with_capacity(n);
@@ -644,6 +658,54 @@ pub(crate) fn for_each_chunk(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two chunks get about equal work: observations weigh
+    /// `OBSERVATION_WORK` each, and camera pairs one each only when the
+    /// elimination forms them. The problem's first points have long tracks
+    /// (8 views, 28 pairs) and the rest short ones (2 views, 1 pair), so a
+    /// split that counted pairs wrongly would be far off.
+    #[test]
+    fn chunks_split_the_observations_and_the_formed_pairs_evenly() {
+        use crate::camera::KanataniCamera;
+        use crate::problem::{Observation, Problem};
+        let cams: Vec<KanataniCamera> = (0..8)
+            .map(|k| KanataniCamera {
+                f: 500.0,
+                u0: 320.0,
+                v0: 240.0,
+                t: [k as f64, 0.0, -5.0],
+                r: crate::so3::exp(&[0.0, 0.0, 0.0]),
+            })
+            .collect();
+        let (mut points, mut obs) = (Vec::new(), Vec::new());
+        for a in 0..70u32 {
+            points.push([a as f64 * 0.01, 0.0, 0.0]);
+            let views = if a < 10 { 0..8 } else { a % 7..a % 7 + 2 };
+            for k in views {
+                obs.push(Observation {
+                    camera: k,
+                    point: a,
+                    xy: [320.0, 240.0],
+                });
+            }
+        }
+        let problem = Problem::new(cams, points, obs).unwrap();
+        let pattern = Pattern::new(&problem);
+        let ranges = problem.point_ranges();
+        for with_pairs in [false, true] {
+            let work = |a: usize| {
+                OBSERVATION_WORK * (ranges[a + 1] - ranges[a])
+                    + usize::from(with_pairs) * (pattern.pair_start[a + 1] - pattern.pair_start[a])
+            };
+            let chunks = Chunk::split(&problem, &pattern, 2, with_pairs, None);
+            let [w0, w1] = [0, 1].map(|c| chunks[c].points.clone().map(work).sum::<usize>());
+            let largest = (0..problem.num_points()).map(work).max().unwrap();
+            assert!(
+                w0.abs_diff(w1) <= largest,
+                "{with_pairs}: {w0} against {w1}"
+            );
+        }
+    }
 
     /// The table (up to 1024 cameras) and the map (beyond) number the
     /// pairs alike: in the order they are first seen.
