@@ -58,7 +58,15 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
         .output()
         .unwrap();
     assert!(made.status.success());
-    let out = lieba_limited(120_000, "solve big.bal --output refined.bal", &dir);
+    // One thread: with two, the second's stack is mapped while the first
+    // may already have reserved its malloc arena (64 MiB of address space),
+    // so in about one run of twenty the pool could not start and the error
+    // was "cannot start 2 threads" (still exit 1, but not this message).
+    let out = lieba_limited(
+        120_000,
+        "solve big.bal --threads 1 --output refined.bal",
+        &dir,
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
     assert!(

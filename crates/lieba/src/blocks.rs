@@ -350,7 +350,7 @@ impl Hasher for PairHasher {
 /// run over the observations; only the elimination runs over the pairs.
 /// Timing each chunk's share of every parallel stage on ladybug (49
 /// cameras, 2 threads) put the ratio between 7 and 13. With the weight of
-/// one that the split used before, one of ladybug's two chunks worked 40 %
+/// one that the split used before, one of ladybug's two chunks worked 45 %
 /// longer than the other, and every stage waited for it (BENCHMARKS.md,
 /// "Round 4").
 const OBSERVATION_WORK: usize = 10;
@@ -663,7 +663,8 @@ mod tests {
     /// `OBSERVATION_WORK` each, and camera pairs one each only when the
     /// elimination forms them. The problem's first points have long tracks
     /// (8 views, 28 pairs) and the rest short ones (2 views, 1 pair), so a
-    /// split that counted pairs wrongly would be far off.
+    /// split that counted pairs wrongly is far off: the old weights (one per
+    /// observation and per pair, always) left the chunks 828 and 880 apart.
     #[test]
     fn chunks_split_the_observations_and_the_formed_pairs_evenly() {
         use crate::camera::KanataniCamera;
@@ -699,9 +700,11 @@ mod tests {
             };
             let chunks = Chunk::split(&problem, &pattern, 2, with_pairs, None);
             let [w0, w1] = [0, 1].map(|c| chunks[c].points.clone().map(work).sum::<usize>());
+            // Each boundary lies within one point's work below its target,
+            // so two chunks differ by less than twice the largest point's.
             let largest = (0..problem.num_points()).map(work).max().unwrap();
             assert!(
-                w0.abs_diff(w1) <= largest,
+                w0.abs_diff(w1) < 2 * largest,
                 "{with_pairs}: {w0} against {w1}"
             );
         }
