@@ -520,11 +520,7 @@ impl Chunk {
     ) -> Vec<Chunk> {
         let ranges = problem.point_ranges();
         let np = problem.num_points();
-        let pairs = usize::from(with_pairs);
-        let work = |a: usize| {
-            OBSERVATION_WORK * (ranges[a + 1] - ranges[a])
-                + pairs * (pattern.pair_start[a + 1] - pattern.pair_start[a])
-        };
+        let work = |a: usize| point_work(ranges, pattern, with_pairs, a);
         let total: usize = (0..np).map(work).sum();
         let mut chunks = Vec::with_capacity(n);
         let (mut start, mut done) = (0, 0);
@@ -551,6 +547,18 @@ impl Chunk {
         }
         chunks
     }
+}
+
+/// Point `a`'s share of a chunk's work in [`Chunk::split`]:
+/// [`OBSERVATION_WORK`] per observation, plus one per camera pair when the
+/// pair blocks are formed.
+fn point_work(ranges: &[usize], pattern: &Pattern, with_pairs: bool, a: usize) -> usize {
+    let pairs = if with_pairs {
+        pattern.pair_start[a + 1] - pattern.pair_start[a]
+    } else {
+        0
+    };
+    OBSERVATION_WORK * (ranges[a + 1] - ranges[a]) + pairs
 }
 
 /// The distinct values of `values` (each below `n`) in ascending order: a
@@ -693,11 +701,18 @@ mod tests {
         let problem = Problem::new(cams, points, obs).unwrap();
         let pattern = Pattern::new(&problem);
         let ranges = problem.point_ranges();
+        // A long track: 8 observations and 28 pairs; a short one: 2 and 1.
+        assert_eq!(
+            point_work(ranges, &pattern, true, 0),
+            8 * OBSERVATION_WORK + 28
+        );
+        assert_eq!(point_work(ranges, &pattern, false, 0), 8 * OBSERVATION_WORK);
+        assert_eq!(
+            point_work(ranges, &pattern, true, 10),
+            2 * OBSERVATION_WORK + 1
+        );
         for with_pairs in [false, true] {
-            let work = |a: usize| {
-                OBSERVATION_WORK * (ranges[a + 1] - ranges[a])
-                    + usize::from(with_pairs) * (pattern.pair_start[a + 1] - pattern.pair_start[a])
-            };
+            let work = |a: usize| point_work(ranges, &pattern, with_pairs, a);
             let chunks = Chunk::split(&problem, &pattern, 2, with_pairs, None);
             let [w0, w1] = [0, 1].map(|c| chunks[c].points.clone().map(work).sum::<usize>());
             // Each boundary lies within one point's work below its target,
