@@ -560,7 +560,7 @@ fn run_solve(
         );
         if verbosity == Verbosity::Verbose {
             println!(
-                "options: loss {}, linear solver {:?}, gauge axis {}, threads {}, epsilon {} px, function tolerance {:e}, f0 {}, max iterations {}, exact Hessian {}, geodesic acceleration {}",
+                "options: loss {}, linear solver {:?}, gauge axis {}, threads {}, epsilon {} px, function tolerance {:e}, f0 {}, max iterations {}, exact Hessian {}, geodesic acceleration {}, extrapolation {}",
                 options.loss,
                 options.linear_solver,
                 options.gauge_axis,
@@ -570,7 +570,8 @@ fn run_solve(
                 options.f0,
                 options.max_iterations,
                 options.exact_hessian,
-                options.geodesic_acceleration
+                options.geodesic_acceleration,
+                options.step_extrapolation
             );
         }
         println!("{}", table.header());

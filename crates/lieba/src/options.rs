@@ -227,6 +227,9 @@ pub struct Options {
     /// Geodesic acceleration in the default strategy (on by default; off
     /// leaves Gauss–Newton with gain-ratio damping).
     pub geodesic_acceleration: bool,
+    /// Longer steps along an accepted step whose length grew, in the default
+    /// strategy (on by default; see strategy.rs).
+    pub step_extrapolation: bool,
     /// Robust loss (Ceres' definitions), applied with the Triggs correction.
     pub loss: Loss,
     /// Solver of the reduced camera system.
@@ -260,6 +263,7 @@ impl Default for Options {
             initial_damping: 1e-4,
             exact_hessian: false,
             geodesic_acceleration: true,
+            step_extrapolation: true,
             loss: Loss::Trivial,
             linear_solver: LinearSolver::Auto,
             preconditioner: Preconditioner::Jacobi,
@@ -387,6 +391,14 @@ pub const SPECS: &[Spec] = &[
                --no-acceleration)",
     },
     Spec {
+        name: "step_extrapolation",
+        flag: "no-extrapolation",
+        kind: Kind::Switch { cli_sets: false },
+        default: "true",
+        help: "the default strategy tries 2Δ, 4Δ, … up to 16Δ after an accepted step that grew, \
+               unless this says off (the CLI's --no-extrapolation)",
+    },
+    Spec {
         name: "loss",
         flag: "loss",
         kind: Kind::Loss,
@@ -507,6 +519,7 @@ impl Options {
             "threads_exact" => self.threads_exact = switch(n, &value)?,
             "exact_hessian" => self.exact_hessian = switch(n, &value)?,
             "geodesic_acceleration" => self.geodesic_acceleration = switch(n, &value)?,
+            "step_extrapolation" => self.step_extrapolation = switch(n, &value)?,
             "refine" => self.refine = Refine::parse(word(n, &value)?)?,
             "constant_images" => self.constant_images = ids(n, &value)?,
             "constant_cameras" => self.constant_cameras = ids(n, &value)?,

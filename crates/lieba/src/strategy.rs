@@ -25,6 +25,24 @@
 //!   (Nielsen 1999): λ ← λ·max(1/3, 1 − (2ρ − 1)³) after a success,
 //!   λ ← λ·ν, ν ← 2ν after a failure, instead of factors of 10, which
 //!   wastes a solve on almost every paper iteration.
+//!   (3) Extrapolation along an accepted step whose length grew: the
+//!   candidates at 2Δ, 4Δ, … (up to 16Δ) are tried while the cost keeps
+//!   falling, and the last one that lowered it is taken ([`Extrapolation`]).
+//!   This is for points that run off towards infinity: on ladybug a few
+//!   points are seen with almost no parallax and the cost falls as they
+//!   recede. Along the ray their block E_α has almost no curvature, so the
+//!   damping λ·diag(E_α) alone limits the step: each step grows as λ falls
+//!   (by Nielsen's factor, 0.79 at the ρ ≈ 0.8 these steps have) and the cost
+//!   creeps. Doubling the accepted step costs one candidate (one projection
+//!   pass) per try and no factorisation. A longer step is tried only when
+//!   ‖Δ‖ grew from the last accepted one, and after tries in a row that
+//!   found nothing the next 1, 3, 7, … chances (at most 63) are let pass, so
+//!   where the steps converge (dubrovnik, whose steps shrink) nothing is
+//!   tried and where they wander (the dinosaur's curved valley, where a
+//!   longer step never helps) few are: 6 tries in its 127 iterations. On
+//!   ladybug the cost Ceres stops at is reached after 17 accepted steps
+//!   instead of 26 (BENCHMARKS.md, round 5). λ is updated from the step Δ
+//!   itself. `step_extrapolation: false` (`--no-extrapolation`) turns it off.
 //!   It stops at the minimum itself: |ΔE|/E ≤ `function_tolerance` (1e-10).
 //!   On the dinosaur it needs 127 iterations (138 solves) where the paper's
 //!   rule stops after 149 at a higher error (and needs 3713 to converge),
@@ -41,6 +59,10 @@ use crate::summary::{StopMeasure, Termination};
 pub(crate) trait StepRule: Send {
     /// Whether the step Δ gets the geodesic correction (Transtrum & Sethna).
     fn accelerates(&self) -> bool;
+    /// Whether an accepted step may be lengthened ([`Extrapolation`]).
+    fn extrapolates(&self) -> bool {
+        false
+    }
     /// Whether the candidate's cost `candidate` is accepted against `cost`.
     fn accepts(&self, candidate: f64, cost: f64) -> bool;
     /// The damping after an accepted trial that was solved with `lambda`;
@@ -65,7 +87,59 @@ pub(crate) fn rule(options: &Options, n: usize) -> Box<dyn StepRule> {
             nu: 2.0,
             tolerance: options.function_tolerance,
             acceleration: options.geodesic_acceleration,
+            extrapolation: options.step_extrapolation,
         }),
+    }
+}
+
+/// The longest extrapolated step, in multiples of the accepted Δ.
+pub(crate) const MAX_EXTRAPOLATION: f64 = 16.0;
+
+/// When an accepted step is lengthened (the default strategy's (3)): when
+/// its ‖Δ‖ grew from the last accepted step's, unless the last tries found
+/// nothing (after k fruitless tries in a row, 2^(k−1) − 1 such chances are
+/// let pass: 0, 1, 3, 7, … up to 63).
+pub(crate) struct Extrapolation {
+    enabled: bool,
+    last_norm: f64,
+    /// Chances still to let pass.
+    wait: u32,
+    /// Fruitless tries in a row (at most 6).
+    fruitless: u32,
+}
+
+impl Extrapolation {
+    pub(crate) fn new(enabled: bool) -> Self {
+        Extrapolation {
+            enabled,
+            last_norm: f64::INFINITY,
+            wait: 0,
+            fruitless: 0,
+        }
+    }
+
+    /// Whether to try longer steps after accepting one of length `norm`.
+    pub(crate) fn tries(&mut self, norm: f64) -> bool {
+        let grew = norm > self.last_norm;
+        self.last_norm = norm;
+        if !(self.enabled && grew) {
+            return false;
+        }
+        if self.wait > 0 {
+            self.wait -= 1;
+            return false;
+        }
+        true
+    }
+
+    /// What the try found: a lower cost at a longer step, or nothing.
+    pub(crate) fn found(&mut self, longer: bool) {
+        if longer {
+            self.fruitless = 0;
+        } else {
+            self.wait = (1 << self.fruitless) - 1;
+            self.fruitless = (self.fruitless + 1).min(6);
+        }
     }
 }
 
@@ -119,11 +193,16 @@ pub(crate) struct Nielsen {
     nu: f64,
     tolerance: f64,
     acceleration: bool,
+    extrapolation: bool,
 }
 
 impl StepRule for Nielsen {
     fn accelerates(&self) -> bool {
         self.acceleration
+    }
+
+    fn extrapolates(&self) -> bool {
+        self.extrapolation
     }
 
     fn accepts(&self, candidate: f64, cost: f64) -> bool {

@@ -350,7 +350,8 @@ def solve(problem: Problem, strategy: str = "default", *,
     **options : the solver's options by name, as ``lieba solve`` has them
         (``option_specs()`` lists them with their defaults): gauge_axis,
         epsilon, function_tolerance, f0, max_iterations, threads,
-        initial_damping, exact_hessian, geodesic_acceleration, loss (None or
+        initial_damping, exact_hessian, geodesic_acceleration,
+        step_extrapolation, loss (None or
         "huber:A", "cauchy:A", "soft_l1:A", Ceres' definitions, A in pixels)
         linear_solver ("auto", "dense", "sparse" or "iterative") and
         preconditioner ("jacobi" or "chain", the iterative solver's). None

@@ -120,6 +120,7 @@ def solve(
     initial_damping: Optional[float] = ...,
     exact_hessian: Optional[bool] = ...,
     geodesic_acceleration: Optional[bool] = ...,
+    step_extrapolation: Optional[bool] = ...,
     loss: Optional[str] = ...,
     linear_solver: Optional[str] = ...,
     preconditioner: Optional[str] = ...,

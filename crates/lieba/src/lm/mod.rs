@@ -221,6 +221,7 @@ pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
     let mut seconds = Seconds::default();
     let f0 = options.f0;
     let mut rule = strategy::rule(options, num_observations);
+    let mut extrapolation = strategy::Extrapolation::new(rule.extrapolates());
     let second_order = options.exact_hessian;
 
     let t = Instant::now();
@@ -269,26 +270,38 @@ pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
                 };
             }
             linear_solves += 1;
-            let (cand, predicted, step) = solver.step(lambda, rule.accelerates(), &mut seconds);
+            let (cand, predicted, mut step) = solver.step(lambda, rule.accelerates(), &mut seconds);
             let valid = cand.is_finite();
             let accepted = valid && rule.accepts(cand, cost);
+            // The cost of the step taken: cand, or lower along a longer step.
+            let mut taken = cand;
+            if let Some((norm, lin)) = step.filter(|_| accepted) {
+                if extrapolation.tries(norm) {
+                    let t = Instant::now();
+                    let (longer, alpha) = solver.extrapolate(cand);
+                    seconds.update += t.elapsed().as_secs_f64();
+                    extrapolation.found(alpha > 1.0);
+                    (taken, step) = (longer, Some((alpha * norm, lin)));
+                }
+            }
             history.push(record(
                 iterations + usize::from(accepted),
-                valid.then_some(cand),
+                valid.then_some(taken),
                 lambda,
                 step,
                 accepted,
             ));
             let go_on = callback(history.last().unwrap());
             if accepted {
+                // ρ is the step Δ's, as the model predicted it.
                 lambda = rule.after_success(lambda, cost, cand, predicted);
                 if !go_on {
                     solver.accept();
                     iterations += 1;
-                    cost = cand;
+                    cost = taken;
                     break 'outer Termination::Interrupted { iterations };
                 }
-                break cand;
+                break taken;
             }
             if !go_on {
                 break 'outer Termination::Interrupted { iterations };

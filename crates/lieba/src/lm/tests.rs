@@ -201,3 +201,95 @@ fn non_finite_or_empty_problems_are_refused() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A ring whose point 0 is seen along rays that diverge a little, as if
+/// it were beyond infinity: its cost falls for as long as it recedes, as
+/// that of ladybug's distant points does.
+fn ring_with_a_receding_point() -> Problem<BalCamera> {
+    let mut p = ring(0.5);
+    let obs: Vec<usize> = (0..p.observations.len())
+        .filter(|&i| p.observations[i].point == 0)
+        .collect();
+    let centre = |p: &Problem<BalCamera>, c: usize| {
+        let cam = &p.cameras[c];
+        [0, 1, 2].map(|k| -(0..3).map(|j| cam.r[j][k] * cam.t[j]).sum::<f64>())
+    };
+    let (mut axis, mut mean) = ([0.0; 3], [0.0; 3]);
+    for &i in &obs {
+        let c = p.observations[i].camera as usize;
+        let centre = centre(&p, c);
+        for k in 0..3 {
+            // A BAL camera looks down −z: its axis in the world is −Rᵀe_z.
+            axis[k] -= p.cameras[c].r[2][k];
+            mean[k] += centre[k] / obs.len() as f64;
+        }
+    }
+    for &i in &obs {
+        let c = p.observations[i].camera as usize;
+        let centre = centre(&p, c);
+        let far = [0, 1, 2].map(|k| centre[k] + 1e9 * (axis[k] + 1e-3 * (centre[k] - mean[k])));
+        p.observations[i].xy = p.cameras[c].project(&far).expect("in front");
+    }
+    p
+}
+
+#[test]
+fn longer_steps_follow_a_receding_point_and_never_raise_the_cost() {
+    let run = |extrapolate: bool| {
+        let mut p = ring_with_a_receding_point();
+        // Only point 0 is free: the cameras and the other points are held.
+        p.fixed.fill((1 << BalCamera::DIM) - 1);
+        p.fixed_points.fill(true);
+        p.fixed_points[0] = false;
+        let o = Options {
+            step_extrapolation: extrapolate,
+            max_iterations: 15,
+            ..options(Strategy::Default)
+        };
+        solve(&mut p, &o).unwrap()
+    };
+    let (on, off) = (run(true), run(false));
+    let accepted = |s: &Summary| -> Vec<f64> {
+        s.history
+            .iter()
+            .filter(|t| t.accepted)
+            .map(|t| t.cost_px2.unwrap())
+            .collect()
+    };
+    let (costs_on, costs_off) = (accepted(&on), accepted(&off));
+    for costs in [&costs_on, &costs_off] {
+        assert!(costs.windows(2).all(|w| w[1] <= w[0]));
+    }
+    // Damped steps let the point creep (each about 1.2× the last); longer
+    // ones reach in 5 iterations the cost that 15 damped ones reach.
+    let reached = costs_on.iter().position(|&c| c <= off.final_cost_px2);
+    assert!(
+        reached.is_some_and(|i| i <= 5),
+        "{costs_on:?} against {costs_off:?}"
+    );
+    assert!(on.final_cost_px2 < off.final_cost_px2);
+}
+
+#[test]
+fn fruitless_extrapolation_waits_longer_each_time_in_a_row() {
+    let mut x = strategy::Extrapolation::new(true);
+    assert!(!x.tries(1.0), "the first step has nothing to grow from");
+    let mut chances = Vec::new();
+    let mut norm = 1.0;
+    for _ in 0..40 {
+        norm *= 2.0;
+        let t = x.tries(norm);
+        if t {
+            x.found(false);
+        }
+        chances.push(t);
+    }
+    let tried: Vec<usize> = (0..40).filter(|&i| chances[i]).collect();
+    // Waits of 0, 1, 3, 7, 15 chances between the tries.
+    assert_eq!(tried, [0, 1, 3, 7, 15, 31]);
+    // A success ends the waiting; a step that shrank is no chance.
+    x.found(true);
+    assert!(!x.tries(norm / 2.0));
+    let mut y = strategy::Extrapolation::new(false);
+    assert!(!y.tries(1.0) && !y.tries(2.0));
+}

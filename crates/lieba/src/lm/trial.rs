@@ -9,6 +9,7 @@ use crate::camera::CameraModel;
 use crate::error::Result;
 use crate::linear::{CameraBlocks, ReducedSystem};
 use crate::schur::apply_schur;
+use crate::strategy::MAX_EXTRAPOLATION;
 use crate::summary::Seconds;
 use std::time::Instant;
 
@@ -263,6 +264,27 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
             }
             self.cameras_new[k] = cam.retract(&self.scaled);
         }
+    }
+
+    /// After accepting the step Δ at cost `cost`, tries the candidates at
+    /// 2Δ, 4Δ, … up to [`MAX_EXTRAPOLATION`]·Δ while each lowers the cost,
+    /// and leaves the last that did formed (Δ itself when none did).
+    /// Returns its cost and its multiple of Δ.
+    pub(crate) fn extrapolate(&mut self, mut cost: f64) -> (f64, f64) {
+        let mut alpha = 1.0;
+        while alpha < MAX_EXTRAPOLATION {
+            let longer = self.candidate(2.0 * alpha);
+            if !(longer < cost) {
+                // The candidate formed is the longer one: form α·Δ again
+                // (its cost is known, so only the points are moved).
+                self.retract(alpha);
+                self.points.move_candidate(&self.cameras_new, alpha);
+                break;
+            }
+            cost = longer;
+            alpha *= 2.0;
+        }
+        (cost, alpha)
     }
 
     pub(crate) fn accept(&mut self) {
