@@ -2,7 +2,10 @@
 //! model and Bundler's "kermit" example (data/*/README.txt), read, converted,
 //! solved and written back.
 
+#[path = "common/scratch.rs"]
+mod scratch;
 use lieba::io::{self, Scene};
+use scratch::{scratch_dir, Scratch};
 use std::path::{Path, PathBuf};
 
 fn data(name: &str) -> PathBuf {
@@ -11,11 +14,8 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-formats-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn scratch(name: &str) -> Scratch {
+    scratch_dir("lieba-formats", name)
 }
 
 fn maupertuis() -> Scene {
@@ -190,7 +190,8 @@ fn kermit_is_converged() {
     assert!(e1 <= e0 && e1 > 0.95 * e0, "{e0} -> {e1}");
     let mut solved = s.clone();
     solved.apply_bal_solution(&problem, &mapping).unwrap();
-    let out = scratch("kermit").join("bundle.out");
+    let dir = scratch("kermit");
+    let out = dir.join("bundle.out");
     io::write_bundler(&out, &solved).unwrap();
     let (back, w) = io::read_bundler(&out).unwrap();
     assert_eq!(

@@ -16,9 +16,12 @@
 //! * Projection matrices written as a directory of `*.P` files, and the
 //!   `projections.txt` of `write_reconstruction`, read back bit for bit.
 
+#[path = "common/scratch.rs"]
+mod scratch;
 use lieba::io::{
     self, ColmapModel, Format, Keypoint, Scene, SceneCamera, SceneImage, ScenePoint, TrackElement,
 };
+use scratch::{scratch_dir, Scratch};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
@@ -28,11 +31,8 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-round-trip-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn scratch(name: &str) -> Scratch {
+    scratch_dir("lieba-round-trip", name)
 }
 
 // ------------------------------------------------------------ generator
@@ -479,7 +479,8 @@ fn bundler_data_files_read_back() {
     // The file itself against its rewrite: the keys are the file's. Its 2
     // unregistered cameras are at 4 and 6, before registered ones, so
     // they are written back in place.
-    let out = scratch("kermit-file").join("bundle.out");
+    let dir = scratch("kermit-file");
+    let out = dir.join("bundle.out");
     io::write_scene(&out, Format::Bundler, &scene).unwrap();
     assert_same_bundle(
         &parse_bundle(&kermit),
@@ -599,7 +600,8 @@ fn bal_round_trip(scene: &Scene, name: &str) {
     let Ok((problem, _, _)) = scene.to_bal_problem() else {
         return; // no observation in front of a camera: nothing to write
     };
-    let path = scratch(name).join("problem.txt");
+    let dir = scratch(name);
+    let path = dir.join("problem.txt");
     io::write_scene(&path, Format::Bal, scene).unwrap();
     let (back, warnings) = io::read_bal(&path).unwrap();
     assert!(warnings.is_empty(), "{name}: {warnings:?}");
@@ -624,7 +626,8 @@ fn bal_random_scenes_read_back() {
 fn bal_data_files_read_back() {
     for name in ["bal/dubrovnik-3-7-pre.txt", "bal/dubrovnik-1-1-pre.txt"] {
         let (problem, _) = io::read_bal(&data(name)).unwrap();
-        let path = scratch("bal-data").join("problem.txt");
+        let dir = scratch("bal-data");
+        let path = dir.join("problem.txt");
         io::write_bal(&path, &problem).unwrap();
         let (back, _) = io::read_bal(&path).unwrap();
         assert_same_bal(&problem, &back, name);
@@ -678,7 +681,8 @@ fn parse_ply(text: &str) -> Vec<([f64; 3], Option<[u8; 3]>)> {
 }
 
 fn ply_round_trip(scene: &Scene, name: &str) {
-    let path = scratch(name).join("points.ply");
+    let dir = scratch(name);
+    let path = dir.join("points.ply");
     io::write_scene(&path, Format::Ply, scene).unwrap();
     let vertices = parse_ply(&std::fs::read_to_string(&path).unwrap());
     assert_eq!(vertices.len(), scene.points.len(), "{name}");

@@ -2,8 +2,10 @@
 //! directory per test.
 #![allow(dead_code)] // each test file uses what it needs
 
+#[path = "../../../lieba/tests/common/scratch.rs"]
+mod scratch;
+pub use scratch::{scratch_dir, Scratch};
 use std::ffi::OsStr;
-use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// `lieba ARGS`, run to the end.
@@ -16,9 +18,6 @@ pub fn lieba<S: AsRef<OsStr>>(args: &[S]) -> Output {
 
 /// A new empty directory for the test `name` (unique to this test binary's
 /// process, so test files running at once do not meet).
-pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lieba-cli-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+pub fn scratch(name: &str) -> Scratch {
+    scratch_dir("lieba-cli-test", name)
 }

@@ -723,7 +723,8 @@ mod tests {
     }
 
     fn temp_path(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("lieba-bal-{}", std::process::id()));
+        // One directory per file, so that tests running at once do not meet.
+        let dir = std::env::temp_dir().join(format!("lieba-bal-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir.join(name)
     }
@@ -901,7 +902,7 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
             .collect();
         assert!(leftovers.is_empty());
-        let _ = std::fs::remove_file(&out);
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
@@ -1210,6 +1211,8 @@ mod tests {
     #[test]
     fn writing_an_empty_problem_is_an_error() {
         let p: Problem<BalCamera> = Problem::new(vec![], vec![], vec![]).unwrap();
-        assert!(write_bal(&temp_path("empty.txt"), &p).is_err());
+        let empty = temp_path("empty.txt");
+        assert!(write_bal(&empty, &p).is_err());
+        let _ = std::fs::remove_dir_all(empty.parent().unwrap());
     }
 }

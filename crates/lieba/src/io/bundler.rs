@@ -669,6 +669,7 @@ mod tests {
         );
         // The key is the file's (5), not renumbered.
         assert!(text.ends_with("\n1 1 5 1.5e0 -2.5e0\n"), "{text}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// Two points of one registered camera (camera 0 of 2).

@@ -1069,6 +1069,15 @@ fn check(scene: &Scene, at: &Locations) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    // The workspace's scratch directories for tests (removed when a test
+    // passes).
+    mod scratch {
+        include!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/common/scratch.rs"
+        ));
+    }
+    use scratch::{scratch_dir, Scratch};
 
     const CAMERAS: &str =
         "# c\n1 SIMPLE_RADIAL 640 480 500 320 240 0.01\n2 PINHOLE 640 480 400 400 320 240\n";
@@ -1079,10 +1088,8 @@ mod tests {
         \n";
     const POINTS: &str = "# p\n7 0.1 0.2 1 10 20 30 0.5 5 0\n8 -0.1 0 1.5 1 2 3 0.25 5 2\n";
 
-    fn dir_with(name: &str, files: [&str; 3]) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
+    fn dir_with(name: &str, files: [&str; 3]) -> Scratch {
+        let d = scratch_dir("lieba-colmap", name);
         for (f, text) in FILES.iter().zip(files) {
             std::fs::write(d.join(format!("{f}.txt")), text).unwrap();
         }
@@ -1249,7 +1256,7 @@ mod tests {
 
     fn binary_model() -> [Vec<u8>; 3] {
         let s = read_colmap_text(&dir_with("bin-src", [CAMERAS, IMAGES, POINTS])).unwrap();
-        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-bin", std::process::id()));
+        let d = scratch_dir("lieba-colmap", "bin");
         write_colmap_binary(&d, &s).unwrap();
         assert_eq!(read_colmap_binary(&d).unwrap(), s);
         FILES.map(|f| std::fs::read(d.join(format!("{f}.bin"))).unwrap())
@@ -1357,8 +1364,7 @@ mod tests {
     #[test]
     fn dangling_binary_ids_name_the_record() {
         let [cams, images, points] = binary_model();
-        let d = std::env::temp_dir().join(format!("lieba-colmap-{}-dangling", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
+        let d = scratch_dir("lieba-colmap", "dangling");
         // Point 8's track names image 5 at 8 + 59 (point 7) + 43 + 8.
         let mut p = points.clone();
         let at = 8 + 59 + 51;
