@@ -4,8 +4,9 @@
 //! * [`Paper`] (`paper`) — method.md §4 exactly: H Gauss–Newton,
 //!   λ₀ = 1e-4, λ ← 10λ on Ẽ > E, accept otherwise and λ ← λ/10, stop when
 //!   |Ẽ − E| ≤ δ with δ = n·ε²/f0² (Sec. 6.4).
-//! * [`Nielsen`] (`default`) — the same linear algebra with two changes, aimed at why the
-//!   paper's rule creeps on the dinosaur. That problem has a long, curved,
+//! * [`Nielsen`] (`default`) — the same linear algebra with three
+//!   changes; (1) and (2) are aimed at why the paper's rule creeps on the
+//!   dinosaur. That problem has a long, curved,
 //!   nearly flat valley: its cameras circle a turntable with their optical
 //!   axes nearly through one point, which is close to a critical motion for
 //!   varying focal lengths, and with all 9 parameters free the focal lengths,
@@ -25,25 +26,32 @@
 //!   (Nielsen 1999): λ ← λ·max(1/3, 1 − (2ρ − 1)³) after a success,
 //!   λ ← λ·ν, ν ← 2ν after a failure, instead of factors of 10, which
 //!   wastes a solve on almost every paper iteration.
-//!   (3) Extrapolation along an accepted step whose length grew: the
-//!   candidates at 2Δ, 4Δ, … (up to 16Δ) are tried while the cost keeps
-//!   falling, and the last one that lowered it is taken ([`Extrapolation`]).
+//!   (3) Extrapolation along an accepted step whose length grew (aimed at
+//!   ladybug, not the dinosaur): the candidates at 2Δ, 4Δ, … (up to 16Δ)
+//!   are tried while the cost keeps falling, and the last one that lowered
+//!   it is taken ([`Extrapolation`]; Δ is the step as accepted, so with the
+//!   geodesic correction this lengthens the chord Δ + ½Δ₂, not the curve).
 //!   This is for points that run off towards infinity: on ladybug a few
 //!   points are seen with almost no parallax and the cost falls as they
 //!   recede. Along the ray their block E_α has almost no curvature, so the
 //!   damping λ·diag(E_α) alone limits the step: each step grows as λ falls
 //!   (by Nielsen's factor, 0.79 at the ρ ≈ 0.8 these steps have) and the cost
-//!   creeps. Doubling the accepted step costs one candidate (one projection
-//!   pass) per try and no factorisation. A longer step is tried only when
-//!   ‖Δ‖ grew from the last accepted one, and after tries in a row that
-//!   found nothing the next 1, 3, 7, … chances (at most 63) are let pass, so
-//!   where the steps converge (dubrovnik, whose steps shrink) nothing is
-//!   tried and where they wander (the dinosaur's curved valley, where a
-//!   longer step never helps) few are: 6 tries in its 127 iterations. On
-//!   ladybug the cost Ceres stops at is reached after 17 accepted steps
-//!   instead of 26 (BENCHMARKS.md, round 5). λ is updated from the step Δ
-//!   itself. `step_extrapolation: false` (`--no-extrapolation`) turns it off.
-//!   It stops at the minimum itself: |ΔE|/E ≤ `function_tolerance` (1e-10).
+//!   creeps. Each longer candidate costs one projection pass and no
+//!   factorisation; after the first that is not lower, the candidate of the
+//!   last good multiple is formed again (locally only the points move; a
+//!   distributed solve sends one more candidate request). An extrapolation
+//!   is tried only when ‖Δ‖ grew from the last accepted step's, and after k
+//!   fruitless ones in a row the next 2^(k−1) − 1 chances (at most 63) are
+//!   let pass, so where the steps converge (dubrovnik, whose steps shrink)
+//!   nothing is tried and where they wander (the dinosaur's curved valley,
+//!   where a longer step never helps) little is: 6 extrapolations in its
+//!   127 iterations. On ladybug the cost Ceres stops at is reached after 17
+//!   accepted steps instead of 26 (BENCHMARKS.md, round 5). λ is updated
+//!   from the gain ratio of Δ itself. `step_extrapolation: false`
+//!   (`--no-extrapolation`) turns it off.
+//!
+//!   With all three, the default strategy stops at the minimum itself:
+//!   |ΔE|/E ≤ `function_tolerance` (1e-10).
 //!   On the dinosaur it needs 127 iterations (138 solves) where the paper's
 //!   rule stops after 149 at a higher error (and needs 3713 to converge),
 //!   and plain Gauss–Newton with the same damping (`geodesic_acceleration:
@@ -136,6 +144,7 @@ impl Extrapolation {
     pub(crate) fn found(&mut self, longer: bool) {
         if longer {
             self.fruitless = 0;
+            self.wait = 0;
         } else {
             self.wait = (1 << self.fruitless) - 1;
             self.fruitless = (self.fruitless + 1).min(6);
@@ -187,7 +196,8 @@ impl StepRule for Paper {
     }
 }
 
-/// Gain-ratio damping with geodesic acceleration, lieba's default.
+/// Gain-ratio damping with geodesic acceleration and the extrapolation of
+/// steps that grew, lieba's default.
 pub(crate) struct Nielsen {
     /// The growth factor after a failure, doubled at each failure in a row.
     nu: f64,

@@ -109,7 +109,8 @@ pub struct IterationRecord {
     pub cost_px2: Option<f64>,
     /// The damping c (λ) this trial was solved with.
     pub damping: f64,
-    /// ‖Δ‖ of the LM step (before the geodesic correction) over all
+    /// ‖Δ‖ of the LM step (before the geodesic correction; times 2, 4, 8
+    /// or 16 when the default strategy extrapolated it) over all
     /// unknowns, in the solver's normalised
     /// units (`None` for the initial state and failed factorisations).
     pub step_norm: Option<f64>,

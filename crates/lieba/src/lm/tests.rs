@@ -246,7 +246,11 @@ fn longer_steps_follow_a_receding_point_and_never_raise_the_cost() {
             max_iterations: 15,
             ..options(Strategy::Default)
         };
-        solve(&mut p, &o).unwrap()
+        let s = solve(&mut p, &o).unwrap();
+        // The state kept is the one whose cost was recorded.
+        let cost = 0.5 * p.sum_squared_residuals().unwrap();
+        assert!((cost - s.final_cost_px2).abs() <= 1e-12 * cost);
+        s
     };
     let (on, off) = (run(true), run(false));
     let accepted = |s: &Summary| -> Vec<f64> {
@@ -261,7 +265,8 @@ fn longer_steps_follow_a_receding_point_and_never_raise_the_cost() {
         assert!(costs.windows(2).all(|w| w[1] <= w[0]));
     }
     // Damped steps let the point creep (each about 1.2× the last); longer
-    // ones reach in 5 iterations the cost that 15 damped ones reach.
+    // ones reach within 5 iterations (costs_on[5]) the cost that 15 damped
+    // ones reach.
     let reached = costs_on.iter().position(|&c| c <= off.final_cost_px2);
     assert!(
         reached.is_some_and(|i| i <= 5),
@@ -287,9 +292,16 @@ fn fruitless_extrapolation_waits_longer_each_time_in_a_row() {
     let tried: Vec<usize> = (0..40).filter(|&i| chances[i]).collect();
     // Waits of 0, 1, 3, 7, 15 chances between the tries.
     assert_eq!(tried, [0, 1, 3, 7, 15, 31]);
-    // A success ends the waiting; a step that shrank is no chance.
-    x.found(true);
+    // A step that shrank is no chance; a success ends the waiting.
     assert!(!x.tries(norm / 2.0));
+    x.found(true);
+    assert!(x.tries(norm));
+    x.found(false);
+    assert!(x.tries(2.0 * norm), "the first fruitless try makes no wait");
     let mut y = strategy::Extrapolation::new(false);
     assert!(!y.tries(1.0) && !y.tries(2.0));
+    // The paper's rule never extrapolates.
+    let paper = strategy::rule(&options(Strategy::Paper), 100);
+    assert!(!paper.extrapolates());
+    assert!(strategy::rule(&options(Strategy::Default), 100).extrapolates());
 }

@@ -276,7 +276,8 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
             let longer = self.candidate(2.0 * alpha);
             if !(longer < cost) {
                 // The candidate formed is the longer one: form α·Δ again
-                // (its cost is known, so only the points are moved).
+                // (its cost is known: locally only the points are moved, a
+                // distributed solve sends one more candidate request).
                 self.retract(alpha);
                 self.points.move_candidate(&self.cameras_new, alpha);
                 break;

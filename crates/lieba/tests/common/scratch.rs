@@ -4,10 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
-/// A new empty directory `<temp>/<prefix>-<pid>-<name>` (unique to this
-/// test binary's process, so test files running at once do not meet).
+/// A new empty directory `<temp>/<prefix>-<pid>-<n>-<name>`: unique to
+/// this process (test files run at once) and to this call (tests of one
+/// file run at once on threads, and two may ask for the same name).
 pub fn scratch_dir(prefix: &str, name: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("{prefix}-{}-{name}", std::process::id()));
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("{prefix}-{}-{n}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     Scratch(d)
