@@ -37,7 +37,6 @@ fn the_dinosaur_solves_with_eight_threads_in_600_mb_of_address_space() {
         serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(json["threads"], 8);
     assert!(json["final_cost"].as_f64().unwrap() < 0.13, "{json}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// A problem that cannot fit: one line naming the failed allocation and the
@@ -76,5 +75,4 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
     assert!(stderr.contains("limited to 122880000 bytes"), "{stderr}");
     assert!(!stderr.contains("backtrace"), "{stderr}");
     assert!(!dir.join("refined.bal").exists());
-    std::fs::remove_dir_all(&dir).unwrap();
 }

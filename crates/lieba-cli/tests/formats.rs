@@ -614,9 +614,7 @@ fn an_empty_input_is_an_empty_file() {
 
 #[test]
 fn solve_refuses_to_write_over_its_input() {
-    let dir = std::env::temp_dir().join(format!("lieba-solve-over-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("solve-over");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
     let bundle = dir.join("bundle.out");
     std::fs::copy(root.join("bundler-kermit/bundle.out"), &bundle).unwrap();
@@ -632,7 +630,6 @@ fn solve_refuses_to_write_over_its_input() {
     assert!(err.contains("would overwrite what is read"), "{err}");
     assert!(o.stdout.is_empty(), "refused before solving");
     assert_eq!(std::fs::read(&bundle).unwrap(), before);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// An observation too large for a COLMAP keypoint (x plus half the image

@@ -11,6 +11,15 @@
 //! generator) are in [`paper`], built on that core.
 
 // Each module uses only those above it (tests/layout.rs checks this).
+// The unit tests' scratch directories (the workspace's one helper, shared
+// with the test files).
+#[cfg(test)]
+mod scratch {
+    include!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/common/scratch.rs"
+    ));
+}
 // Foundations:
 mod error;
 #[macro_use]

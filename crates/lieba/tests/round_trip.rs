@@ -305,7 +305,6 @@ fn colmap_round_trip(scene: &Scene, name: &str) -> Scene {
     assert_eq!(bits(&t), bits(&want), "{name}: text bits");
     assert_eq!(bits(&b), bits(&want), "{name}: binary bits");
     assert!(t.invented.is_empty() && b.invented.is_empty());
-    let _ = std::fs::remove_dir_all(&dir);
     t
 }
 
@@ -450,7 +449,6 @@ fn bundler_round_trip(scene: &Scene, name: &str) {
     // The images keep their ids (camera i - 1 of the file).
     let ids = |s: &Scene| s.images.iter().map(|im| im.id).collect::<HashSet<_>>();
     assert_eq!(ids(&back), ids(scene), "{name}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

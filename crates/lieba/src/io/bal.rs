@@ -722,11 +722,8 @@ mod tests {
         0.5 * sum
     }
 
-    fn temp_path(name: &str) -> PathBuf {
-        // One directory per file, so that tests running at once do not meet.
-        let dir = std::env::temp_dir().join(format!("lieba-bal-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
+    fn scratch(name: &str) -> crate::scratch::Scratch {
+        crate::scratch::scratch_dir("lieba-bal", name)
     }
 
     #[test]
@@ -844,7 +841,8 @@ mod tests {
     #[test]
     fn write_then_read_round_trips() {
         let (p, _) = parse(&tiny()).unwrap();
-        let out = temp_path("round-trip.txt");
+        let dir = scratch("round-trip");
+        let out = dir.join("round-trip.txt");
         write_bal(&out, &p).unwrap();
         let written = std::fs::read_to_string(&out).unwrap();
         assert!(looks_like_bal(&written));
@@ -895,14 +893,12 @@ mod tests {
             );
         }
         // No temporary file left beside the output.
-        let dir = out.parent().unwrap();
-        let leftovers: Vec<_> = std::fs::read_dir(dir)
+        let leftovers: Vec<_> = std::fs::read_dir(&*dir)
             .unwrap()
             .filter_map(|e| e.ok())
             .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
             .collect();
         assert!(leftovers.is_empty());
-        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
@@ -1211,8 +1207,7 @@ mod tests {
     #[test]
     fn writing_an_empty_problem_is_an_error() {
         let p: Problem<BalCamera> = Problem::new(vec![], vec![], vec![]).unwrap();
-        let empty = temp_path("empty.txt");
-        assert!(write_bal(&empty, &p).is_err());
-        let _ = std::fs::remove_dir_all(empty.parent().unwrap());
+        let dir = scratch("empty");
+        assert!(write_bal(&dir.join("empty.txt"), &p).is_err());
     }
 }

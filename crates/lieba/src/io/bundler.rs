@@ -647,8 +647,7 @@ mod tests {
     #[test]
     fn write_then_read_keeps_the_numbers() {
         let (s, _) = parse_bundler(Path::new("b.out"), ONE).unwrap();
-        let dir = std::env::temp_dir().join(format!("lieba-bundler-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::scratch::scratch_dir("lieba-bundler", "write-read");
         let out = dir.join("bundle.out");
         write_bundler(&out, &s).unwrap();
         let text = std::fs::read_to_string(&out).unwrap();
@@ -669,7 +668,6 @@ mod tests {
         );
         // The key is the file's (5), not renumbered.
         assert!(text.ends_with("\n1 1 5 1.5e0 -2.5e0\n"), "{text}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// Two points of one registered camera (camera 0 of 2).
