@@ -15,14 +15,22 @@
 //! pair (κ < λ). The gradient and Gauss–Newton Hessian of method.md §3 are
 //! these times 2/f0²; the common factor cancels in every LM step.
 //!
+//! On large problems W is kept in this product form: J_c and J_p are
+//! stored, and W is formed from them where it is read ([`Chunk::w_into`]).
+//! W is stored itself when it is small enough to stay in cache
+//! ([`STORED_W_BYTES`]), with the exact Hessian, whose curvature terms
+//! change it, and for the iterative solver, whose matrix-free product reads
+//! it twice per CG step.
+//!
 //! The points are split into as many contiguous chunks as threads. Each
 //! [`Chunk`] owns the blocks of its points and observations and its own
 //! partial sums of the camera blocks, so chunks run in parallel without
 //! sharing, and the partial sums are added in chunk order: the result is
 //! the same on every run with the same thread count.
 
-use crate::camera::CameraModel;
+use crate::camera::{CameraModel, MAX_DIM};
 use crate::problem::Problem;
+use crate::simd::{Fused, MulAdd, Separate};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -355,6 +363,25 @@ impl Hasher for PairHasher {
 /// "Round 4").
 const OBSERVATION_WORK: usize = 10;
 
+/// W (3×D doubles per observation) is stored when all of it fits in this
+/// many bytes, and otherwise formed from the stored J_c and J_p where it is
+/// read ([`Chunk::w_block`], 3·D multiply-adds per read). Where W stays in
+/// cache, reading it is cheaper than forming it: formed, the dinosaur's
+/// elimination took 40 % longer (3.5 MB of W) and ladybug (6.9 MB) was no
+/// faster. Where it comes from memory, forming it is cheaper: dubrovnik
+/// (18 MB) and the 1000-camera ring (259 MB) ran 7–20 % faster per
+/// iteration, with 17–39 % less memory (BENCHMARKS.md, rounds 3 and 6).
+pub(crate) const STORED_W_BYTES: usize = 8 << 20;
+
+/// Whether the chunks of a problem (or of a shard: each process decides
+/// for its own observations) with `observations` observations of
+/// D-parameter cameras store W; the iterative solver's (no pair blocks)
+/// always do.
+pub(crate) fn stores_w(dim: usize, observations: usize, with_pairs: bool) -> bool {
+    let bytes = 3 * dim * std::mem::size_of::<f64>() * observations;
+    !with_pairs || bytes <= STORED_W_BYTES
+}
+
 /// The blocks of one contiguous range of points.
 #[derive(Debug)]
 pub(crate) struct Chunk {
@@ -364,8 +391,17 @@ pub(crate) struct Chunk {
     pub residual: Vec<f64>, // 2
     pub jc: Vec<f64>,       // 2×D
     pub jp: Vec<f64>,       // 6
-    pub w: Vec<f64>,        // 3×D
-    pub weight: Vec<f64>,   // 1: the robust loss's residual scaling
+    /// 3×D per observation, W_ακ, only when the evaluation adds
+    /// second-order terms (they change W) or `store_w`; otherwise empty, and
+    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_block`]).
+    pub w: Vec<f64>,
+    /// Whether W is stored without second-order terms too: for the
+    /// matrix-free product of the iterative solver (chunks without
+    /// camera-pair blocks), which reads every W twice per CG step, where
+    /// forming it each time cost 10–35 % of the iterative solve on
+    /// dubrovnik and ladybug; and when W is small ([`STORED_W_BYTES`]).
+    pub store_w: bool,
+    pub weight: Vec<f64>, // 1: the robust loss's residual scaling
     // Per point (indexed from points.start).
     pub e: Vec<f64>,            // 3×3
     pub e_diag_gn: Vec<f64>,    // 3: diag of J_pᵀJ_p, the damping scale
@@ -390,7 +426,8 @@ pub(crate) struct Chunk {
     pub s_chain: Vec<f64>,
     pub chain: Option<Arc<ChainPlan>>,
     pub prod: Vec<f64>,    // D per camera: Σ Wᵀ E⁻¹ W v of the last product
-    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations
+    pub y: Vec<f64>,       // scratch: E⁻¹ W of one point's observations (pairs, chain links)
+    pub w_point: Vec<f64>, // scratch: W of one point's observations
     pub h_local: Vec<f64>, // scratch: (D+3)² residual Hessian of one observation
     // The step and candidate of this chunk's points.
     pub dp: Vec<f64>,         // 3 per point
@@ -441,7 +478,9 @@ impl Chunk {
             residual: vec![0.0; 2 * no],
             jc: vec![0.0; 2 * dim * no],
             jp: vec![0.0; 6 * no],
-            w: vec![0.0; 3 * dim * no],
+            w: Vec::new(),
+            store_w: !with_pairs,
+            w_point: vec![0.0; 3 * dim * pattern.max_track],
             weight: vec![1.0; no],
             e: vec![0.0; 9 * np],
             e_diag_gn: vec![0.0; 3 * np],
@@ -522,6 +561,7 @@ impl Chunk {
         let np = problem.num_points();
         let work = |a: usize| point_work(ranges, pattern, with_pairs, a);
         let total: usize = (0..np).map(work).sum();
+        let store_w = stores_w(C::DIM, problem.num_observations(), with_pairs);
         let mut chunks = Vec::with_capacity(n);
         let (mut start, mut done) = (0, 0);
         for k in 0..n {
@@ -543,6 +583,7 @@ impl Chunk {
                 shared.clone(),
                 cams,
             ));
+            chunks[k].store_w = store_w;
             start = end;
         }
         chunks
@@ -559,6 +600,50 @@ fn point_work(ranges: &[usize], pattern: &Pattern, with_pairs: bool, a: usize) -
         0
     };
     OBSERVATION_WORK * (ranges[a + 1] - ranges[a]) + pairs
+}
+
+impl Chunk {
+    /// W_ακ (3×D, row-major) of local observation `lo` into `out` (3·D
+    /// entries, a kernel's local array: see `schur::local`). Where W is not
+    /// stored it is formed from the stored J_c and J_p, by the same
+    /// operations (the same bits) as the evaluation stores it: 3·D doubles
+    /// less per observation (18 MB on dubrovnik, and their page faults in
+    /// the first evaluation), for 3·D multiply-adds where it is read. (An
+    /// out-parameter: returned by value from the two branches, the array
+    /// cost a memcpy per read.)
+    #[inline(always)]
+    pub(crate) fn w_into<M: MulAdd>(&self, lo: usize, dim: usize, out: &mut [f64]) {
+        if self.w.is_empty() {
+            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+            let jp = &self.jp[lo * 6..lo * 6 + 6];
+            for i in 0..3 {
+                for k in 0..dim {
+                    out[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
+                }
+            }
+        } else {
+            out[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+        }
+    }
+
+    /// W of local observation `lo` in a local array (see [`Chunk::w_into`]).
+    #[inline(always)]
+    pub(crate) fn w_block<M: MulAdd>(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
+        let mut w = [0.0; 3 * MAX_DIM];
+        self.w_into::<M>(lo, dim, &mut w[..3 * dim]);
+        w
+    }
+
+    /// [`Chunk::w_block`] outside the kernels (the covariance): with the
+    /// multiply-adds of the kernels this machine runs, so that W has their
+    /// bits.
+    pub(crate) fn w_block_here(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
+        if crate::simd::v3() {
+            self.w_block::<Fused>(lo, dim)
+        } else {
+            self.w_block::<Separate>(lo, dim)
+        }
+    }
 }
 
 /// The distinct values of `values` (each below `n`) in ascending order: a

@@ -43,6 +43,14 @@ impl Chunk {
             self.gc[k * dim..(k + 1) * dim].fill(0.0);
         }
         self.cost = 0.0;
+        // W is stored with second-order terms (they change it) or where
+        // `Chunk::store_w` says so (small problems, the matrix-free product);
+        // otherwise it is formed where it is read (`Chunk::w_into`).
+        let store_w = second_order || self.store_w;
+        let stored_w = if store_w { 3 * dim * self.obs.len() } else { 0 };
+        if self.w.len() != stored_w {
+            self.w = vec![0.0; stored_w];
+        }
         let n = dim + 3;
         for a in self.points.clone() {
             let la = a - self.points.start;
@@ -122,13 +130,6 @@ impl Chunk {
                     }
                     e_diag[i] = M::add2(e_diag[i], [jp[i], jp[3 + i]], [jp[i], jp[3 + i]]);
                 }
-                // W_ακ = J_pᵀJ_c
-                let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
-                for i in 0..3 {
-                    for k in 0..dim {
-                        w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
-                    }
-                }
                 // G_κ += J_cᵀJ_c, g_κ += J_cᵀρ
                 let g = &mut self.g[cam * dim * dim..(cam + 1) * dim * dim];
                 let gc = &mut self.gc[cam * dim..(cam + 1) * dim];
@@ -151,7 +152,20 @@ impl Chunk {
                     }
                     row.copy_from_slice(&acc[..dim]);
                 }
+                if store_w {
+                    // W_ακ = J_pᵀJ_c, by the operations of `Chunk::w_into`
+                    // (written in place: through a returned array it cost a
+                    // memset and a memcpy per observation).
+                    let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    for i in 0..3 {
+                        for k in 0..dim {
+                            w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
+                        }
+                    }
+                }
                 if second_order {
+                    // W_ακ = J_pᵀJ_c + the curvature's point–camera block.
+                    let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
                     let h = &mut self.h_local;
                     h.fill(0.0);
                     if problem.cameras[cam].add_residual_hessian(xa, rho, h) {

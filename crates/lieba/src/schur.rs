@@ -81,7 +81,7 @@ impl Chunk {
     /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
     /// (Σ Wᵀ E⁻¹ g_α).
     #[inline(always)]
-    fn eliminate_in<C: CameraModel, M: MulAdd>(
+    fn eliminate_in<C: CameraModel, M: MulAdd, const STORED: bool>(
         &mut self,
         problem: &Problem<C>,
         pattern: &Pattern,
@@ -106,6 +106,14 @@ impl Chunk {
         let shared = self.shared.clone();
         let chain = self.chain.clone();
         let ranges = problem.point_ranges();
+        // Whether W is stored: a parameter of the kernel, so that the
+        // stored path's loop is round 2's as compiled then (with the test
+        // for W inside the loop, the elimination was 15 % slower).
+        debug_assert!(if STORED {
+            self.w.len() == 3 * dim * self.obs.len()
+        } else {
+            self.w.is_empty()
+        });
         for a in self.points.clone() {
             let la = a - self.points.start;
             // E_α + λ_α D_α. With second-order terms E_α can be indefinite
@@ -146,44 +154,133 @@ impl Chunk {
             ];
             let o0 = ranges[a] - self.obs.start;
             let count = ranges[a + 1] - ranges[a];
-            // Y_i = E⁻¹ W_i, and the diagonal blocks and right-hand side.
-            for i in 0..count {
-                let cam = problem.observations[ranges[a] + i].camera as usize;
-                let w_block = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
-                // W and Y in locals (see `local`).
-                let w_copy: [f64; 3 * MAX_DIM] = local(w_block);
-                let w = &w_copy[..3 * dim];
-                let mut y_copy = [0.0; 3 * MAX_DIM];
-                let y = &mut y_copy[..3 * dim];
-                for r in 0..3 {
+            let pair_start = pattern.pair_start[a];
+            let chain_links = !with_pairs && chain.is_some();
+            // W stored (`Chunk::store_w`) or S matrix-free: round 2's loop,
+            // Y_i = E⁻¹ W_i, the diagonal blocks and right-hand side, then
+            // the pairs from the stored W. (The loop below, run matrix-free,
+            // made that path 50 % slower on the ring; forming each point's
+            // W into a scratch first and running this loop on it made the
+            // ring's elimination slower than the loop below.)
+            if STORED || !with_pairs {
+                for i in 0..count {
+                    let cam = problem.observations[ranges[a] + i].camera as usize;
+                    let mut w_copy = [0.0; 3 * MAX_DIM];
+                    if STORED {
+                        w_copy[..3 * dim]
+                            .copy_from_slice(&self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim]);
+                    } else {
+                        self.w_into::<M>(o0 + i, dim, &mut w_copy[..3 * dim]);
+                    }
+                    let w = &w_copy[..3 * dim];
+                    let mut y_copy = [0.0; 3 * MAX_DIM];
+                    let y = &mut y_copy[..3 * dim];
+                    for r in 0..3 {
+                        for k in 0..dim {
+                            y[r * dim + k] = M::dot3(
+                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                                [w[k], w[dim + k], w[2 * dim + k]],
+                            );
+                        }
+                    }
+                    if with_pairs || chain_links {
+                        self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
+                    }
+                    if chain_links {
+                        self.w_point[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(w);
+                    }
+                    let y = &y_copy[..3 * dim];
+                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
                     for k in 0..dim {
-                        y[r * dim + k] = M::dot3(
-                            [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                            [w[k], w[dim + k], w[2 * dim + k]],
+                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    }
+                    // The whole block, though only its lower triangle is read
+                    // (S is symmetric): full rows vectorise, the triangle's
+                    // rows of length k + 1 did not. The lower triangle's sums
+                    // are the same operations as before.
+                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                    sub_wt_y::<C, M>(s, w, y);
+                    if let Some(plan) = &shared {
+                        add_shared_columns(
+                            plan,
+                            cam,
+                            dim,
+                            w,
+                            &mut self.shared_sum,
+                            &mut self.shared_touched,
                         );
                     }
                 }
-                self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
-                let y = &y_copy[..3 * dim];
-                let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
-                for k in 0..dim {
-                    rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                if with_pairs {
+                    // Off-diagonal blocks for every pair i < j of this
+                    // point's views, −W_iᵀ Y_j, W_i read where it is stored.
+                    let mut pid = pair_start;
+                    for i in 0..count {
+                        let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                        for j in i + 1..count {
+                            let p = pattern.point_pairs[pid] as usize;
+                            pid += 1;
+                            let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
+                            sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
+                        }
+                    }
                 }
-                // The whole block, though only its lower triangle is read
-                // (S is symmetric): full rows vectorise, the triangle's
-                // rows of length k + 1 did not. The lower triangle's sums
-                // are the same operations as before.
-                let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                sub_wt_y::<C, M>(s, w, y);
-                if let Some(plan) = &shared {
-                    add_shared_columns(
-                        plan,
-                        cam,
-                        dim,
-                        w_block,
-                        &mut self.shared_sum,
-                        &mut self.shared_touched,
-                    );
+            }
+            // Assembled S with W formed: per observation j, Y_j = E⁻¹ W_j,
+            // camera j's diagonal block and right-hand side, and the
+            // off-diagonal blocks of the pairs (i, j), i < j, of this
+            // point's views, −W_iᵀ Y_j: W_i from the point's scratch, where
+            // each W goes once formed. The pairs are visited j-major here
+            // and i-major above, and the bits are the same because a pair
+            // block gets at most one term per point (a point's
+            // observations are of distinct cameras: `Problem::new`).
+            if with_pairs && !STORED {
+                for j in 0..count {
+                    let cam = problem.observations[ranges[a] + j].camera as usize;
+                    // W and Y in locals (see `local`).
+                    let mut w_copy = [0.0; 3 * MAX_DIM];
+                    self.w_into::<M>(o0 + j, dim, &mut w_copy[..3 * dim]);
+                    let w = &w_copy[..3 * dim];
+                    let mut y_copy = [0.0; 3 * MAX_DIM];
+                    let y = &mut y_copy[..3 * dim];
+                    for r in 0..3 {
+                        for k in 0..dim {
+                            y[r * dim + k] = M::dot3(
+                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                                [w[k], w[dim + k], w[2 * dim + k]],
+                            );
+                        }
+                    }
+                    let y = &y_copy[..3 * dim];
+                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+                    for k in 0..dim {
+                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    }
+                    // The whole block, though only its lower triangle is read
+                    // (S is symmetric): full rows vectorise, the triangle's
+                    // rows of length k + 1 did not. The lower triangle's sums
+                    // are the same operations as before.
+                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
+                    sub_wt_y::<C, M>(s, w, y);
+                    if let Some(plan) = &shared {
+                        add_shared_columns(
+                            plan,
+                            cam,
+                            dim,
+                            w,
+                            &mut self.shared_sum,
+                            &mut self.shared_touched,
+                        );
+                    }
+                    for i in 0..j {
+                        // (i, j)'s place among the point's pairs, which the
+                        // pattern numbers i-major.
+                        let at = i * count - i * (i + 1) / 2 + (j - i - 1);
+                        let p = pattern.point_pairs[pair_start + at] as usize;
+                        let wi = &self.w_point[i * 3 * dim..(i + 1) * 3 * dim];
+                        sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
+                    }
+                    self.w_point[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(w);
                 }
             }
             if let Some(plan) = &shared {
@@ -195,43 +292,28 @@ impl Chunk {
                     &mut self.shared_touched,
                 );
             }
-            // Off-diagonal blocks for every pair i < j of this point's views
-            // (not needed when S is applied matrix-free, but for the chain
-            // preconditioner's links).
-            if !with_pairs {
-                if let Some(chain) = &chain {
-                    let mut pid = pattern.pair_start[a];
-                    for i in 0..count {
-                        for j in i + 1..count {
-                            let s = chain.slot[pattern.point_pairs[pid] as usize];
-                            pid += 1;
-                            if s == ChainPlan::NONE {
-                                continue;
-                            }
-                            let s = s as usize;
-                            // Rows are the slot's first camera's.
-                            let ci = problem.observations[ranges[a] + i].camera;
-                            let (r, c) = if ci == chain.slot_cameras[s].0 {
-                                (i, j)
-                            } else {
-                                (j, i)
-                            };
-                            let w = &self.w[(o0 + r) * 3 * dim..(o0 + r + 1) * 3 * dim];
-                            let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
-                            sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
+            // The chain preconditioner's links: the pair blocks it keeps.
+            if let Some(chain) = chain.as_ref().filter(|_| chain_links) {
+                let mut pid = pair_start;
+                for i in 0..count {
+                    for j in i + 1..count {
+                        let s = chain.slot[pattern.point_pairs[pid] as usize];
+                        pid += 1;
+                        if s == ChainPlan::NONE {
+                            continue;
                         }
+                        let s = s as usize;
+                        // Rows are the slot's first camera's.
+                        let ci = problem.observations[ranges[a] + i].camera;
+                        let (r, c) = if ci == chain.slot_cameras[s].0 {
+                            (i, j)
+                        } else {
+                            (j, i)
+                        };
+                        let w = &self.w_point[r * 3 * dim..(r + 1) * 3 * dim];
+                        let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
+                        sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                     }
-                }
-                continue;
-            }
-            let mut pid = pattern.pair_start[a];
-            for i in 0..count {
-                let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
-                for j in i + 1..count {
-                    let p = pattern.point_pairs[pid] as usize;
-                    pid += 1;
-                    let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
-                    sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                 }
             }
         }
@@ -278,7 +360,15 @@ impl Chunk {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
-            let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            // Read in place where W is stored (a local copy cost a memcpy
+            // per observation), formed otherwise.
+            let formed;
+            let w = if self.w.is_empty() {
+                formed = self.w_block::<M>(lo, dim);
+                &formed[..3 * dim]
+            } else {
+                &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
+            };
             let d = &dc[cam * dim..(cam + 1) * dim];
             for r in 0..3 {
                 let mut s = 0.0;
@@ -306,13 +396,22 @@ impl Chunk {
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
         }
         let ranges = problem.point_ranges();
+        // W is stored for the matrix-free product (`Chunk::store_w`) and
+        // read in place here; formed (`w_block`) only if it is not.
+        let stored = !self.w.is_empty();
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                let formed;
+                let w = if stored {
+                    &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
+                } else {
+                    formed = self.w_block::<M>(lo, dim);
+                    &formed[..3 * dim]
+                };
                 let x = &v[cam * dim..(cam + 1) * dim];
                 for r in 0..3 {
                     let mut s = 0.0;
@@ -329,7 +428,8 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let mut w_copy = [0.0; 3 * MAX_DIM];
+                self.w_into::<M>(lo, dim, &mut w_copy[..3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -365,7 +465,7 @@ impl Chunk {
     /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
     /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
     #[inline(always)]
-    fn acceleration_rhs_in<C: CameraModel>(
+    fn acceleration_rhs_in<C: CameraModel, M: MulAdd>(
         &mut self,
         problem: &Problem<C>,
         cameras_h: &[C],
@@ -422,7 +522,8 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let w_copy: [f64; 3 * MAX_DIM] = local(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+                let mut w_copy = [0.0; 3 * MAX_DIM];
+                self.w_into::<M>(lo, dim, &mut w_copy[..3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -467,7 +568,11 @@ impl Chunk {
             // SAFETY: the CPU has AVX2 and FMA (simd::v3).
             return unsafe { v3::eliminate(self, problem, pattern, lambda, adaptive, with_pairs) };
         }
-        self.eliminate_in::<C, Separate>(problem, pattern, lambda, adaptive, with_pairs)
+        if self.w.is_empty() {
+            self.eliminate_in::<C, Separate, false>(problem, pattern, lambda, adaptive, with_pairs)
+        } else {
+            self.eliminate_in::<C, Separate, true>(problem, pattern, lambda, adaptive, with_pairs)
+        }
     }
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
@@ -508,7 +613,7 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::acceleration_rhs(self, problem, cameras_h, dc, h) };
         }
-        self.acceleration_rhs_in(problem, cameras_h, dc, h)
+        self.acceleration_rhs_in::<C, Separate>(problem, cameras_h, dc, h)
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
@@ -541,7 +646,11 @@ mod v3 {
         adaptive: bool,
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
-        ch.eliminate_in::<C, Fused>(problem, pattern, lambda, adaptive, with_pairs)
+        if ch.w.is_empty() {
+            ch.eliminate_in::<C, Fused, false>(problem, pattern, lambda, adaptive, with_pairs)
+        } else {
+            ch.eliminate_in::<C, Fused, true>(problem, pattern, lambda, adaptive, with_pairs)
+        }
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -566,7 +675,7 @@ mod v3 {
         dc: &[f64],
         h: f64,
     ) {
-        ch.acceleration_rhs_in(problem, cameras_h, dc, h)
+        ch.acceleration_rhs_in::<C, Fused>(problem, cameras_h, dc, h)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -733,6 +842,7 @@ pub(crate) mod schur_equals_dense {
     use crate::camera::{CameraModel, KanataniCamera};
     use crate::linear::dense::DenseSystem;
     use crate::problem::{Observation, Problem};
+    use crate::simd::Separate;
     use crate::so3;
 
     /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
@@ -777,11 +887,102 @@ pub(crate) mod schur_equals_dense {
         schur_path_matches_the_full_system(false);
     }
 
-    /// With the residual curvature (the exact Hessian) added to G, W and E,
-    /// the Schur path must still give the full system's step.
+    /// With the residual curvature (the exact Hessian) added to G, W and E
+    /// (W is then stored, since the curvature changes it), the Schur path
+    /// must still give the full system's step.
     #[test]
     fn with_second_order_terms_the_schur_path_equals_the_full_exact_system() {
         schur_path_matches_the_full_system(true);
+    }
+
+    /// Chunks store W up to `STORED_W_BYTES` and form it beyond; the
+    /// iterative solver's always store it.
+    #[test]
+    fn w_is_stored_on_small_problems_and_formed_on_large_ones() {
+        let d = KanataniCamera::DIM;
+        let per_obs = 3 * d * std::mem::size_of::<f64>();
+        let at_limit = crate::blocks::STORED_W_BYTES / per_obs;
+        assert!(crate::blocks::stores_w(d, at_limit, true));
+        assert!(!crate::blocks::stores_w(d, at_limit + 1, true));
+        assert!(crate::blocks::stores_w(d, 10 * at_limit, false));
+        let problem = problem();
+        let pattern = Pattern::new(&problem);
+        let ch = Chunk::split(&problem, &pattern, 1, true, None).remove(0);
+        assert!(ch.store_w, "a small problem's W is stored");
+    }
+
+    /// Formed W (`store_w` cleared, as `Chunk::split` clears it on large
+    /// problems) has the stored W's bits for every observation; with
+    /// second-order terms W is stored whatever `store_w` says.
+    #[test]
+    fn formed_w_has_the_stored_bits_and_curvature_is_stored() {
+        let problem = problem();
+        let d = KanataniCamera::DIM;
+        let pattern = Pattern::new(&problem);
+        let mut ch = Chunk::split(&problem, &pattern, 1, true, None).remove(0);
+        let fixed = vec![0u32; problem.num_cameras()];
+        let trivial = crate::loss::Loss::Trivial;
+        ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
+        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
+        let stored = ch.w.clone();
+        ch.store_w = false;
+        ch.evaluate(&problem, &fixed, &trivial, true).unwrap();
+        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
+        let curved = ch.w.clone();
+        ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
+        assert!(ch.w.is_empty());
+        for lo in 0..problem.num_observations() {
+            let formed = ch.w_block_here(lo, d);
+            for i in 0..3 * d {
+                assert_eq!(
+                    formed[i].to_bits(),
+                    stored[lo * 3 * d + i].to_bits(),
+                    "observation {lo}, entry {i}"
+                );
+            }
+        }
+        assert_ne!(curved, stored, "the curvature terms changed W");
+    }
+
+    /// The elimination, back substitution and matrix-free product give the
+    /// same bits whether W is stored (round 2's loop) or formed (the fused
+    /// pair loop).
+    #[test]
+    fn stored_and_formed_w_give_the_same_bits() {
+        let problem = problem();
+        let pattern = Pattern::new(&problem);
+        let fixed = vec![0u32; problem.num_cameras()];
+        let trivial = crate::loss::Loss::Trivial;
+        let dc: Vec<f64> = (0..problem.num_cameras() * KanataniCamera::DIM)
+            .map(|i| 1e-3 * ((i * 7919 % 13) as f64 - 6.0))
+            .collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let run = |store_w: bool, with_pairs: bool| {
+            let mut ch = Chunk::split(&problem, &pattern, 1, with_pairs, None).remove(0);
+            ch.store_w = store_w;
+            ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
+            assert_eq!(ch.w.is_empty(), !store_w);
+            ch.eliminate(&problem, &pattern, 1e-3, false, with_pairs)
+                .unwrap();
+            let (gdp, dpd, norm2) = ch.back_substitute(&problem, &dc);
+            ch.schur_product(&problem, &dc);
+            [
+                bits(&ch.s_diag),
+                bits(&ch.s_pairs),
+                bits(&ch.rhs),
+                bits(&ch.dp),
+                bits(&ch.prod),
+                bits(&[gdp, dpd, norm2]),
+            ]
+        };
+        for with_pairs in [true, false] {
+            let (stored, formed) = (run(true, with_pairs), run(false, with_pairs));
+            if with_pairs {
+                assert!(stored[1].iter().any(|&v| v != 0), "pair blocks were formed");
+            }
+            assert!(stored[4].iter().any(|&v| v != 0), "the product is not zero");
+            assert_eq!(stored, formed, "with_pairs {with_pairs}");
+        }
     }
 
     fn schur_path_matches_the_full_system(second_order: bool) {
@@ -855,8 +1056,11 @@ pub(crate) mod schur_equals_dense {
                     let mut hr = vec![0.0; m * m];
                     let rho = [ch.residual[lo * 2], ch.residual[lo * 2 + 1]];
                     let cam = &problem.cameras[o.camera as usize];
-                    let x = &problem.points[o.point as usize];
-                    assert!(cam.add_residual_hessian(x, rho, &mut hr));
+                    assert!(cam.add_residual_hessian(
+                        &problem.points[o.point as usize],
+                        rho,
+                        &mut hr
+                    ));
                     for k in 0..m {
                         for l in 0..m {
                             h[(index(k), index(l))] += hr[k * m + l];

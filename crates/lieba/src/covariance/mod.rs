@@ -656,7 +656,7 @@ impl Engine {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - ch.obs.start;
-            let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            let w = &ch.w_block_here(lo, dim)[..3 * dim];
             let mut y = vec![0.0; 3 * dim];
             for r in 0..3 {
                 for k in 0..dim {
@@ -1018,7 +1018,7 @@ impl Engine {
                 for oi in ranges[a]..ranges[a + 1] {
                     let cam = problem.observations[oi].camera as usize;
                     let lo = oi - ch.obs.start;
-                    let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    let w = &ch.w_block_here(lo, dim)[..3 * dim];
                     for k in 0..dim {
                         let u = self.unknown[cam * dim + k] as usize;
                         for gen in 0..7 {
@@ -1046,7 +1046,7 @@ impl Engine {
                 for oi in ranges[a]..ranges[a + 1] {
                     let cam = problem.observations[oi].camera as usize;
                     let lo = oi - ch.obs.start;
-                    let w = &ch.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    let w = &ch.w_block_here(lo, dim)[..3 * dim];
                     for i in 0..3 {
                         for k in 0..dim {
                             let xu = &k_u[self.unknown[cam * dim + k] as usize];
