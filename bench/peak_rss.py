@@ -17,9 +17,18 @@ binary:
   ring         --ring FILE, 3 iterations, sparse (e.g. the file of
                `lieba synthetic --cameras 1000 --points 200000 --views 6
                --seed 1`); skipped without --ring
+
+The binaries' own pages count in the RSS, and how many the kernel maps per
+fault depends on how the file sits in the page cache: the same binary,
+freshly copied, read 0.5 MB more for `--version` (and 1.5-2 MB more on a
+solve) than its older copy. So that every binary is in the same state,
+each round starts by dropping the page cache (`sync; echo 3 >
+/proc/sys/vm/drop_caches`, as root) or, where that is not allowed, runs
+fresh copies of the binaries made for that round.
 """
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -74,12 +83,25 @@ def main():
                                               "--max-iterations", "3"]))
     else:
         print("skipped ring: no --ring FILE")
+    drop = os.access("/proc/sys/vm/drop_caches", os.W_OK)
     peaks = {}
-    for _ in range(args.rounds):
-        for name, cmd in configs:
-            for label, path in bins:
-                peaks.setdefault((name, label), []).append(peak_mb([path, *cmd]))
-    print(f"peak RSS, MB (min-max of {args.rounds} rounds, {args.threads} threads)")
+    with tempfile.TemporaryDirectory() as scratch:
+        for r in range(args.rounds):
+            if drop:
+                subprocess.run(["sync"], check=True)
+                Path("/proc/sys/vm/drop_caches").write_text("3\n")
+                paths = [path for _, path in bins]
+            else:
+                paths = []
+                for k, (_, path) in enumerate(bins):
+                    copy = Path(scratch) / f"round{r}-{k}"
+                    shutil.copy2(path, copy)
+                    paths.append(str(copy))
+            for name, cmd in configs:
+                for (label, _), path in zip(bins, paths):
+                    peaks.setdefault((name, label), []).append(peak_mb([path, *cmd]))
+    state = "page cache dropped before each round" if drop else "fresh copies each round"
+    print(f"peak RSS, MB (min-max of {args.rounds} rounds, {args.threads} threads; {state})")
     print(f"{'configuration':<22}" + "".join(f"{label:>18}" for label, _ in bins))
     for name, _ in configs:
         cells = []

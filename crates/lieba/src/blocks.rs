@@ -614,15 +614,40 @@ impl Chunk {
     #[inline(always)]
     pub(crate) fn w_into<M: MulAdd>(&self, lo: usize, dim: usize, out: &mut [f64]) {
         if self.w.is_empty() {
-            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-            let jp = &self.jp[lo * 6..lo * 6 + 6];
-            for i in 0..3 {
-                for k in 0..dim {
-                    out[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
-                }
-            }
+            self.w_formed::<M>(lo, dim, out);
         } else {
             out[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+        }
+    }
+
+    /// [`Chunk::w_into`] with the branch taken when the kernel is compiled
+    /// (`STORED`: whether this chunk stores W). The kernels are compiled
+    /// for both: with the test inside their loops, ladybug's elimination
+    /// (W stored) ran 15 % slower.
+    #[inline(always)]
+    pub(crate) fn w_stored_or_formed<M: MulAdd, const STORED: bool>(
+        &self,
+        lo: usize,
+        dim: usize,
+        out: &mut [f64],
+    ) {
+        if STORED {
+            out[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+        } else {
+            self.w_formed::<M>(lo, dim, out);
+        }
+    }
+
+    /// W = J_pᵀJ_c of local observation `lo`, formed from the stored J_c
+    /// and J_p, into `out`.
+    #[inline(always)]
+    pub(crate) fn w_formed<M: MulAdd>(&self, lo: usize, dim: usize, out: &mut [f64]) {
+        let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+        let jp = &self.jp[lo * 6..lo * 6 + 6];
+        for i in 0..3 {
+            for k in 0..dim {
+                out[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
+            }
         }
     }
 

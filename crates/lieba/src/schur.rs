@@ -170,7 +170,7 @@ impl Chunk {
                         w_copy[..3 * dim]
                             .copy_from_slice(&self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim]);
                     } else {
-                        self.w_into::<M>(o0 + i, dim, &mut w_copy[..3 * dim]);
+                        self.w_formed::<M>(o0 + i, dim, &mut w_copy[..3 * dim]);
                     }
                     let w = &w_copy[..3 * dim];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
@@ -239,7 +239,7 @@ impl Chunk {
                     let cam = problem.observations[ranges[a] + j].camera as usize;
                     // W and Y in locals (see `local`).
                     let mut w_copy = [0.0; 3 * MAX_DIM];
-                    self.w_into::<M>(o0 + j, dim, &mut w_copy[..3 * dim]);
+                    self.w_formed::<M>(o0 + j, dim, &mut w_copy[..3 * dim]);
                     let w = &w_copy[..3 * dim];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
                     let y = &mut y_copy[..3 * dim];
@@ -324,7 +324,7 @@ impl Chunk {
     /// step `dc` (DIM per camera), into `dp`. Returns
     /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease, and ‖Δp‖².
     #[inline(always)]
-    fn back_substitute_in<C: CameraModel, M: MulAdd>(
+    fn back_substitute_in<C: CameraModel, M: MulAdd, const STORED: bool>(
         &mut self,
         problem: &Problem<C>,
         dc: &[f64],
@@ -333,7 +333,7 @@ impl Chunk {
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp[la * 3], self.gp[la * 3 + 1], self.gp[la * 3 + 2]];
-            let dp = self.point_step::<C, M>(problem, a, g, dc);
+            let dp = self.point_step::<C, M, STORED>(problem, a, g, dc);
             for r in 0..3 {
                 self.dp[la * 3 + r] = dp[r];
                 gdp += g[r] * dp[r];
@@ -347,7 +347,7 @@ impl Chunk {
     /// −E_α⁻¹ (g + Σ_κ W_ακ Δc_κ) for point α, with the E_α⁻¹ of the last
     /// elimination.
     #[inline(always)]
-    fn point_step<C: CameraModel, M: MulAdd>(
+    fn point_step<C: CameraModel, M: MulAdd, const STORED: bool>(
         &self,
         problem: &Problem<C>,
         a: usize,
@@ -363,7 +363,7 @@ impl Chunk {
             // Read in place where W is stored (a local copy cost a memcpy
             // per observation), formed otherwise.
             let formed;
-            let w = if self.w.is_empty() {
+            let w = if !STORED {
                 formed = self.w_block::<M>(lo, dim);
                 &formed[..3 * dim]
             } else {
@@ -388,7 +388,11 @@ impl Chunk {
     /// This chunk's part of the matrix-free product: prod_κ = Σ_α W_ακᵀ
     /// E_α⁻¹ (Σ_λ W_αλ v_λ), with the E_α⁻¹ of the last elimination.
     #[inline(always)]
-    fn schur_product_in<C: CameraModel, M: MulAdd>(&mut self, problem: &Problem<C>, v: &[f64]) {
+    fn schur_product_in<C: CameraModel, M: MulAdd, const STORED: bool>(
+        &mut self,
+        problem: &Problem<C>,
+        v: &[f64],
+    ) {
         let dim = C::DIM;
         const { assert!(C::DIM <= MAX_DIM) };
         for &k in &self.touched_cameras {
@@ -398,7 +402,7 @@ impl Chunk {
         let ranges = problem.point_ranges();
         // W is stored for the matrix-free product (`Chunk::store_w`) and
         // read in place here; formed (`w_block`) only if it is not.
-        let stored = !self.w.is_empty();
+        let stored = STORED;
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
@@ -429,7 +433,7 @@ impl Chunk {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
                 let mut w_copy = [0.0; 3 * MAX_DIM];
-                self.w_into::<M>(lo, dim, &mut w_copy[..3 * dim]);
+                self.w_stored_or_formed::<M, STORED>(lo, dim, &mut w_copy[..3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -465,7 +469,7 @@ impl Chunk {
     /// and the right-hand side of (H + λD) Δ₂ = −Jᵀ r_vv reduced to the
     /// cameras like g: gc2 = J_cᵀ r_vv, gp2 = J_pᵀ r_vv, rhs2 = Σ Wᵀ E⁻¹ gp2.
     #[inline(always)]
-    fn acceleration_rhs_in<C: CameraModel, M: MulAdd>(
+    fn acceleration_rhs_in<C: CameraModel, M: MulAdd, const STORED: bool>(
         &mut self,
         problem: &Problem<C>,
         cameras_h: &[C],
@@ -523,7 +527,7 @@ impl Chunk {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
                 let mut w_copy = [0.0; 3 * MAX_DIM];
-                self.w_into::<M>(lo, dim, &mut w_copy[..3 * dim]);
+                self.w_stored_or_formed::<M, STORED>(lo, dim, &mut w_copy[..3 * dim]);
                 let w = &w_copy[..3 * dim];
                 let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -535,7 +539,7 @@ impl Chunk {
 
     /// Geodesic acceleration, second half: Δp₂ = −E⁻¹(gp2 + W Δc₂).
     #[inline(always)]
-    fn acceleration_back_substitute_in<C: CameraModel, M: MulAdd>(
+    fn acceleration_back_substitute_in<C: CameraModel, M: MulAdd, const STORED: bool>(
         &mut self,
         problem: &Problem<C>,
         dc2: &[f64],
@@ -543,7 +547,7 @@ impl Chunk {
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
-            let dp = self.point_step::<C, M>(problem, a, g, dc2);
+            let dp = self.point_step::<C, M, STORED>(problem, a, g, dc2);
             self.dp2[la * 3..la * 3 + 3].copy_from_slice(&dp);
         }
     }
@@ -587,7 +591,11 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::back_substitute(self, problem, dc) };
         }
-        self.back_substitute_in::<C, Separate>(problem, dc)
+        if self.w.is_empty() {
+            self.back_substitute_in::<C, Separate, false>(problem, dc)
+        } else {
+            self.back_substitute_in::<C, Separate, true>(problem, dc)
+        }
     }
 
     /// This chunk's part of the matrix-free product Σ_α W_ακᵀ E_α⁻¹ W_α v.
@@ -597,7 +605,11 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::schur_product(self, problem, v) };
         }
-        self.schur_product_in::<C, Separate>(problem, v)
+        if self.w.is_empty() {
+            self.schur_product_in::<C, Separate, false>(problem, v)
+        } else {
+            self.schur_product_in::<C, Separate, true>(problem, v)
+        }
     }
 
     /// Geodesic acceleration's right-hand side (see `acceleration_rhs_in`).
@@ -613,7 +625,11 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::acceleration_rhs(self, problem, cameras_h, dc, h) };
         }
-        self.acceleration_rhs_in::<C, Separate>(problem, cameras_h, dc, h)
+        if self.w.is_empty() {
+            self.acceleration_rhs_in::<C, Separate, false>(problem, cameras_h, dc, h)
+        } else {
+            self.acceleration_rhs_in::<C, Separate, true>(problem, cameras_h, dc, h)
+        }
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
@@ -627,7 +643,11 @@ impl Chunk {
             // SAFETY: as above.
             return unsafe { v3::acceleration_back_substitute(self, problem, dc2) };
         }
-        self.acceleration_back_substitute_in::<C, Separate>(problem, dc2)
+        if self.w.is_empty() {
+            self.acceleration_back_substitute_in::<C, Separate, false>(problem, dc2)
+        } else {
+            self.acceleration_back_substitute_in::<C, Separate, true>(problem, dc2)
+        }
     }
 }
 
@@ -659,12 +679,20 @@ mod v3 {
         problem: &Problem<C>,
         dc: &[f64],
     ) -> (f64, f64, f64) {
-        ch.back_substitute_in::<C, Fused>(problem, dc)
+        if ch.w.is_empty() {
+            ch.back_substitute_in::<C, Fused, false>(problem, dc)
+        } else {
+            ch.back_substitute_in::<C, Fused, true>(problem, dc)
+        }
     }
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn schur_product<C: CameraModel>(ch: &mut Chunk, problem: &Problem<C>, v: &[f64]) {
-        ch.schur_product_in::<C, Fused>(problem, v)
+        if ch.w.is_empty() {
+            ch.schur_product_in::<C, Fused, false>(problem, v)
+        } else {
+            ch.schur_product_in::<C, Fused, true>(problem, v)
+        }
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -675,7 +703,11 @@ mod v3 {
         dc: &[f64],
         h: f64,
     ) {
-        ch.acceleration_rhs_in::<C, Fused>(problem, cameras_h, dc, h)
+        if ch.w.is_empty() {
+            ch.acceleration_rhs_in::<C, Fused, false>(problem, cameras_h, dc, h)
+        } else {
+            ch.acceleration_rhs_in::<C, Fused, true>(problem, cameras_h, dc, h)
+        }
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -684,7 +716,11 @@ mod v3 {
         problem: &Problem<C>,
         dc2: &[f64],
     ) {
-        ch.acceleration_back_substitute_in::<C, Fused>(problem, dc2)
+        if ch.w.is_empty() {
+            ch.acceleration_back_substitute_in::<C, Fused, false>(problem, dc2)
+        } else {
+            ch.acceleration_back_substitute_in::<C, Fused, true>(problem, dc2)
+        }
     }
 }
 
