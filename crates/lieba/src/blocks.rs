@@ -459,6 +459,7 @@ impl Chunk {
         problem_cameras: usize,
         pattern: &Pattern,
         with_pairs: bool,
+        store_w: bool,
         shared: Option<Arc<SharedPlan>>,
         cameras_of_obs: impl Iterator<Item = u32>,
     ) -> Self {
@@ -478,8 +479,15 @@ impl Chunk {
             residual: vec![0.0; 2 * no],
             jc: vec![0.0; 2 * dim * no],
             jp: vec![0.0; 6 * no],
-            w: Vec::new(),
-            store_w: !with_pairs,
+            // Allocated here, among the other per-observation arrays, as
+            // before W could be formed: allocated at the first evaluation
+            // instead, the dinosaur's elimination ran 20 % slower.
+            w: if store_w {
+                vec![0.0; 3 * dim * no]
+            } else {
+                Vec::new()
+            },
+            store_w,
             w_point: vec![0.0; 3 * dim * pattern.max_track],
             weight: vec![1.0; no],
             e: vec![0.0; 9 * np],
@@ -538,6 +546,7 @@ impl Chunk {
             num_cameras,
             pattern,
             with_pairs,
+            !with_pairs,
             None,
             std::iter::empty(),
         )
@@ -580,10 +589,10 @@ impl Chunk {
                 problem.num_cameras(),
                 pattern,
                 with_pairs,
+                store_w,
                 shared.clone(),
                 cams,
             ));
-            chunks[k].store_w = store_w;
             start = end;
         }
         chunks

@@ -570,7 +570,15 @@ impl Chunk {
         #[cfg(target_arch = "x86_64")]
         if crate::simd::v3() {
             // SAFETY: the CPU has AVX2 and FMA (simd::v3).
-            return unsafe { v3::eliminate(self, problem, pattern, lambda, adaptive, with_pairs) };
+            // One function per case (with both inlined into one, the
+            // dinosaur's elimination, W stored, ran 20 % slower).
+            return unsafe {
+                if self.w.is_empty() {
+                    v3::eliminate::<C, false>(self, problem, pattern, lambda, adaptive, with_pairs)
+                } else {
+                    v3::eliminate::<C, true>(self, problem, pattern, lambda, adaptive, with_pairs)
+                }
+            };
         }
         if self.w.is_empty() {
             self.eliminate_in::<C, Separate, false>(problem, pattern, lambda, adaptive, with_pairs)
@@ -658,7 +666,7 @@ mod v3 {
     use super::*;
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn eliminate<C: CameraModel>(
+    pub(super) fn eliminate<C: CameraModel, const STORED: bool>(
         ch: &mut Chunk,
         problem: &Problem<C>,
         pattern: &Pattern,
@@ -666,11 +674,7 @@ mod v3 {
         adaptive: bool,
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
-        if ch.w.is_empty() {
-            ch.eliminate_in::<C, Fused, false>(problem, pattern, lambda, adaptive, with_pairs)
-        } else {
-            ch.eliminate_in::<C, Fused, true>(problem, pattern, lambda, adaptive, with_pairs)
-        }
+        ch.eliminate_in::<C, Fused, STORED>(problem, pattern, lambda, adaptive, with_pairs)
     }
 
     #[target_feature(enable = "avx2,fma")]
