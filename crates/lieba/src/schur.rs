@@ -882,7 +882,6 @@ pub(crate) mod schur_equals_dense {
     use crate::camera::{CameraModel, KanataniCamera};
     use crate::linear::dense::DenseSystem;
     use crate::problem::{Observation, Problem};
-    use crate::simd::Separate;
     use crate::so3;
 
     /// A small problem: 4 cameras, 12 points, most points seen by 2–4 views.
