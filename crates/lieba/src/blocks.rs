@@ -16,7 +16,8 @@
 //! these times 2/f0²; the common factor cancels in every LM step.
 //!
 //! On large problems W is kept in this product form: J_c and J_p are
-//! stored, and W is formed from them where it is read ([`Chunk::w_into`]).
+//! stored, and W is formed from them where it is read
+//! ([`Chunk::w_stored_or_formed`]).
 //! W is stored itself when it is small enough to stay in cache
 //! ([`STORED_W_BYTES`]), with the exact Hessian, whose curvature terms
 //! change it, and for the iterative solver, whose matrix-free product reads
@@ -365,7 +366,7 @@ const OBSERVATION_WORK: usize = 10;
 
 /// W (3×D doubles per observation) is stored when all of it fits in this
 /// many bytes, and otherwise formed from the stored J_c and J_p where it is
-/// read ([`Chunk::w_block`], 3·D multiply-adds per read). Where W stays in
+/// read ([`Chunk::w_stored_or_formed`], 3·D multiply-adds per read). Where W stays in
 /// cache, reading it is cheaper than forming it: formed, the dinosaur's
 /// elimination took 40 % longer (3.5 MB of W) and ladybug (6.9 MB) was no
 /// faster. Where it comes from memory, forming it is cheaper: dubrovnik
@@ -393,7 +394,7 @@ pub(crate) struct Chunk {
     pub jp: Vec<f64>,       // 6
     /// 3×D per observation, W_ακ, only when the evaluation adds
     /// second-order terms (they change W) or `store_w`; otherwise empty, and
-    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_block`]).
+    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_stored_or_formed`]).
     pub w: Vec<f64>,
     /// Whether W is stored without second-order terms too: for the
     /// matrix-free product of the iterative solver (chunks without
@@ -611,28 +612,28 @@ fn point_work(ranges: &[usize], pattern: &Pattern, with_pairs: bool, a: usize) -
     OBSERVATION_WORK * (ranges[a + 1] - ranges[a]) + pairs
 }
 
-impl Chunk {
-    /// W_ακ (3×D, row-major) of local observation `lo` into `out` (3·D
-    /// entries, a kernel's local array: see `schur::local`). Where W is not
-    /// stored it is formed from the stored J_c and J_p, by the same
-    /// operations (the same bits) as the evaluation stores it: 3·D doubles
-    /// less per observation (18 MB on dubrovnik, and their page faults in
-    /// the first evaluation), for 3·D multiply-adds where it is read. (An
-    /// out-parameter: returned by value from the two branches, the array
-    /// cost a memcpy per read.)
-    #[inline(always)]
-    pub(crate) fn w_into<M: MulAdd>(&self, lo: usize, dim: usize, out: &mut [f64]) {
-        if self.w.is_empty() {
-            self.w_formed::<M>(lo, dim, out);
-        } else {
-            out[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+/// W = J_pᵀJ_c of one observation (J_c 2×D, J_p 2×3, row-major) into
+/// `out` (3×D): the one formula for W, used where the evaluation stores it
+/// and where a kernel forms it ([`Chunk::w_stored_or_formed`]), so that a
+/// formed W has the stored one's bits. (An out-parameter: returned by
+/// value, the array cost a memset and a memcpy per observation.)
+#[inline(always)]
+pub(crate) fn w_of<M: MulAdd>(jc: &[f64], jp: &[f64], dim: usize, out: &mut [f64]) {
+    for i in 0..3 {
+        for k in 0..dim {
+            out[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
         }
     }
+}
 
-    /// [`Chunk::w_into`] with the branch taken when the kernel is compiled
-    /// (`STORED`: whether this chunk stores W). The kernels are compiled
-    /// for both: with the test inside their loops, ladybug's elimination
-    /// (W stored) ran 15 % slower.
+impl Chunk {
+    /// W_ακ (3×D, row-major) of local observation `lo` into `out` (3·D
+    /// entries, a kernel's local array: see `schur::local`): copied where
+    /// the chunk stores W (`STORED`, a parameter of the kernel, so that the
+    /// test is not in its loop: there it cost ladybug's elimination 15 %),
+    /// otherwise formed from the stored J_c and J_p ([`w_of`]): 3·D doubles
+    /// less per observation (18 MB on dubrovnik) for 3·D multiply-adds
+    /// where it is read.
     #[inline(always)]
     pub(crate) fn w_stored_or_formed<M: MulAdd, const STORED: bool>(
         &self,
@@ -640,43 +641,28 @@ impl Chunk {
         dim: usize,
         out: &mut [f64],
     ) {
+        let span = 3 * dim;
         if STORED {
-            out[..3 * dim].copy_from_slice(&self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
+            out[..span].copy_from_slice(&self.w[lo * span..(lo + 1) * span]);
         } else {
-            self.w_formed::<M>(lo, dim, out);
+            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
+            w_of::<M>(jc, &self.jp[lo * 6..lo * 6 + 6], dim, out);
         }
     }
 
-    /// W = J_pᵀJ_c of local observation `lo`, formed from the stored J_c
-    /// and J_p, into `out`.
-    #[inline(always)]
-    pub(crate) fn w_formed<M: MulAdd>(&self, lo: usize, dim: usize, out: &mut [f64]) {
-        let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-        let jp = &self.jp[lo * 6..lo * 6 + 6];
-        for i in 0..3 {
-            for k in 0..dim {
-                out[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
-            }
-        }
-    }
-
-    /// W of local observation `lo` in a local array (see [`Chunk::w_into`]).
-    #[inline(always)]
-    pub(crate) fn w_block<M: MulAdd>(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
-        let mut w = [0.0; 3 * MAX_DIM];
-        self.w_into::<M>(lo, dim, &mut w[..3 * dim]);
-        w
-    }
-
-    /// [`Chunk::w_block`] outside the kernels (the covariance): with the
-    /// multiply-adds of the kernels this machine runs, so that W has their
-    /// bits.
+    /// W of local observation `lo` outside the kernels (the covariance),
+    /// with the multiply-adds of the kernels this machine runs, so that W
+    /// has their bits.
     pub(crate) fn w_block_here(&self, lo: usize, dim: usize) -> [f64; 3 * MAX_DIM] {
-        if crate::simd::v3() {
-            self.w_block::<Fused>(lo, dim)
-        } else {
-            self.w_block::<Separate>(lo, dim)
+        let mut w = [0.0; 3 * MAX_DIM];
+        let out = &mut w[..3 * dim];
+        match (crate::simd::v3(), self.w.is_empty()) {
+            (true, true) => self.w_stored_or_formed::<Fused, false>(lo, dim, out),
+            (true, false) => self.w_stored_or_formed::<Fused, true>(lo, dim, out),
+            (false, true) => self.w_stored_or_formed::<Separate, false>(lo, dim, out),
+            (false, false) => self.w_stored_or_formed::<Separate, true>(lo, dim, out),
         }
+        w
     }
 }
 

@@ -17,7 +17,7 @@
 //! blocks are formed, and the cost is ½Σρ(‖ρ‖²).
 
 use crate::blocks::BehindCamera;
-use crate::blocks::Chunk;
+use crate::blocks::{w_of, Chunk};
 use crate::camera::{CameraModel, MAX_DIM};
 use crate::loss::Loss;
 use crate::problem::Problem;
@@ -45,7 +45,7 @@ impl Chunk {
         self.cost = 0.0;
         // W is stored with second-order terms (they change it) or where
         // `Chunk::store_w` says so (small problems, the matrix-free product);
-        // otherwise it is formed where it is read (`Chunk::w_into`).
+        // otherwise it is formed where it is read (`Chunk::w_stored_or_formed`).
         let store_w = second_order || self.store_w;
         let stored_w = if store_w { 3 * dim * self.obs.len() } else { 0 };
         if self.w.len() != stored_w {
@@ -153,15 +153,8 @@ impl Chunk {
                     row.copy_from_slice(&acc[..dim]);
                 }
                 if store_w {
-                    // W_ακ = J_pᵀJ_c, by the operations of `Chunk::w_into`
-                    // (written in place: through a returned array it cost a
-                    // memset and a memcpy per observation).
-                    let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
-                    for i in 0..3 {
-                        for k in 0..dim {
-                            w[i * dim + k] = M::dot2([jp[i], jp[3 + i]], [jc[k], jc[dim + k]]);
-                        }
-                    }
+                    // W_ακ = J_pᵀJ_c, the formula a kernel forms it by.
+                    w_of::<M>(jc, &jp, dim, &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 }
                 if second_order {
                     // W_ακ = J_pᵀJ_c + the curvature's point–camera block.

@@ -156,59 +156,24 @@ impl Chunk {
             let count = ranges[a + 1] - ranges[a];
             let pair_start = pattern.pair_start[a];
             let chain_links = !with_pairs && chain.is_some();
-            // W stored (`Chunk::store_w`) or S matrix-free: round 2's loop,
-            // Y_i = E⁻¹ W_i, the diagonal blocks and right-hand side, then
-            // the pairs from the stored W. (The loop below, run matrix-free,
-            // made that path 50 % slower on the ring; forming each point's
-            // W into a scratch first and running this loop on it made the
-            // ring's elimination slower than the loop below.)
+            let span = 3 * dim;
             if STORED || !with_pairs {
+                // W stored, or S matrix-free: each observation's Y_i, then
+                // the pairs from the stored W. (The loop below, run
+                // matrix-free, made that path 50 % slower on the ring.)
                 for i in 0..count {
                     let cam = problem.observations[ranges[a] + i].camera as usize;
+                    // W and Y in locals (see `local`).
                     let mut w_copy = [0.0; 3 * MAX_DIM];
-                    if STORED {
-                        w_copy[..3 * dim]
-                            .copy_from_slice(&self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim]);
-                    } else {
-                        self.w_formed::<M>(o0 + i, dim, &mut w_copy[..3 * dim]);
-                    }
-                    let w = &w_copy[..3 * dim];
+                    self.w_stored_or_formed::<M, STORED>(o0 + i, dim, &mut w_copy[..span]);
+                    let w = &w_copy[..span];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
-                    let y = &mut y_copy[..3 * dim];
-                    for r in 0..3 {
-                        for k in 0..dim {
-                            y[r * dim + k] = M::dot3(
-                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                                [w[k], w[dim + k], w[2 * dim + k]],
-                            );
-                        }
-                    }
+                    self.eliminate_observation::<C, M>(cam, &inv, &v, w, &mut y_copy[..span]);
                     if with_pairs || chain_links {
-                        self.y[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(y);
+                        self.y[i * span..(i + 1) * span].copy_from_slice(&y_copy[..span]);
                     }
-                    if chain_links {
-                        self.w_point[i * 3 * dim..(i + 1) * 3 * dim].copy_from_slice(w);
-                    }
-                    let y = &y_copy[..3 * dim];
-                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
-                    for k in 0..dim {
-                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
-                    }
-                    // The whole block, though only its lower triangle is read
-                    // (S is symmetric): full rows vectorise, the triangle's
-                    // rows of length k + 1 did not. The lower triangle's sums
-                    // are the same operations as before.
-                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                    sub_wt_y::<C, M>(s, w, y);
-                    if let Some(plan) = &shared {
-                        add_shared_columns(
-                            plan,
-                            cam,
-                            dim,
-                            w,
-                            &mut self.shared_sum,
-                            &mut self.shared_touched,
-                        );
+                    if chain_links && !STORED {
+                        self.w_point[i * span..(i + 1) * span].copy_from_slice(w);
                     }
                 }
                 if with_pairs {
@@ -216,71 +181,40 @@ impl Chunk {
                     // point's views, −W_iᵀ Y_j, W_i read where it is stored.
                     let mut pid = pair_start;
                     for i in 0..count {
-                        let w = &self.w[(o0 + i) * 3 * dim..(o0 + i + 1) * 3 * dim];
+                        let w = &self.w[(o0 + i) * span..(o0 + i + 1) * span];
                         for j in i + 1..count {
                             let p = pattern.point_pairs[pid] as usize;
                             pid += 1;
-                            let y = &self.y[j * 3 * dim..(j + 1) * 3 * dim];
+                            let y = &self.y[j * span..(j + 1) * span];
                             sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                         }
                     }
                 }
-            }
-            // Assembled S with W formed: per observation j, Y_j = E⁻¹ W_j,
-            // camera j's diagonal block and right-hand side, and the
-            // off-diagonal blocks of the pairs (i, j), i < j, of this
-            // point's views, −W_iᵀ Y_j: W_i from the point's scratch, where
-            // each W goes once formed. The pairs are visited j-major here
-            // and i-major above, and the bits are the same because a pair
-            // block gets at most one term per point (a point's
-            // observations are of distinct cameras: `Problem::new`).
-            if with_pairs && !STORED {
+            } else {
+                // Assembled S with W formed: per observation j, Y_j and the
+                // off-diagonal blocks of the pairs (i, j), i < j, −W_iᵀ Y_j,
+                // W_i from the point's scratch, where each W goes once
+                // formed. The pairs are visited j-major here and i-major
+                // above, and the bits are the same because a pair block
+                // gets at most one term per point (a point's observations
+                // are of distinct cameras: `Problem::new`).
                 for j in 0..count {
                     let cam = problem.observations[ranges[a] + j].camera as usize;
-                    // W and Y in locals (see `local`).
                     let mut w_copy = [0.0; 3 * MAX_DIM];
-                    self.w_formed::<M>(o0 + j, dim, &mut w_copy[..3 * dim]);
-                    let w = &w_copy[..3 * dim];
+                    self.w_stored_or_formed::<M, false>(o0 + j, dim, &mut w_copy[..span]);
+                    let w = &w_copy[..span];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
-                    let y = &mut y_copy[..3 * dim];
-                    for r in 0..3 {
-                        for k in 0..dim {
-                            y[r * dim + k] = M::dot3(
-                                [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
-                                [w[k], w[dim + k], w[2 * dim + k]],
-                            );
-                        }
-                    }
-                    let y = &y_copy[..3 * dim];
-                    let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
-                    for k in 0..dim {
-                        rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
-                    }
-                    // The whole block, though only its lower triangle is read
-                    // (S is symmetric): full rows vectorise, the triangle's
-                    // rows of length k + 1 did not. The lower triangle's sums
-                    // are the same operations as before.
-                    let s = &mut self.s_diag[cam * dd..(cam + 1) * dd];
-                    sub_wt_y::<C, M>(s, w, y);
-                    if let Some(plan) = &shared {
-                        add_shared_columns(
-                            plan,
-                            cam,
-                            dim,
-                            w,
-                            &mut self.shared_sum,
-                            &mut self.shared_touched,
-                        );
-                    }
+                    self.eliminate_observation::<C, M>(cam, &inv, &v, w, &mut y_copy[..span]);
+                    let y = &y_copy[..span];
                     for i in 0..j {
                         // (i, j)'s place among the point's pairs, which the
                         // pattern numbers i-major.
                         let at = i * count - i * (i + 1) / 2 + (j - i - 1);
                         let p = pattern.point_pairs[pair_start + at] as usize;
-                        let wi = &self.w_point[i * 3 * dim..(i + 1) * 3 * dim];
+                        let wi = &self.w_point[i * span..(i + 1) * span];
                         sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
                     }
-                    self.w_point[j * 3 * dim..(j + 1) * 3 * dim].copy_from_slice(w);
+                    self.w_point[j * span..(j + 1) * span].copy_from_slice(w);
                 }
             }
             if let Some(plan) = &shared {
@@ -310,14 +244,63 @@ impl Chunk {
                         } else {
                             (j, i)
                         };
-                        let w = &self.w_point[r * 3 * dim..(r + 1) * 3 * dim];
-                        let y = &self.y[c * 3 * dim..(c + 1) * 3 * dim];
+                        // W_r where it is stored, else from the scratch.
+                        let w = if STORED {
+                            &self.w[(o0 + r) * span..(o0 + r + 1) * span]
+                        } else {
+                            &self.w_point[r * span..(r + 1) * span]
+                        };
+                        let y = &self.y[c * span..(c + 1) * span];
                         sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                     }
                 }
             }
         }
         Ok(())
+    }
+
+    /// One observation's part of the elimination, W its block (a local
+    /// copy), camera `cam`, E⁻¹ `inv` and v = E⁻¹g_α of its point: Y =
+    /// E⁻¹W into `y`, and the camera's right-hand side Wᵀv, diagonal block
+    /// −WᵀY and shared columns.
+    #[inline(always)]
+    fn eliminate_observation<C: CameraModel, M: MulAdd>(
+        &mut self,
+        cam: usize,
+        inv: &[f64; 9],
+        v: &[f64; 3],
+        w: &[f64],
+        y: &mut [f64],
+    ) {
+        let dim = C::DIM;
+        let dd = dim * dim;
+        for r in 0..3 {
+            for k in 0..dim {
+                y[r * dim + k] = M::dot3(
+                    [inv[r * 3], inv[r * 3 + 1], inv[r * 3 + 2]],
+                    [w[k], w[dim + k], w[2 * dim + k]],
+                );
+            }
+        }
+        let rhs = &mut self.rhs[cam * dim..(cam + 1) * dim];
+        for k in 0..dim {
+            rhs[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+        }
+        // The whole block, though only its lower triangle is read (S is
+        // symmetric): full rows vectorise, the triangle's rows of length
+        // k + 1 did not. The lower triangle's sums are the same operations
+        // as before.
+        sub_wt_y::<C, M>(&mut self.s_diag[cam * dd..(cam + 1) * dd], w, y);
+        if let Some(plan) = &self.shared {
+            add_shared_columns(
+                plan,
+                cam,
+                dim,
+                w,
+                &mut self.shared_sum,
+                &mut self.shared_touched,
+            );
+        }
     }
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
@@ -362,9 +345,9 @@ impl Chunk {
             let lo = oi - self.obs.start;
             // Read in place where W is stored (a local copy cost a memcpy
             // per observation), formed otherwise.
-            let formed;
+            let mut formed = [0.0; 3 * MAX_DIM];
             let w = if !STORED {
-                formed = self.w_block::<M>(lo, dim);
+                self.w_stored_or_formed::<M, false>(lo, dim, &mut formed[..3 * dim]);
                 &formed[..3 * dim]
             } else {
                 &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
@@ -401,19 +384,18 @@ impl Chunk {
         }
         let ranges = problem.point_ranges();
         // W is stored for the matrix-free product (`Chunk::store_w`) and
-        // read in place here; formed (`w_block`) only if it is not.
-        let stored = STORED;
+        // read in place here; formed only if it is not.
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let formed;
-                let w = if stored {
+                let mut formed = [0.0; 3 * MAX_DIM];
+                let w = if STORED {
                     &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
                 } else {
-                    formed = self.w_block::<M>(lo, dim);
+                    self.w_stored_or_formed::<M, false>(lo, dim, &mut formed[..3 * dim]);
                     &formed[..3 * dim]
                 };
                 let x = &v[cam * dim..(cam + 1) * dim];
