@@ -55,13 +55,28 @@ fn out_of_memory(size: usize) -> ! {
     line.push(b"lieba: error: out of memory: an allocation of ");
     line.push_bytes(size as u64);
     line.push(b" failed");
-    if let Some(limit) = address_space_limit() {
-        line.push(b" (the address space is limited to ");
-        line.push_bytes(limit);
-        line.push(b" by `ulimit -v`; every solver thread also reserves about 80 MiB of it)");
-    }
+    line.push_limit();
     line.push(b"\n");
     line.write_and_exit()
+}
+
+/// The message for worker threads that could not start, when that is the
+/// address-space limit's doing: "out of memory: cannot start N threads: …
+/// (the address space is limited to …)". A thread's stack and malloc arena
+/// are address space too, so under `ulimit -v` the pool can fail to start
+/// before any allocation fails; either way the user is out of memory and
+/// is told the limit. `None` without a limit (the error is then shown as
+/// it is).
+pub fn threads_out_of_memory(e: &lieba::Error) -> Option<String> {
+    let lieba::Error::Threads { .. } = e else {
+        return None;
+    };
+    address_space_limit()?;
+    let mut line = Line::default();
+    line.push(b"out of memory: ");
+    line.push(e.to_string().as_bytes());
+    line.push_limit();
+    Some(String::from_utf8_lossy(&line.buf[..line.len]).into_owned())
 }
 
 /// `RLIMIT_AS` in bytes, when it is set.
@@ -84,20 +99,29 @@ fn address_space_limit() -> Option<u64> {
 
 /// A fixed buffer for the message: the allocator cannot allocate.
 struct Line {
-    buf: [u8; 256],
+    buf: [u8; 320],
     len: usize,
 }
 
 impl Default for Line {
     fn default() -> Self {
         Line {
-            buf: [0; 256],
+            buf: [0; 320],
             len: 0,
         }
     }
 }
 
 impl Line {
+    /// " (the address space is limited to …)" when `ulimit -v` is set.
+    fn push_limit(&mut self) {
+        if let Some(limit) = address_space_limit() {
+            self.push(b" (the address space is limited to ");
+            self.push_bytes(limit);
+            self.push(b" by `ulimit -v`; every solver thread also reserves about 80 MiB of it)");
+        }
+    }
+
     fn push(&mut self, s: &[u8]) {
         let n = s.len().min(self.buf.len() - self.len);
         self.buf[self.len..self.len + n].copy_from_slice(&s[..n]);

@@ -280,7 +280,10 @@ fn main() -> ExitCode {
         Ok(()) if INTERRUPTED.load(Ordering::SeqCst) => ExitCode::from(130),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("lieba: error: {}", options::in_flags(&e));
+            match alloc::threads_out_of_memory(&e) {
+                Some(message) => eprintln!("lieba: error: {message}"),
+                None => eprintln!("lieba: error: {}", options::in_flags(&e)),
+            }
             // A bad option is a usage error, as clap's own (exit code 2).
             if options::is_usage(&e) {
                 ExitCode::from(2)

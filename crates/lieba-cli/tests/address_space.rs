@@ -57,10 +57,9 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
         .output()
         .unwrap();
     assert!(made.status.success());
-    // One thread: with two, the second's stack is mapped while the first
-    // may already have reserved its malloc arena (64 MiB of address space),
-    // so in about one run of twenty the pool could not start and the error
-    // was "cannot start 2 threads" (still exit 1, but not this message).
+    // One thread, so that an allocation is what usually fails; but even one
+    // worker's stack can be what crosses the limit (it did, once in a full
+    // suite run), and then the message is the threads' (the test below).
     let out = lieba_limited(
         120_000,
         "solve big.bal --threads 1 --output refined.bal",
@@ -69,10 +68,33 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
     assert!(
-        stderr.contains("lieba: error: out of memory: an allocation of "),
+        stderr.contains("lieba: error: out of memory: an allocation of ")
+            || stderr.contains("lieba: error: out of memory: cannot start 1 threads: "),
         "{stderr}"
     );
     assert!(stderr.contains("limited to 122880000 bytes"), "{stderr}");
     assert!(!stderr.contains("backtrace"), "{stderr}");
     assert!(!dir.join("refined.bal").exists());
+}
+
+/// Threads that cannot start under the limit (64 stacks of 2 MiB do not fit
+/// in 150 MB beside the binary) are out of memory too, and the message says
+/// so and names the limit, rather than only "Resource temporarily
+/// unavailable".
+#[test]
+fn threads_beyond_the_limit_are_an_out_of_memory_error() {
+    let dir = scratch("threads");
+    let out = lieba_limited(
+        150_000,
+        "solve --linear-solver dense --threads 64 --threads-exact --json summary.json",
+        &dir,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
+    assert!(
+        stderr.contains("lieba: error: out of memory: cannot start 64 threads: "),
+        "{stderr}"
+    );
+    assert!(stderr.contains("limited to 153600000 bytes"), "{stderr}");
+    assert!(!dir.join("summary.json").exists());
 }
