@@ -60,24 +60,27 @@ fn out_of_memory(size: usize) -> ! {
     line.write_and_exit()
 }
 
-/// The message for worker threads that could not start, when that is the
-/// address-space limit's doing: "out of memory: cannot start N threads: …
-/// (the address space is limited to …)". A thread's stack and malloc arena
+/// The message for worker threads that could not start under an
+/// address-space limit: "cannot start N threads: … (likely out of memory:
+/// the address space is limited to …)". A thread's stack and malloc arena
 /// are address space too, so under `ulimit -v` the pool can fail to start
-/// before any allocation fails; either way the user is out of memory and
-/// is told the limit. `None` without a limit (the error is then shown as
-/// it is).
-pub fn threads_out_of_memory(e: &lieba::Error) -> Option<String> {
+/// before any allocation fails. "Likely": the same error (EAGAIN) also
+/// comes from a limit on processes (`ulimit -u`, a cgroup's `pids.max`).
+/// `None` without an address-space limit (the error is then shown as it
+/// is).
+pub fn threads_under_limit(e: &lieba::Error) -> Option<String> {
     let lieba::Error::Threads { .. } = e else {
         return None;
     };
-    address_space_limit()?;
-    let mut line = Line::default();
-    line.push(b"out of memory: ");
-    line.push(e.to_string().as_bytes());
-    line.push_limit();
-    Some(String::from_utf8_lossy(&line.buf[..line.len]).into_owned())
+    let limit = address_space_limit()?;
+    Some(format!(
+        "{e} (likely out of memory: the address space is limited to {}{LIMIT_NOTE}",
+        Line::bytes(limit)
+    ))
 }
+
+/// The end of the limit's note, after its size.
+const LIMIT_NOTE: &str = " by `ulimit -v`; every solver thread also reserves about 80 MiB of it)";
 
 /// `RLIMIT_AS` in bytes, when it is set.
 fn address_space_limit() -> Option<u64> {
@@ -118,8 +121,15 @@ impl Line {
         if let Some(limit) = address_space_limit() {
             self.push(b" (the address space is limited to ");
             self.push_bytes(limit);
-            self.push(b" by `ulimit -v`; every solver thread also reserves about 80 MiB of it)");
+            self.push(LIMIT_NOTE.as_bytes());
         }
+    }
+
+    /// `n` as [`Line::push_bytes`] writes it.
+    fn bytes(n: u64) -> String {
+        let mut line = Line::default();
+        line.push_bytes(n);
+        String::from_utf8_lossy(&line.buf[..line.len]).into_owned()
     }
 
     fn push(&mut self, s: &[u8]) {

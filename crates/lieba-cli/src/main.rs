@@ -280,7 +280,7 @@ fn main() -> ExitCode {
         Ok(()) if INTERRUPTED.load(Ordering::SeqCst) => ExitCode::from(130),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            match alloc::threads_out_of_memory(&e) {
+            match alloc::threads_under_limit(&e) {
                 Some(message) => eprintln!("lieba: error: {message}"),
                 None => eprintln!("lieba: error: {}", options::in_flags(&e)),
             }
@@ -858,12 +858,12 @@ fn bench(args: BenchArgs) -> lieba::Result<()> {
         ("default", Strategy::Default, GaugeAxis::Auto),
     ];
     println!(
-        "Oxford dinosaur: {} cameras, {} points, {} observations; {} threads, {} runs each (reading excluded); {} kernels",
+        "Oxford dinosaur: {} cameras, {} points, {} observations; {}, {} each (reading excluded); {} kernels",
         seq.problem.num_cameras(),
         seq.problem.num_points(),
         seq.problem.num_observations(),
-        args.threads,
-        args.repeat,
+        lieba::counted(args.threads, "thread"),
+        lieba::counted(args.repeat, "run"),
         lieba::simd_level()
     );
     println!(

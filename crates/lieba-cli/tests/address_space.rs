@@ -15,6 +15,8 @@ fn lieba_limited(kib: u64, args: &str, dir: &std::path::Path) -> Output {
         .arg(env!("CARGO_BIN_EXE_lieba"))
         .current_dir(dir)
         .env_remove("RUST_BACKTRACE")
+        // The threads' stacks are 2 MiB unless this says otherwise.
+        .env_remove("RUST_MIN_STACK")
         .output()
         .unwrap()
 }
@@ -59,7 +61,8 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
     assert!(made.status.success());
     // One thread, so that an allocation is what usually fails; but even one
     // worker's stack can be what crosses the limit (it did, once in a full
-    // suite run), and then the message is the threads' (the test below).
+    // suite run), and then the message is the threads' (the test below),
+    // which names the limit as well.
     let out = lieba_limited(
         120_000,
         "solve big.bal --threads 1 --output refined.bal",
@@ -69,7 +72,7 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
     assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
     assert!(
         stderr.contains("lieba: error: out of memory: an allocation of ")
-            || stderr.contains("lieba: error: out of memory: cannot start 1 threads: "),
+            || stderr.contains("lieba: error: cannot start 1 thread: "),
         "{stderr}"
     );
     assert!(stderr.contains("limited to 122880000 bytes"), "{stderr}");
@@ -78,9 +81,8 @@ fn a_problem_beyond_the_limit_is_an_out_of_memory_error() {
 }
 
 /// Threads that cannot start under the limit (64 stacks of 2 MiB do not fit
-/// in 150 MB beside the binary) are out of memory too, and the message says
-/// so and names the limit, rather than only "Resource temporarily
-/// unavailable".
+/// in 150 MB beside the binary): the message names the limit as the likely
+/// cause, rather than only "Resource temporarily unavailable".
 #[test]
 fn threads_beyond_the_limit_are_an_out_of_memory_error() {
     let dir = scratch("threads");
@@ -92,9 +94,10 @@ fn threads_beyond_the_limit_are_an_out_of_memory_error() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
     assert!(
-        stderr.contains("lieba: error: out of memory: cannot start 64 threads: "),
+        stderr.contains("lieba: error: cannot start 64 threads: "),
         "{stderr}"
     );
+    assert!(stderr.contains("(likely out of memory: "), "{stderr}");
     assert!(stderr.contains("limited to 153600000 bytes"), "{stderr}");
     assert!(!dir.join("summary.json").exists());
 }

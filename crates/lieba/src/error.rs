@@ -221,7 +221,7 @@ pub enum Error {
     #[error("distributed solve: {0}")]
     Distributed(String),
     /// The worker threads could not be started.
-    #[error("cannot start {threads} threads: {message}")]
+    #[error("cannot start {threads} thread{}: {message}", if *threads == 1 { "" } else { "s" })]
     Threads { threads: usize, message: String },
     /// Two views (`paper::two_view`) do not determine the fundamental
     /// matrix, the relative pose or the optimal F.

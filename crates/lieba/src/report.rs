@@ -129,8 +129,8 @@ td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
 </style></head>
 <body>
 <h1>{title}</h1>
-<p>{} cameras, {} points, {} observations; {} strategy, {} reduced camera system, {} threads.
-e {:.6} → {:.6} px in {} iterations ({}).</p>
+<p>{} cameras, {} points, {} observations; {} strategy, {} reduced camera system, {}.
+e {:.6} → {:.6} px in {} ({}).</p>
 <pre id="errors"></pre>
 <h2>Convergence</h2>
 <p class="note">e (Eq. 33) of every LM trial, accepted and rejected; below, the stopping rule's measure between accepted iterations and its threshold.</p>
@@ -172,10 +172,10 @@ Promise.all(ids.map(function (id) {{
         summary.num_observations,
         summary.strategy,
         summary.linear_solver,
-        summary.threads,
+        crate::words::counted(summary.threads, "thread"),
         summary.initial_e_px,
         summary.final_e_px,
-        summary.iterations,
+        crate::words::counted(summary.iterations, "iteration"),
         escape(summary.termination.reason()),
         worst_table(solved, &before, &after),
         summary_table(summary),

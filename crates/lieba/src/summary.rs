@@ -49,6 +49,30 @@ impl Termination {
         }
     }
 
+    /// Why it stopped, for a person: the measure against its threshold, or
+    /// for a count the count ("max_iterations: 10 accepted steps, the
+    /// limit", "interrupted after 6 accepted steps"), where the JSON's
+    /// value/threshold pair would read "6.000000e0 (threshold 0.000000e0)".
+    pub fn describe(&self) -> String {
+        match *self {
+            Termination::MaxIterations { iterations, .. } => {
+                format!(
+                    "max_iterations: {}, the limit",
+                    counted(iterations, "accepted step")
+                )
+            }
+            Termination::Interrupted { iterations } => {
+                format!("interrupted after {}", counted(iterations, "accepted step"))
+            }
+            _ => format!(
+                "{}: {:.6e} (threshold {:.6e})",
+                self.reason(),
+                self.value(),
+                self.threshold()
+            ),
+        }
+    }
+
     /// The threshold it crossed (0 for an interruption).
     pub fn threshold(&self) -> f64 {
         match *self {
@@ -319,15 +343,13 @@ impl Summary {
     /// One line.
     pub fn brief(&self) -> String {
         format!(
-            "{}: e {:.6} -> {:.6} px in {} iterations ({} solves), {} ({:.3e} vs {:.3e}), {:.3} s",
+            "{}: e {:.6} -> {:.6} px in {} ({}), {}, {:.3} s",
             self.strategy,
             self.initial_e_px,
             self.final_e_px,
-            self.iterations,
-            self.linear_solves,
-            self.termination.reason(),
-            self.termination.value(),
-            self.termination.threshold(),
+            counted(self.iterations, "iteration"),
+            counted(self.linear_solves, "solve"),
+            self.termination.describe(),
             self.seconds.total
         )
     }
@@ -385,7 +407,7 @@ impl Summary {
         }
         let _ = writeln!(
             out,
-            "  strategy     {}, loss {}, {} reduced camera system{}, {} threads",
+            "  strategy     {}, loss {}, {} reduced camera system{}, {}",
             self.strategy,
             self.loss,
             self.linear_solver,
@@ -393,7 +415,7 @@ impl Summary {
                 Some(p) => format!(" ({p} preconditioner)"),
                 None => String::new(),
             },
-            self.threads
+            counted(self.threads, "thread")
         );
         let _ = writeln!(
             out,
@@ -428,21 +450,42 @@ impl Summary {
         );
         let _ = writeln!(
             out,
-            "  iterations   {} accepted, {} linear solves",
-            self.iterations, self.linear_solves
+            "  iterations   {} accepted, {}",
+            self.iterations,
+            counted(self.linear_solves, "linear solve")
         );
-        let _ = writeln!(
-            out,
-            "  termination  {}: {:.6e} (threshold {:.6e})",
-            self.termination.reason(),
-            self.termination.value(),
-            self.termination.threshold()
-        );
+        let _ = writeln!(out, "  termination  {}", self.termination.describe());
         let _ = writeln!(
             out,
             "  time         {:.4} s: evaluate {:.4}, schur {:.4}, solve {:.4}, update {:.4}",
             s.total, s.evaluate, s.schur, s.solve, s.update
         );
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Termination;
+
+    #[test]
+    fn a_count_is_described_as_a_count_and_a_measure_against_its_threshold() {
+        let t = Termination::Interrupted { iterations: 6 };
+        assert_eq!(t.describe(), "interrupted after 6 accepted steps");
+        let t = Termination::MaxIterations {
+            iterations: 1,
+            max: 1,
+        };
+        assert_eq!(t.describe(), "max_iterations: 1 accepted step, the limit");
+        let t = Termination::FunctionTolerance {
+            change: 2.5e-11,
+            tolerance: 1e-10,
+        };
+        assert_eq!(
+            t.describe(),
+            "function_tolerance: 2.500000e-11 (threshold 1.000000e-10)"
+        );
+        // The JSON keeps its value/threshold pair for every reason.
+        assert_eq!(Termination::Interrupted { iterations: 6 }.value(), 6.0);
     }
 }
