@@ -16,8 +16,10 @@
 //! these times 2/f0²; the common factor cancels in every LM step.
 //!
 //! On large problems W is kept in this product form: J_c and J_p are
-//! stored, and W is formed from them where it is read
-//! ([`Chunk::w_stored_or_formed`]).
+//! stored, and W is formed from them where the elimination needs it
+//! ([`Chunk::w_stored_or_formed`]); the back substitution, the matrix-free
+//! product and the acceleration only multiply by W and Wᵀ, and do so in
+//! product form, J_pᵀ(J_c x) and J_cᵀ(J_p v) ([`w_times`]).
 //! W is stored itself when it is small enough to stay in cache
 //! ([`STORED_W_BYTES`]), with the exact Hessian, whose curvature terms
 //! change it, and for the iterative solver, whose matrix-free product reads
@@ -394,7 +396,8 @@ pub(crate) struct Chunk {
     pub jp: Vec<f64>,       // 6
     /// 3×D per observation, W_ακ, only when the evaluation adds
     /// second-order terms (they change W) or `store_w`; otherwise empty, and
-    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_stored_or_formed`]).
+    /// W = J_pᵀJ_c is formed where it is read ([`Chunk::w_stored_or_formed`])
+    /// or multiplied in product form ([`w_times`]).
     pub w: Vec<f64>,
     /// Whether W is stored without second-order terms too: for the
     /// matrix-free product of the iterative solver (chunks without
@@ -626,6 +629,45 @@ pub(crate) fn w_of<M: MulAdd>(jc: &[f64], jp: &[f64], dim: usize, out: &mut [f64
     }
 }
 
+/// W x (3 entries) of one observation in product form, J_pᵀ(J_c x), from
+/// its J_c (2×D) and J_p (2×3) and a camera vector x (D): 2·D + 6
+/// multiply-adds, where forming W first ([`w_of`]) and then multiplying
+/// took 9·D. For the kernels where W is not stored: the back substitution,
+/// the matrix-free product and the acceleration (rounding differs from the
+/// stored W's product; the elimination, which needs W itself, forms it).
+#[inline(always)]
+pub(crate) fn w_times<M: MulAdd>(jc: &[f64], jp: &[f64], dim: usize, x: &[f64]) -> [f64; 3] {
+    let mut t = [0.0; 2];
+    for (r, t) in t.iter_mut().enumerate() {
+        let row = &jc[r * dim..(r + 1) * dim];
+        let mut s = 0.0;
+        for k in 0..dim {
+            s = M::mul_add(row[k], x[k], s);
+        }
+        *t = s;
+    }
+    std::array::from_fn(|i| M::dot2([jp[i], jp[3 + i]], t))
+}
+
+/// out += Wᵀ v (D entries) of one observation in product form, J_cᵀ(J_p v):
+/// 2·D + 6 multiply-adds (see [`w_times`]).
+#[inline(always)]
+pub(crate) fn add_wt_times<M: MulAdd>(
+    jc: &[f64],
+    jp: &[f64],
+    dim: usize,
+    v: [f64; 3],
+    out: &mut [f64],
+) {
+    let t = [
+        M::dot3([jp[0], jp[1], jp[2]], v),
+        M::dot3([jp[3], jp[4], jp[5]], v),
+    ];
+    for k in 0..dim {
+        out[k] += M::dot2([jc[k], jc[dim + k]], t);
+    }
+}
+
 impl Chunk {
     /// W_ακ (3×D, row-major) of local observation `lo` into `out` (3·D
     /// entries, a kernel's local array: see `schur::local`): copied where
@@ -645,9 +687,18 @@ impl Chunk {
         if STORED {
             out[..span].copy_from_slice(&self.w[lo * span..(lo + 1) * span]);
         } else {
-            let jc = &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim];
-            w_of::<M>(jc, &self.jp[lo * 6..lo * 6 + 6], dim, out);
+            let (jc, jp) = self.jacobians(lo, dim);
+            w_of::<M>(jc, jp, dim, out);
         }
+    }
+
+    /// J_c (2×D) and J_p (2×3) of local observation `lo`.
+    #[inline(always)]
+    pub(crate) fn jacobians(&self, lo: usize, dim: usize) -> (&[f64], &[f64]) {
+        (
+            &self.jc[lo * 2 * dim..(lo + 1) * 2 * dim],
+            &self.jp[lo * 6..lo * 6 + 6],
+        )
     }
 
     /// W of local observation `lo` outside the kernels (the covariance),

@@ -25,7 +25,9 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
+use crate::blocks::{
+    add_wt_times, w_times, ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan,
+};
 use crate::camera::{CameraModel, MAX_DIM};
 use crate::problem::Problem;
 use crate::simd::{Fused, MulAdd, Separate};
@@ -343,22 +345,24 @@ impl Chunk {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
-            // Read in place where W is stored (a local copy cost a memcpy
-            // per observation), formed otherwise.
-            let mut formed = [0.0; 3 * MAX_DIM];
-            let w = if !STORED {
-                self.w_stored_or_formed::<M, false>(lo, dim, &mut formed[..3 * dim]);
-                &formed[..3 * dim]
-            } else {
-                &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
-            };
             let d = &dc[cam * dim..(cam + 1) * dim];
-            for r in 0..3 {
-                let mut s = 0.0;
-                for k in 0..dim {
-                    s = M::mul_add(w[r * dim + k], d[k], s);
+            if STORED {
+                // Read in place (a local copy cost a memcpy per
+                // observation).
+                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                for r in 0..3 {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s = M::mul_add(w[r * dim + k], d[k], s);
+                    }
+                    b[r] += s;
                 }
-                b[r] += s;
+            } else {
+                let (jc, jp) = self.jacobians(lo, dim);
+                let wd = w_times::<M>(jc, jp, dim, d);
+                for r in 0..3 {
+                    b[r] += wd[r];
+                }
             }
         }
         let la = a - self.points.start;
@@ -391,20 +395,22 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let mut formed = [0.0; 3 * MAX_DIM];
-                let w = if STORED {
-                    &self.w[lo * 3 * dim..(lo + 1) * 3 * dim]
-                } else {
-                    self.w_stored_or_formed::<M, false>(lo, dim, &mut formed[..3 * dim]);
-                    &formed[..3 * dim]
-                };
                 let x = &v[cam * dim..(cam + 1) * dim];
-                for r in 0..3 {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s = M::mul_add(w[r * dim + k], x[k], s);
+                if STORED {
+                    let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+                    for r in 0..3 {
+                        let mut s = 0.0;
+                        for k in 0..dim {
+                            s = M::mul_add(w[r * dim + k], x[k], s);
+                        }
+                        y[r] += s;
                     }
-                    y[r] += s;
+                } else {
+                    let (jc, jp) = self.jacobians(lo, dim);
+                    let wx = w_times::<M>(jc, jp, dim, x);
+                    for r in 0..3 {
+                        y[r] += wx[r];
+                    }
                 }
             }
             let inv = &self.e_inv[la * 9..la * 9 + 9];
@@ -414,12 +420,21 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let mut w_copy = [0.0; 3 * MAX_DIM];
-                self.w_stored_or_formed::<M, STORED>(lo, dim, &mut w_copy[..3 * dim]);
-                let w = &w_copy[..3 * dim];
-                let out = &mut self.prod[cam * dim..(cam + 1) * dim];
-                for k in 0..dim {
-                    out[k] += M::dot3([w[k], w[dim + k], w[2 * dim + k]], z);
+                if STORED {
+                    let mut w_copy = [0.0; 3 * MAX_DIM];
+                    self.w_stored_or_formed::<M, true>(lo, dim, &mut w_copy[..3 * dim]);
+                    let w = &w_copy[..3 * dim];
+                    let out = &mut self.prod[cam * dim..(cam + 1) * dim];
+                    for k in 0..dim {
+                        out[k] += M::dot3([w[k], w[dim + k], w[2 * dim + k]], z);
+                    }
+                } else {
+                    // J in locals: the sums are stored into (see `local`).
+                    let (jc, jp) = self.jacobians(lo, dim);
+                    let jc: [f64; 2 * MAX_DIM] = local(jc);
+                    let jp: [f64; 6] = local(jp);
+                    let out = &mut self.prod[cam * dim..(cam + 1) * dim];
+                    add_wt_times::<M>(&jc, &jp, dim, z, out);
                 }
             }
         }
@@ -508,12 +523,20 @@ impl Chunk {
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let mut w_copy = [0.0; 3 * MAX_DIM];
-                self.w_stored_or_formed::<M, STORED>(lo, dim, &mut w_copy[..3 * dim]);
-                let w = &w_copy[..3 * dim];
-                let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
-                for k in 0..dim {
-                    rhs2[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                if STORED {
+                    let mut w_copy = [0.0; 3 * MAX_DIM];
+                    self.w_stored_or_formed::<M, true>(lo, dim, &mut w_copy[..3 * dim]);
+                    let w = &w_copy[..3 * dim];
+                    let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
+                    for k in 0..dim {
+                        rhs2[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
+                    }
+                } else {
+                    let (jc, jp) = self.jacobians(lo, dim);
+                    let jc: [f64; 2 * MAX_DIM] = local(jc);
+                    let jp: [f64; 6] = local(jp);
+                    let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
+                    add_wt_times::<M>(&jc, &jp, dim, v, rhs2);
                 }
             }
         }
@@ -965,9 +988,11 @@ pub(crate) mod schur_equals_dense {
         assert_ne!(curved, stored, "the curvature terms changed W");
     }
 
-    /// The elimination, back substitution and matrix-free product give the
-    /// same bits whether W is stored (round 2's loop) or formed (the fused
-    /// pair loop).
+    /// The elimination gives the same bits whether W is stored (round 2's
+    /// loop) or formed (the fused pair loop); the back substitution and the
+    /// matrix-free product, which without stored W multiply in product form
+    /// (J_pᵀ(J_c x), `blocks::w_times`), agree with the stored W's to
+    /// rounding.
     #[test]
     fn stored_and_formed_w_give_the_same_bits() {
         let problem = problem();
@@ -1002,7 +1027,22 @@ pub(crate) mod schur_equals_dense {
                 assert!(stored[1].iter().any(|&v| v != 0), "pair blocks were formed");
             }
             assert!(stored[4].iter().any(|&v| v != 0), "the product is not zero");
-            assert_eq!(stored, formed, "with_pairs {with_pairs}");
+            assert_eq!(stored[..3], formed[..3], "with_pairs {with_pairs}");
+            for (what, s, f) in [("dp", 3, 3), ("prod", 4, 4), ("sums", 5, 5)] {
+                let (s, f) = (&stored[s], &formed[f]);
+                let scale = s
+                    .iter()
+                    .map(|&b| f64::from_bits(b).abs())
+                    .fold(0.0, f64::max);
+                assert!(scale > 0.0, "{what} is not zero");
+                for (a, b) in s.iter().zip(f) {
+                    let (a, b) = (f64::from_bits(*a), f64::from_bits(*b));
+                    assert!(
+                        (a - b).abs() <= 1e-13 * scale,
+                        "{what}: stored {a:e}, product form {b:e} (with_pairs {with_pairs})"
+                    );
+                }
+            }
         }
     }
 
