@@ -692,6 +692,36 @@ impl Chunk {
         }
     }
 
+    /// b += W_ακ x for local observation `lo` and its camera's vector x (D):
+    /// with W read in place where the chunk stores it (`STORED`; a local
+    /// copy cost a memcpy per observation), otherwise in product form
+    /// ([`w_times`]).
+    #[inline(always)]
+    pub(crate) fn add_w_times<M: MulAdd, const STORED: bool>(
+        &self,
+        lo: usize,
+        dim: usize,
+        x: &[f64],
+        b: &mut [f64; 3],
+    ) {
+        if STORED {
+            let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
+            for r in 0..3 {
+                let mut s = 0.0;
+                for k in 0..dim {
+                    s = M::mul_add(w[r * dim + k], x[k], s);
+                }
+                b[r] += s;
+            }
+        } else {
+            let (jc, jp) = self.jacobians(lo, dim);
+            let wx = w_times::<M>(jc, jp, dim, x);
+            for r in 0..3 {
+                b[r] += wx[r];
+            }
+        }
+    }
+
     /// J_c (2×D) and J_p (2×3) of local observation `lo`.
     #[inline(always)]
     pub(crate) fn jacobians(&self, lo: usize, dim: usize) -> (&[f64], &[f64]) {

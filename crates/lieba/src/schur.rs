@@ -25,9 +25,7 @@
 //! (H + λ·diag H); with second-order terms in H the scale is the diagonal of
 //! the Gauss–Newton part, which is never negative.
 
-use crate::blocks::{
-    add_wt_times, w_times, ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan,
-};
+use crate::blocks::{add_wt_times, ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
 use crate::camera::{CameraModel, MAX_DIM};
 use crate::problem::Problem;
 use crate::simd::{Fused, MulAdd, Separate};
@@ -345,25 +343,7 @@ impl Chunk {
         for oi in ranges[a]..ranges[a + 1] {
             let cam = problem.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
-            let d = &dc[cam * dim..(cam + 1) * dim];
-            if STORED {
-                // Read in place (a local copy cost a memcpy per
-                // observation).
-                let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
-                for r in 0..3 {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s = M::mul_add(w[r * dim + k], d[k], s);
-                    }
-                    b[r] += s;
-                }
-            } else {
-                let (jc, jp) = self.jacobians(lo, dim);
-                let wd = w_times::<M>(jc, jp, dim, d);
-                for r in 0..3 {
-                    b[r] += wd[r];
-                }
-            }
+            self.add_w_times::<M, STORED>(lo, dim, &dc[cam * dim..(cam + 1) * dim], &mut b);
         }
         let la = a - self.points.start;
         let inv = &self.e_inv[la * 9..la * 9 + 9];
@@ -388,30 +368,14 @@ impl Chunk {
         }
         let ranges = problem.point_ranges();
         // W is stored for the matrix-free product (`Chunk::store_w`) and
-        // read in place here; formed only if it is not.
+        // read in place here; multiplied in product form if it is not.
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
                 let cam = problem.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
-                let x = &v[cam * dim..(cam + 1) * dim];
-                if STORED {
-                    let w = &self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
-                    for r in 0..3 {
-                        let mut s = 0.0;
-                        for k in 0..dim {
-                            s = M::mul_add(w[r * dim + k], x[k], s);
-                        }
-                        y[r] += s;
-                    }
-                } else {
-                    let (jc, jp) = self.jacobians(lo, dim);
-                    let wx = w_times::<M>(jc, jp, dim, x);
-                    for r in 0..3 {
-                        y[r] += wx[r];
-                    }
-                }
+                self.add_w_times::<M, STORED>(lo, dim, &v[cam * dim..(cam + 1) * dim], &mut y);
             }
             let inv = &self.e_inv[la * 9..la * 9 + 9];
             let z: [f64; 3] = std::array::from_fn(|r| {
