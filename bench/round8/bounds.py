@@ -8,17 +8,23 @@ machine's measured best rate.
         --bal DUBROVNIK.txt --bal LADYBUG.txt
 
 Per point with n views and D-parameter cameras, one elimination costs
-(lieba's kernels, schur.rs):
+(--form lieba, the kernels of schur.rs):
   per view:  Y = E⁻¹W (9D), the right-hand side Wᵀv (3D), the diagonal
              block −WᵀY (3D², summed in full rows)
   per pair:  the pair block −W_iᵀY_j (3D²)
+or, in the rank-2 form that Gauss–Newton's W = J_pᵀJ_c allows (--form
+rank2, not implemented; the fewest multiply-adds we know of):
+  per view:  A = J_p E⁻¹ (18), the diagonal block J_cᵀ(A J_pᵀ)J_c, lower
+             triangle (12 + 4D + D(D+1)), the right-hand side (2D + 6)
+  per pair:  J_cᵢᵀ(A_i J_pⱼᵀ)J_cⱼ (12 + 4D + 2D²)
 and a dense Cholesky of the N = D·cameras unknowns costs N³/6 multiply-adds.
 
 The rates are measured, not assumed: --fma-per-core is the pair kernel's
 rate with its blocks in L1 (bench/round7/pair_kernel.rs: 16–17 G FMA/s per
 core; 12 in L2, where the dinosaur's and ladybug's pair blocks live), and
 --stream the STREAM triad that bench/compare.py prints (one pass over the
-Jacobian blocks is observations × 208 bytes at that bandwidth).
+Jacobian blocks is observations × (2D + 6 + 2) doubles at that bandwidth,
+208 bytes for D = 9, as compare.py counts it).
 """
 import argparse
 import collections
@@ -47,9 +53,13 @@ def views_per_point_xy(path):
     return cameras, views
 
 
-def elimination_fma(views, d):
-    per_view = 9 * d + 3 * d + 3 * d * d
-    per_pair = 3 * d * d
+def elimination_fma(views, d, form):
+    if form == "lieba":
+        per_view = 9 * d + 3 * d + 3 * d * d
+        per_pair = 3 * d * d
+    else:
+        per_view = 18 + 12 + 4 * d + d * (d + 1) + 2 * d + 6
+        per_pair = 12 + 4 * d + 2 * d * d
     return sum(n * per_view + n * (n - 1) // 2 * per_pair for n in views)
 
 
@@ -64,11 +74,14 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--fma-per-core", type=float, default=17.0,
                     help="G multiply-adds per second per core (the pair kernel in L1)")
-    ap.add_argument("--stream", type=float, default=40.0, help="STREAM triad, GB/s")
+    ap.add_argument("--stream", type=float, default=30.0,
+                    help="STREAM triad, GB/s (compare.py measured 27.6–40 on this machine)")
+    ap.add_argument("--form", choices=["lieba", "rank2"], default="lieba",
+                    help="the elimination's multiply-adds: lieba's kernels, or the rank-2 form")
     a = ap.parse_args()
     rate = a.fma_per_core * 1e9 * a.threads
     print(f"rates: {a.fma_per_core} G FMA/s per core x {a.threads} threads; "
-          f"STREAM {a.stream} GB/s")
+          f"STREAM {a.stream} GB/s; elimination as {a.form}")
     print(f"{'problem':<28} {'cams':>5} {'points':>7} {'obs':>7} {'pairs':>8} "
           f"{'elim MFMA':>10} {'elim ms':>8} {'chol MFMA':>10} {'chol ms':>8} "
           f"{'pass ms':>8} {'(elim+chol)/pass':>17}")
@@ -78,9 +91,9 @@ def main():
     for path, cameras, views in problems:
         obs = sum(views)
         pairs = sum(n * (n - 1) // 2 for n in views)
-        elim = elimination_fma(views, a.dim)
+        elim = elimination_fma(views, a.dim, a.form)
         chol = (a.dim * cameras) ** 3 / 6
-        pass_ms = obs * 208 / (a.stream * 1e9) * 1e3
+        pass_ms = obs * (2 * a.dim + 6 + 2) * 8 / (a.stream * 1e9) * 1e3
         elim_ms, chol_ms = elim / rate * 1e3, chol / rate * 1e3
         name = path.rsplit("/", 1)[-1]
         print(f"{name:<28} {cameras:>5} {len(views):>7} {obs:>7} {pairs:>8} "

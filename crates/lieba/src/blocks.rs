@@ -367,8 +367,10 @@ impl Hasher for PairHasher {
 const OBSERVATION_WORK: usize = 10;
 
 /// W (3×D doubles per observation) is stored when all of it fits in this
-/// many bytes, and otherwise formed from the stored J_c and J_p where it is
-/// read ([`Chunk::w_stored_or_formed`], 3·D multiply-adds per read). Where W stays in
+/// many bytes, and otherwise formed from the stored J_c and J_p where the
+/// elimination reads it ([`Chunk::w_stored_or_formed`], 6·D multiply-adds
+/// per read; the other kernels multiply in product form, [`w_times`]).
+/// Where W stays in
 /// cache, reading it is cheaper than forming it: formed, the dinosaur's
 /// elimination took 40 % longer (3.5 MB of W) and ladybug (6.9 MB) was no
 /// faster. Where it comes from memory, forming it is cheaper: dubrovnik
@@ -674,7 +676,7 @@ impl Chunk {
     /// the chunk stores W (`STORED`, a parameter of the kernel, so that the
     /// test is not in its loop: there it cost ladybug's elimination 15 %),
     /// otherwise formed from the stored J_c and J_p ([`w_of`]): 3·D doubles
-    /// less per observation (18 MB on dubrovnik) for 3·D multiply-adds
+    /// less per observation (18 MB on dubrovnik) for 6·D multiply-adds
     /// where it is read.
     #[inline(always)]
     pub(crate) fn w_stored_or_formed<M: MulAdd, const STORED: bool>(

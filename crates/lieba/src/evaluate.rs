@@ -45,7 +45,8 @@ impl Chunk {
         self.cost = 0.0;
         // W is stored with second-order terms (they change it) or where
         // `Chunk::store_w` says so (small problems, the matrix-free product);
-        // otherwise it is formed where it is read (`Chunk::w_stored_or_formed`).
+        // otherwise the elimination forms it (`Chunk::w_stored_or_formed`) and
+        // the other kernels multiply in product form (`blocks::w_times`).
         let store_w = second_order || self.store_w;
         let stored_w = if store_w { 3 * dim * self.obs.len() } else { 0 };
         if self.w.len() != stored_w {

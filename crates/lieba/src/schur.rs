@@ -953,12 +953,12 @@ pub(crate) mod schur_equals_dense {
     }
 
     /// The elimination gives the same bits whether W is stored (round 2's
-    /// loop) or formed (the fused pair loop); the back substitution and the
-    /// matrix-free product, which without stored W multiply in product form
-    /// (J_pᵀ(J_c x), `blocks::w_times`), agree with the stored W's to
-    /// rounding.
+    /// loop) or formed (the fused pair loop). The back substitution, the
+    /// matrix-free product and both halves of the acceleration, which
+    /// without stored W multiply in product form (J_pᵀ(J_c x),
+    /// `blocks::w_times`), agree with the stored W's to rounding.
     #[test]
-    fn stored_and_formed_w_give_the_same_bits() {
+    fn stored_and_formed_w_eliminate_to_the_same_bits() {
         let problem = problem();
         let pattern = Pattern::new(&problem);
         let fixed = vec![0u32; problem.num_cameras()];
@@ -974,33 +974,37 @@ pub(crate) mod schur_equals_dense {
             assert_eq!(ch.w.is_empty(), !store_w);
             ch.eliminate(&problem, &pattern, 1e-3, false, with_pairs)
                 .unwrap();
+            let elimination = [bits(&ch.s_diag), bits(&ch.s_pairs), bits(&ch.rhs)];
             let (gdp, dpd, norm2) = ch.back_substitute(&problem, &dc);
             ch.schur_product(&problem, &dc);
-            [
-                bits(&ch.s_diag),
-                bits(&ch.s_pairs),
-                bits(&ch.rhs),
-                bits(&ch.dp),
-                bits(&ch.prod),
-                bits(&[gdp, dpd, norm2]),
-            ]
+            ch.move_points(&problem, 0.1);
+            ch.acceleration_rhs(&problem, &problem.cameras, &dc, 0.1);
+            ch.acceleration_back_substitute(&problem, &dc);
+            let products = [
+                ("dp", ch.dp.clone()),
+                ("prod", ch.prod.clone()),
+                ("rhs2", ch.rhs2.clone()),
+                ("dp2", ch.dp2.clone()),
+                ("gp'dp", vec![gdp]),
+                ("dp'Ddp", vec![dpd]),
+                ("|dp|²", vec![norm2]),
+            ];
+            (elimination, products)
         };
         for with_pairs in [true, false] {
             let (stored, formed) = (run(true, with_pairs), run(false, with_pairs));
             if with_pairs {
-                assert!(stored[1].iter().any(|&v| v != 0), "pair blocks were formed");
+                assert!(
+                    stored.0[1].iter().any(|&v| v != 0),
+                    "pair blocks were formed"
+                );
             }
-            assert!(stored[4].iter().any(|&v| v != 0), "the product is not zero");
-            assert_eq!(stored[..3], formed[..3], "with_pairs {with_pairs}");
-            for (what, s, f) in [("dp", 3, 3), ("prod", 4, 4), ("sums", 5, 5)] {
-                let (s, f) = (&stored[s], &formed[f]);
-                let scale = s
-                    .iter()
-                    .map(|&b| f64::from_bits(b).abs())
-                    .fold(0.0, f64::max);
-                assert!(scale > 0.0, "{what} is not zero");
+            assert_eq!(stored.0, formed.0, "with_pairs {with_pairs}");
+            for ((what, s), (_, f)) in stored.1.iter().zip(&formed.1) {
+                // Each value against the largest of its kind.
+                let scale = s.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                assert!(scale > 0.0, "{what} is zero");
                 for (a, b) in s.iter().zip(f) {
-                    let (a, b) = (f64::from_bits(*a), f64::from_bits(*b));
                     assert!(
                         (a - b).abs() <= 1e-13 * scale,
                         "{what}: stored {a:e}, product form {b:e} (with_pairs {with_pairs})"
