@@ -393,10 +393,7 @@ impl Chunk {
                         out[k] += M::dot3([w[k], w[dim + k], w[2 * dim + k]], z);
                     }
                 } else {
-                    // J in locals: the sums are stored into (see `local`).
-                    let (jc, jp) = self.jacobians(lo, dim);
-                    let jc: [f64; 2 * MAX_DIM] = local(jc);
-                    let jp: [f64; 6] = local(jp);
+                    let (jc, jp) = self.local_jacobians(lo, dim);
                     let out = &mut self.prod[cam * dim..(cam + 1) * dim];
                     add_wt_times::<M>(&jc, &jp, dim, z, out);
                 }
@@ -455,9 +452,8 @@ impl Chunk {
                 let lo = oi - self.obs.start;
                 let cam = o.camera as usize;
                 let pred = cameras_h[cam].project(&xh).unwrap_or([f64::NAN; 2]);
-                let jc_copy: [f64; 2 * MAX_DIM] = local(&self.jc[lo * 2 * dim..(lo + 1) * 2 * dim]);
+                let (jc_copy, jp) = self.local_jacobians(lo, dim);
                 let jc = &jc_copy[..2 * dim];
-                let jp: [f64; 6] = self.jp[lo * 6..lo * 6 + 6].try_into().unwrap();
                 let d = &dc[cam * dim..(cam + 1) * dim];
                 let mut rvv = [0.0; 2];
                 for r in 0..2 {
@@ -496,9 +492,7 @@ impl Chunk {
                         rhs2[k] += w[k] * v[0] + w[dim + k] * v[1] + w[2 * dim + k] * v[2];
                     }
                 } else {
-                    let (jc, jp) = self.jacobians(lo, dim);
-                    let jc: [f64; 2 * MAX_DIM] = local(jc);
-                    let jp: [f64; 6] = local(jp);
+                    let (jc, jp) = self.local_jacobians(lo, dim);
                     let rhs2 = &mut self.rhs2[cam * dim..(cam + 1) * dim];
                     add_wt_times::<M>(&jc, &jp, dim, v, rhs2);
                 }
@@ -765,6 +759,16 @@ fn local<const N: usize>(block: &[f64]) -> [f64; N] {
     let mut out = [0.0; N];
     out[..block.len()].copy_from_slice(block);
     out
+}
+
+impl Chunk {
+    /// J_c and J_p of local observation `lo` in locals ([`local`]), for the
+    /// kernels that store into the chunk's sums while they read them.
+    #[inline(always)]
+    fn local_jacobians(&self, lo: usize, dim: usize) -> ([f64; 2 * MAX_DIM], [f64; 6]) {
+        let (jc, jp) = self.jacobians(lo, dim);
+        (local(jc), local(jp))
+    }
 }
 
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
