@@ -20,7 +20,11 @@
 //! (issue 10). The Maupertuis model's one camera is shared by its 4 images;
 //! f51504b held its focal length (one BAL camera per image), lieba now
 //! refines it once from all four, as COLMAP does: one unknown more, a lower
-//! final cost (403.128330 against 403.128350 px²).
+//! final cost (403.128330 against 403.128350 px²). And again when lieba
+//! took COLMAP's residuals: the model's 5 image–point pairs with two
+//! keypoints are two residuals each (3355, COLMAP's count, where there were
+//! 3350 merged to their means): final cost 403.480434 px², the sum over
+//! every keypoint that pycolmap computes.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

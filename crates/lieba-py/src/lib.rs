@@ -218,8 +218,8 @@ impl PyProblem {
     #[getter]
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let o = match &self.inner {
-            Inner::Kanatani(p) => observations_of::<KanataniCamera>(p.observations()),
-            Inner::Bal(p) => observations_of::<BalCamera>(p.observations()),
+            Inner::Kanatani(p) => observations_of::<KanataniCamera>(&p.all_observations()),
+            Inner::Bal(p) => observations_of::<BalCamera>(&p.all_observations()),
         };
         array2(py, o, 4)
     }

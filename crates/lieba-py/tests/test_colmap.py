@@ -219,13 +219,22 @@ def test_duplicate_observations():
     assert mapping.merged_observations == [(2, 1, [0, 33])]
     # "mean": one observation at the mean of the two
     with pytest.warns(UserWarning, match="kept the mean"):
-        problem, mapping = problem_from_reconstruction(rec)
+        problem, mapping = problem_from_reconstruction(rec, duplicates="mean")
     assert len(problem.observations) == 120
     image = rec.images[2]
     mean = (np.asarray(image.points2D[0].xy) + image.points2D[33].xy) / 2
     obs = problem.observations
     row = obs[(obs[:, 0] == 1) & (obs[:, 1] == 0)]
     np.testing.assert_array_equal(row[0, 2:], mean)
+    # "keep" (the default): both are residuals, as in COLMAP, and lieba's
+    # cost is pycolmap's sum over every 2-D point.
+    problem, mapping = problem_from_reconstruction(rec)
+    assert len(problem.observations) == 121 and mapping.merged_observations == [(2, 1, [0, 33])]
+    obs = problem.observations
+    rows = obs[(obs[:, 0] == 1) & (obs[:, 1] == 0)]
+    np.testing.assert_array_equal(rows[:, 2:], [image.points2D[0].xy, image.points2D[33].xy])
+    rms, n = pycolmap_rms(rec)
+    assert n == 121 and rel(rms_from_cost(problem.cost_px2(), n), rms) < 1e-12
 
 
 @pytest.mark.parametrize("model", ["SIMPLE_RADIAL", "RADIAL", "OPENCV"])

@@ -240,6 +240,11 @@ pub(crate) struct BehindCamera {
     pub camera: usize,
 }
 
+/// The smallest damping scale (a diagonal element of JᵀJ) the damping
+/// uses: an exact 0 becomes this. Ceres' `min_lm_diagonal` is 1e-6 in px²;
+/// lieba's residuals are in units of f0 (600 px), so about 3e-12 here.
+pub(crate) const MIN_DAMPING_SCALE: f64 = 1e-12;
+
 /// The co-visibility pattern of the reduced camera system: fixed for a
 /// problem, built once.
 #[derive(Debug)]
@@ -576,7 +581,7 @@ impl Chunk {
         let np = problem.num_points();
         let work = |a: usize| point_work(ranges, pattern, with_pairs, a);
         let total: usize = (0..np).map(work).sum();
-        let store_w = stores_w(C::DIM, problem.num_observations(), with_pairs);
+        let store_w = stores_w(C::DIM, problem.num_blocks(), with_pairs);
         let mut chunks = Vec::with_capacity(n);
         let (mut start, mut done) = (0, 0);
         for k in 0..n {

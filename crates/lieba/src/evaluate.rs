@@ -70,14 +70,22 @@ impl Chunk {
                 let jc = &mut jc_local[..2 * dim];
                 let mut jp_local = [0.0; 6];
                 let jp = &mut jp_local;
-                let pred = problem.cameras[cam]
-                    .project_with_jacobians(xa, jc, jp)
-                    .ok_or(BehindCamera {
+                let projected = problem.cameras[cam].project_with_jacobians(xa, jc, jp);
+                // COLMAP's rule (`Problem::zero_behind`): behind the camera,
+                // residual 0 and no derivative.
+                let behind = projected.is_none();
+                if behind && !problem.zero_behind {
+                    return Err(BehindCamera {
                         point: a,
                         camera: cam,
-                    })?;
-                if point_fixed {
+                    });
+                }
+                let pred = projected.unwrap_or([0.0; 2]);
+                if point_fixed || behind {
                     jp.fill(0.0);
+                }
+                if behind {
+                    jc.fill(0.0);
                 }
                 let mask = fixed[cam];
                 if mask != 0 {
@@ -88,29 +96,46 @@ impl Chunk {
                         }
                     }
                 }
-                let mut rho = [pred[0] - o.xy[0], pred[1] - o.xy[1]];
-                let sq = rho[0] * rho[0] + rho[1] * rho[1];
-                if loss.is_trivial() {
-                    self.cost += 0.5 * sq;
-                    self.weight[lo] = 1.0;
+                // The residual that the curvature term multiplies (Σ of a
+                // block's residuals; the corrected one with a loss).
+                let mut rho_curvature = [0.0; 2];
+                let rho = if behind {
+                    // Weight 0 marks it for the acceleration.
+                    self.weight[lo] = 0.0;
+                    [0.0; 2]
+                } else if let Some(kps) = problem.keypoints_of_block(oi) {
+                    let (rho, weight, cost, sum) = combine_keypoints(kps, pred, loss, jc, jp, dim);
+                    self.cost += cost;
+                    self.weight[lo] = weight;
+                    rho_curvature = sum;
+                    rho
                 } else {
-                    // The Triggs correction (crate::loss): ρ̃ = scale·ρ,
-                    // J̃ = √ρ′ (J − (α/s) ρ ρᵀJ).
-                    self.cost += 0.5 * loss.evaluate(sq)[0];
-                    let (scale, sqrt_rho1, alpha_s) = loss.corrector(sq);
-                    for k in 0..dim {
-                        let t = alpha_s * (rho[0] * jc[k] + rho[1] * jc[dim + k]);
-                        jc[k] = sqrt_rho1 * (jc[k] - t * rho[0]);
-                        jc[dim + k] = sqrt_rho1 * (jc[dim + k] - t * rho[1]);
+                    let mut rho = [pred[0] - o.xy[0], pred[1] - o.xy[1]];
+                    let sq = rho[0] * rho[0] + rho[1] * rho[1];
+                    if loss.is_trivial() {
+                        self.cost += 0.5 * sq;
+                        self.weight[lo] = 1.0;
+                    } else {
+                        // The Triggs correction (crate::loss): ρ̃ = scale·ρ,
+                        // J̃ = √ρ′ (J − (α/s) ρ ρᵀJ).
+                        self.cost += 0.5 * loss.evaluate(sq)[0];
+                        let (scale, sqrt_rho1, alpha_s) = loss.corrector(sq);
+                        for k in 0..dim {
+                            let t = alpha_s * (rho[0] * jc[k] + rho[1] * jc[dim + k]);
+                            jc[k] = sqrt_rho1 * (jc[k] - t * rho[0]);
+                            jc[dim + k] = sqrt_rho1 * (jc[dim + k] - t * rho[1]);
+                        }
+                        for i in 0..3 {
+                            let t = alpha_s * (rho[0] * jp[i] + rho[1] * jp[3 + i]);
+                            jp[i] = sqrt_rho1 * (jp[i] - t * rho[0]);
+                            jp[3 + i] = sqrt_rho1 * (jp[3 + i] - t * rho[1]);
+                        }
+                        rho = [scale * rho[0], scale * rho[1]];
+                        self.weight[lo] = scale;
                     }
-                    for i in 0..3 {
-                        let t = alpha_s * (rho[0] * jp[i] + rho[1] * jp[3 + i]);
-                        jp[i] = sqrt_rho1 * (jp[i] - t * rho[0]);
-                        jp[3 + i] = sqrt_rho1 * (jp[3 + i] - t * rho[1]);
-                    }
-                    rho = [scale * rho[0], scale * rho[1]];
-                    self.weight[lo] = scale;
-                }
+                    rho_curvature = rho;
+                    rho
+                };
                 // Copies whose address never left this function: the
                 // locals' did (into the camera model), so the compiler had
                 // to assume that a store into the blocks below might change
@@ -157,12 +182,12 @@ impl Chunk {
                     // W_ακ = J_pᵀJ_c, the formula a kernel forms it by.
                     w_of::<M>(jc, &jp, dim, &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim]);
                 }
-                if second_order {
+                if second_order && !behind {
                     // W_ακ = J_pᵀJ_c + the curvature's point–camera block.
                     let w = &mut self.w[lo * 3 * dim..(lo + 1) * 3 * dim];
                     let h = &mut self.h_local;
                     h.fill(0.0);
-                    if problem.cameras[cam].add_residual_hessian(xa, rho, h) {
+                    if problem.cameras[cam].add_residual_hessian(xa, rho_curvature, h) {
                         if mask != 0 {
                             for k in 0..dim {
                                 if mask & (1 << k) != 0 {
@@ -197,6 +222,14 @@ impl Chunk {
                     }
                 }
             }
+            // A damping scale of exactly 0 (no residual of the point has a
+            // derivative there) is floored, as the cameras' are
+            // (`CameraSums::floor_damping`).
+            for d in &mut e_diag {
+                if *d == 0.0 {
+                    *d = crate::blocks::MIN_DAMPING_SCALE;
+                }
+            }
             self.e[la * 9..la * 9 + 9].copy_from_slice(&e);
             self.gp[la * 3..la * 3 + 3].copy_from_slice(&gp);
             self.e_diag_gn[la * 3..la * 3 + 3].copy_from_slice(&e_diag);
@@ -215,25 +248,110 @@ impl Chunk {
         loss: &Loss,
     ) -> f64 {
         let mut cost = 0.0;
+        let one = |sq: f64| {
+            0.5 * if loss.is_trivial() {
+                sq
+            } else {
+                loss.evaluate(sq)[0]
+            }
+        };
         for oi in self.obs.clone() {
             let o = &problem.observations[oi];
             let x = &self.x_new[o.point as usize - self.points.start];
-            match cameras[o.camera as usize].project(x) {
-                Some(p) => {
-                    let (dx, dy) = (p[0] - o.xy[0], p[1] - o.xy[1]);
-                    let sq = dx * dx + dy * dy;
-                    cost += 0.5
-                        * if loss.is_trivial() {
-                            sq
-                        } else {
-                            loss.evaluate(sq)[0]
-                        };
+            let Some(p) = cameras[o.camera as usize].project(x) else {
+                if problem.zero_behind {
+                    continue;
                 }
-                None => return f64::INFINITY,
+                return f64::INFINITY;
+            };
+            let sq = |xy: &[f64; 2]| {
+                let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
+                dx * dx + dy * dy
+            };
+            match problem.keypoints_of_block(oi) {
+                None => cost += one(sq(&o.xy)),
+                Some(kps) => cost += kps.iter().map(|xy| one(sq(xy))).sum::<f64>(),
             }
         }
         cost
     }
+}
+
+/// The residuals of one block's several keypoints xᵢ, projected at `pred`
+/// with Jacobians `jc`, `jp`, as one residual of the block: replaces the
+/// Jacobians by L·J and returns (L⁻ᵀ b, a scalar weight for the
+/// acceleration's finite difference, the cost ½Σρ(‖rᵢ‖²), Σ r̃ᵢ for the
+/// curvature), where LᵀL = M = Σ AᵢᵀAᵢ and b = Σ Aᵢᵀ r̃ᵢ, Aᵢ and r̃ᵢ
+/// keypoint i's Triggs-corrected factor and residual (Aᵢ = I, r̃ᵢ = rᵢ
+/// without a loss: L = √n·I). Then JᵀM J and Jᵀb, the Gauss–Newton blocks
+/// and gradient, are the sums of the keypoints' own, exactly, and so is
+/// the model's decrease ρ̃ᵀJ̃Δ + ½‖J̃Δ‖².
+#[inline(always)]
+fn combine_keypoints(
+    kps: &[[f64; 2]],
+    pred: [f64; 2],
+    loss: &Loss,
+    jc: &mut [f64],
+    jp: &mut [f64; 6],
+    dim: usize,
+) -> ([f64; 2], f64, f64, [f64; 2]) {
+    let mut cost = 0.0;
+    let mut sum = [0.0; 2];
+    if loss.is_trivial() {
+        for xy in kps {
+            let r = [pred[0] - xy[0], pred[1] - xy[1]];
+            cost += 0.5 * (r[0] * r[0] + r[1] * r[1]);
+            sum = [sum[0] + r[0], sum[1] + r[1]];
+        }
+        let s = (kps.len() as f64).sqrt();
+        jc.iter_mut().for_each(|v| *v *= s);
+        jp.iter_mut().for_each(|v| *v *= s);
+        return ([sum[0] / s, sum[1] / s], s, cost, sum);
+    }
+    // M (symmetric: m00, m01, m11) and b.
+    let (mut m00, mut m01, mut m11) = (0.0, 0.0, 0.0);
+    let mut b = [0.0; 2];
+    for xy in kps {
+        let r = [pred[0] - xy[0], pred[1] - xy[1]];
+        let sq = r[0] * r[0] + r[1] * r[1];
+        cost += 0.5 * loss.evaluate(sq)[0];
+        let (scale, sqrt_rho1, alpha_s) = loss.corrector(sq);
+        // A = √ρ′ (I − (α/s) r rᵀ), r̃ = scale·r.
+        let a00 = sqrt_rho1 * (1.0 - alpha_s * r[0] * r[0]);
+        let a01 = -sqrt_rho1 * alpha_s * r[0] * r[1];
+        let a11 = sqrt_rho1 * (1.0 - alpha_s * r[1] * r[1]);
+        m00 += a00 * a00 + a01 * a01;
+        m01 += a00 * a01 + a01 * a11;
+        m11 += a01 * a01 + a11 * a11;
+        let rt = [scale * r[0], scale * r[1]];
+        // A is symmetric: Aᵀr̃ = A r̃.
+        b[0] += a00 * rt[0] + a01 * rt[1];
+        b[1] += a01 * rt[0] + a11 * rt[1];
+        sum = [sum[0] + rt[0], sum[1] + rt[1]];
+    }
+    let l00 = m00.sqrt();
+    let l01 = if l00 > 0.0 { m01 / l00 } else { 0.0 };
+    let d = m11 - l01 * l01;
+    if !(l00 > 0.0) || !(d > 0.0) {
+        // Every ρ′ is 0: so are M and b, and the block has no step.
+        jc.iter_mut().for_each(|v| *v = 0.0);
+        jp.iter_mut().for_each(|v| *v = 0.0);
+        return ([0.0; 2], 0.0, cost, [0.0; 2]);
+    }
+    let l11 = d.sqrt();
+    for k in 0..dim {
+        let (j0, j1) = (jc[k], jc[dim + k]);
+        jc[k] = l00 * j0 + l01 * j1;
+        jc[dim + k] = l11 * j1;
+    }
+    for i in 0..3 {
+        let (j0, j1) = (jp[i], jp[3 + i]);
+        jp[i] = l00 * j0 + l01 * j1;
+        jp[3 + i] = l11 * j1;
+    }
+    let r0 = b[0] / l00;
+    let rho = [r0, (b[1] - l01 * r0) / l11];
+    (rho, (0.5 * (m00 + m11)).sqrt(), cost, sum)
 }
 
 /// The entry points: each runs its x86-64-v3 twin when the CPU has AVX2

@@ -2,6 +2,16 @@
 //! tie them, stored contiguously by point (all observations of point 0,
 //! then of point 1, …, each point's sorted by camera), which is the order
 //! in which the Schur complement consumes them.
+//!
+//! A camera may observe one point several times (COLMAP: several keypoints
+//! of one image on one 3-D point; a BAL file that repeats a line). Each
+//! keypoint is a residual of its own, as in COLMAP's and Ceres' problem,
+//! but the solver's blocks are one per (point, camera): the residuals of one
+//! block share the projection and its Jacobians J, so they fall on the same
+//! camera block and the same W. The evaluation sums them exactly
+//! (evaluate.rs): JᵀJ·n and Jᵀ Σ rᵢ without a loss, Jᵀ(Σ AᵢᵀAᵢ)J and
+//! Jᵀ Σ Aᵢᵀr̃ᵢ with one (the Triggs-corrected Aᵢ, r̃ᵢ of each keypoint), and
+//! the cost ½Σ over every keypoint.
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -29,6 +39,18 @@ pub struct Problem<C: CameraModel> {
     pub(crate) fixed_points: Vec<bool>,
     /// `point_start[α]..point_start[α+1]` are point α's observations.
     point_start: Vec<usize>,
+    /// Where several keypoints of one camera fall on one point: block i's
+    /// keypoints are `keypoints[keypoint_start[i]..keypoint_start[i + 1]]`
+    /// (ordered by their pixels) and its `xy` is their mean. Both empty when every
+    /// block has one keypoint (then `xy` is the keypoint).
+    keypoint_start: Vec<u32>,
+    keypoints: Vec<[f64; 2]>,
+    /// COLMAP's rule for an observation whose point is behind its camera:
+    /// its residual is 0 and has no derivative (COLMAP's cost function sets
+    /// it so), rather than making the state infeasible (lieba's rule for
+    /// the paper's and BAL's problems: a step that puts a point behind a
+    /// camera that sees it is refused). Set for COLMAP models.
+    pub(crate) zero_behind: bool,
     /// Which parameters several cameras share; `None`: every camera's
     /// parameters are its own (the paper's and BAL's cameras).
     pub(crate) layout: Option<Layout>,
@@ -116,8 +138,9 @@ impl Layout {
 
 impl<C: CameraModel> Problem<C> {
     /// Builds a problem, sorting the observations by (point, camera) and
-    /// checking that every index is in range, every number finite, and no
-    /// camera sees the same point twice.
+    /// checking that every index is in range and every number finite. A
+    /// camera that sees a point several times gives one residual per
+    /// observation (see the module documentation).
     pub fn new(
         cameras: Vec<C>,
         points: Vec<[f64; 3]>,
@@ -151,15 +174,22 @@ impl<C: CameraModel> Problem<C> {
                 )));
             }
         }
-        observations.sort_by_key(|o| (o.point, o.camera));
-        for w in observations.windows(2) {
-            if w[0].point == w[1].point && w[0].camera == w[1].camera {
-                return Err(Error::InvalidProblem(format!(
-                    "camera {} observes point {} twice",
-                    w[0].camera, w[0].point
-                )));
-            }
+        if u32::try_from(observations.len()).is_err() {
+            return Err(Error::InvalidProblem(format!(
+                "{} observations: lieba numbers observations in 32 bits",
+                observations.len()
+            )));
         }
+        // In place (a stable sort's buffer is half the observations again):
+        // a block's keypoints are ordered by their pixels, so that the
+        // order is the same whatever the input's.
+        observations.sort_unstable_by(|a, b| {
+            (a.point, a.camera)
+                .cmp(&(b.point, b.camera))
+                .then(a.xy[0].total_cmp(&b.xy[0]))
+                .then(a.xy[1].total_cmp(&b.xy[1]))
+        });
+        let (observations, keypoint_start, keypoints) = group_keypoints(observations);
         let mut point_start = vec![0usize; np + 1];
         for o in &observations {
             point_start[o.point as usize + 1] += 1;
@@ -174,8 +204,85 @@ impl<C: CameraModel> Problem<C> {
             points,
             observations,
             point_start,
+            keypoint_start,
+            keypoints,
+            zero_behind: false,
             layout: None,
         })
+    }
+
+    /// Gives an observation whose point is behind its camera the residual
+    /// 0, as COLMAP does, instead of refusing the state (see the field).
+    pub fn set_zero_behind(&mut self, on: bool) {
+        self.zero_behind = on;
+    }
+
+    /// Whether observations behind their camera count as residual 0.
+    pub fn zero_behind(&self) -> bool {
+        self.zero_behind
+    }
+
+    /// The keypoints of block `i` (an index into the sorted observations)
+    /// when it has several, `None` when it has one (its `xy`).
+    #[inline(always)]
+    pub(crate) fn keypoints_of_block(&self, i: usize) -> Option<&[[f64; 2]]> {
+        if self.keypoint_start.is_empty() {
+            return None;
+        }
+        let (a, b) = (
+            self.keypoint_start[i] as usize,
+            self.keypoint_start[i + 1] as usize,
+        );
+        (b - a > 1).then(|| &self.keypoints[a..b])
+    }
+
+    /// Number of blocks (distinct (point, camera) pairs) that see several
+    /// keypoints.
+    pub fn num_repeated(&self) -> usize {
+        (0..self.observations.len())
+            .filter(|&i| self.keypoints_of_block(i).is_some())
+            .count()
+    }
+
+    /// Every residual's observation (one per keypoint, repeats included),
+    /// sorted by (point, camera), a block's keypoints by their pixels.
+    pub fn all_observations(&self) -> Vec<Observation> {
+        let mut out = Vec::with_capacity(self.num_observations());
+        out.extend(self.iter_observations());
+        out
+    }
+
+    /// [`Problem::all_observations`] without the copy.
+    pub fn iter_observations(&self) -> impl Iterator<Item = Observation> + '_ {
+        self.observations
+            .iter()
+            .enumerate()
+            .flat_map(move |(i, &o)| {
+                let (one, many) = match self.keypoints_of_block(i) {
+                    None => (Some(o), &[][..]),
+                    Some(kps) => (None, kps),
+                };
+                one.into_iter()
+                    .chain(many.iter().map(move |&xy| Observation { xy, ..o }))
+            })
+    }
+
+    /// The residuals' observations of point α (see
+    /// [`Problem::all_observations`]).
+    pub fn all_observations_of(&self, point: usize) -> Vec<Observation> {
+        let mut out = Vec::new();
+        for i in self.point_start[point]..self.point_start[point + 1] {
+            self.push_residuals(i, &mut out);
+        }
+        out
+    }
+
+    fn push_residuals(&self, i: usize, out: &mut Vec<Observation>) {
+        let o = self.observations[i];
+        match self.keypoints_of_block(i) {
+            None => out.push(o),
+            Some(kps) => out.extend(kps.iter().map(|&xy| Observation { xy, ..o })),
+        }
     }
 
     /// Declares which cameras share parameter blocks. `groups` are the
@@ -239,11 +346,23 @@ impl<C: CameraModel> Problem<C> {
         self.points.len()
     }
 
+    /// Number of residuals: one per observation, repeats included.
     pub fn num_observations(&self) -> usize {
+        if self.keypoints.is_empty() {
+            self.observations.len()
+        } else {
+            self.keypoints.len()
+        }
+    }
+
+    /// Number of blocks: distinct (point, camera) pairs.
+    pub(crate) fn num_blocks(&self) -> usize {
         self.observations.len()
     }
 
-    /// All observations, sorted by (point, camera).
+    /// The blocks, one per distinct (point, camera), sorted so; a block
+    /// that sees several keypoints has their mean as `xy`
+    /// ([`Problem::all_observations`] lists each).
     pub fn observations(&self) -> &[Observation] {
         &self.observations
     }
@@ -253,7 +372,7 @@ impl<C: CameraModel> Problem<C> {
         &self.fixed
     }
 
-    /// The observations of point α.
+    /// The blocks of point α (see [`Problem::observations`]).
     pub fn observations_of(&self, point: usize) -> &[Observation] {
         &self.observations[self.point_start[point]..self.point_start[point + 1]]
     }
@@ -307,15 +426,67 @@ impl<C: CameraModel> Problem<C> {
         fixed.iter().map(|f| (all & !f).count_ones() as usize).sum()
     }
 
-    /// E of Eq. 4 in pixels² (Σ squared pixel residuals, not divided by f0²),
-    /// `None` when some point is behind a camera that observes it.
+    /// E of Eq. 4 in pixels² (Σ squared pixel residuals over every
+    /// keypoint, not divided by f0²), `None` when some point is behind a
+    /// camera that observes it (0 for it under [`Problem::zero_behind`]).
     pub fn sum_squared_residuals(&self) -> Option<f64> {
         let mut sum = 0.0;
-        for o in &self.observations {
-            let p = self.cameras[o.camera as usize].project(&self.points[o.point as usize])?;
-            let (dx, dy) = (p[0] - o.xy[0], p[1] - o.xy[1]);
-            sum += dx * dx + dy * dy;
+        for (i, o) in self.observations.iter().enumerate() {
+            let Some(p) = self.cameras[o.camera as usize].project(&self.points[o.point as usize])
+            else {
+                if self.zero_behind {
+                    continue;
+                }
+                return None;
+            };
+            let one = |xy: &[f64; 2]| {
+                let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
+                dx * dx + dy * dy
+            };
+            match self.keypoints_of_block(i) {
+                None => sum += one(&o.xy),
+                Some(kps) => sum += kps.iter().map(one).sum::<f64>(),
+            }
         }
         Some(sum)
     }
+}
+
+/// Observations sorted by (point, camera) into one block per distinct pair,
+/// with the keypoints of each block when some block has several (see
+/// `Problem::keypoint_start`). The blocks are compacted in the input's
+/// allocation: a hostile file of one repeated line costs 16 bytes a
+/// keypoint beside it, not a second copy.
+fn group_keypoints(mut sorted: Vec<Observation>) -> (Vec<Observation>, Vec<u32>, Vec<[f64; 2]>) {
+    let repeated = sorted
+        .windows(2)
+        .any(|w| w[0].point == w[1].point && w[0].camera == w[1].camera);
+    if !repeated {
+        return (sorted, Vec::new(), Vec::new());
+    }
+    let keypoints: Vec<[f64; 2]> = sorted.iter().map(|o| o.xy).collect();
+    let mut start = Vec::new();
+    let (mut i, mut kept) = (0, 0);
+    while i < sorted.len() {
+        let o = sorted[i];
+        let mut j = i + 1;
+        while j < sorted.len() && sorted[j].point == o.point && sorted[j].camera == o.camera {
+            j += 1;
+        }
+        let n = (j - i) as f64;
+        let sum = keypoints[i..j]
+            .iter()
+            .fold([0.0, 0.0], |s, k| [s[0] + k[0], s[1] + k[1]]);
+        sorted[kept] = Observation {
+            xy: [sum[0] / n, sum[1] / n],
+            ..o
+        };
+        kept += 1;
+        start.push(i as u32);
+        i = j;
+    }
+    start.push(sorted.len() as u32);
+    sorted.truncate(kept);
+    sorted.shrink_to_fit();
+    (sorted, start, keypoints)
 }

@@ -130,7 +130,7 @@ td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
 <body>
 <h1>{title}</h1>
 <p>{} cameras, {} points, {} observations; {} strategy, {} reduced camera system, {}.
-e {:.6} → {:.6} px in {} ({}).</p>
+RMS reprojection error <span id="rms">{:.6} → {:.6}</span> px, e (Eq. 33) {} → {} px, in {} ({}).</p>
 <pre id="errors"></pre>
 <h2>Convergence</h2>
 <p class="note">e (Eq. 33) of every LM trial, accepted and rejected; below, the stopping rule's measure between accepted iterations and its threshold.</p>
@@ -173,8 +173,10 @@ Promise.all(ids.map(function (id) {{
         summary.strategy,
         summary.linear_solver,
         crate::words::counted(summary.threads, "thread"),
-        summary.initial_e_px,
-        summary.final_e_px,
+        summary.initial_rms_px,
+        summary.final_rms_px,
+        px6(summary.initial_e_px),
+        px6(summary.final_e_px),
         crate::words::counted(summary.iterations, "iteration"),
         escape(summary.termination.reason()),
         worst_table(solved, &before, &after),
@@ -314,6 +316,16 @@ fn script_json(v: &Value) -> String {
         .replace("<!--", "<\\!--")
 }
 
+/// A value in pixels to 6 decimals, "undefined" when it is not finite (e
+/// without redundancy).
+fn px6(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.6}")
+    } else {
+        "undefined".into()
+    }
+}
+
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -321,10 +333,11 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// ‖predicted − observed‖ in pixels per observation (in the problem's
-/// order), NaN where the point is behind the camera.
+/// ‖predicted − observed‖ in pixels per observation (one per residual, a
+/// camera's repeats included, in the problem's order), NaN where the point
+/// is behind the camera.
 fn residual_norms<C: CameraModel>(p: &Problem<C>) -> Vec<f64> {
-    p.observations()
+    p.all_observations()
         .iter()
         .map(|o| {
             p.cameras[o.camera as usize]
@@ -682,7 +695,7 @@ fn histograms<C: CameraModel>(
     });
     let nc = p.num_cameras();
     let mut per = vec![vec![0u64; HISTOGRAM_BINS]; nc];
-    for (o, &r) in p.observations().iter().zip(after) {
+    for (o, &r) in p.all_observations().iter().zip(after) {
         if r.is_finite() {
             per[o.camera as usize][bin(r)] += 1;
         }
@@ -718,8 +731,9 @@ fn worst_table<C: CameraModel>(p: &Problem<C>, before: &[f64], after: &[f64]) ->
     let mut out = String::from(
         "<table id=\"worst\"><tr><th>camera</th><th>point</th><th>observed x</th><th>observed y</th><th>final residual [px]</th><th>initial residual [px]</th></tr>\n",
     );
+    let all = p.all_observations();
     for &i in idx.iter().take(WORST_LISTED) {
-        let o = &p.observations()[i];
+        let o = &all[i];
         let _ = writeln!(
             out,
             "<tr><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{:.3}</td><td class=\"num\">{:.3}</td><td class=\"num\">{:.4}</td><td class=\"num\">{:.4}</td></tr>",

@@ -451,19 +451,42 @@ impl Chunk {
                 let o = &problem.observations[oi];
                 let lo = oi - self.obs.start;
                 let cam = o.camera as usize;
-                let pred = cameras_h[cam].project(&xh).unwrap_or([f64::NAN; 2]);
+                let pred = cameras_h[cam].project(&xh);
                 let (jc_copy, jp) = self.local_jacobians(lo, dim);
                 let jc = &jc_copy[..2 * dim];
                 let d = &dc[cam * dim..(cam + 1) * dim];
-                let mut rvv = [0.0; 2];
-                for r in 0..2 {
-                    let mut jd = jp[r * 3] * dp[0] + jp[r * 3 + 1] * dp[1] + jp[r * 3 + 2] * dp[2];
-                    for k in 0..dim {
-                        jd += jc[r * dim + k] * d[k];
+                // A block of several keypoints: its residual's change is the
+                // projection's, times its weight (exact without a loss).
+                // Under COLMAP's rule a residual behind its camera, at x
+                // (weight 0) or at x + hΔ, has no second derivative.
+                let group = problem.keypoints_of_block(oi).is_some();
+                let skip = problem.zero_behind && (pred.is_none() || self.weight[lo] == 0.0);
+                let moved = if group && !skip {
+                    match (pred, problem.cameras[cam].project(&problem.points[a])) {
+                        (Some(p), Some(q)) => [p[0] - q[0], p[1] - q[1]],
+                        _ => [f64::NAN; 2],
                     }
-                    // With a robust loss the residual's weight is frozen at x.
-                    let rh = self.weight[lo] * (pred[r] - o.xy[r]);
-                    rvv[r] = (2.0 / h) * ((rh - self.residual[lo * 2 + r]) / h - jd);
+                } else {
+                    [0.0; 2]
+                };
+                let mut rvv = [0.0; 2];
+                if !skip {
+                    let pred = pred.unwrap_or([f64::NAN; 2]);
+                    for r in 0..2 {
+                        let mut jd =
+                            jp[r * 3] * dp[0] + jp[r * 3 + 1] * dp[1] + jp[r * 3 + 2] * dp[2];
+                        for k in 0..dim {
+                            jd += jc[r * dim + k] * d[k];
+                        }
+                        // With a robust loss the residual's weight is frozen
+                        // at x.
+                        let change = if group {
+                            self.weight[lo] * moved[r]
+                        } else {
+                            self.weight[lo] * (pred[r] - o.xy[r]) - self.residual[lo * 2 + r]
+                        };
+                        rvv[r] = (2.0 / h) * (change / h - jd);
+                    }
                 }
                 let gc2 = &mut self.gc2[cam * dim..(cam + 1) * dim];
                 for k in 0..dim {
@@ -935,15 +958,15 @@ pub(crate) mod schur_equals_dense {
         let fixed = vec![0u32; problem.num_cameras()];
         let trivial = crate::loss::Loss::Trivial;
         ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
-        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
+        assert_eq!(ch.w.len(), 3 * d * problem.num_blocks());
         let stored = ch.w.clone();
         ch.store_w = false;
         ch.evaluate(&problem, &fixed, &trivial, true).unwrap();
-        assert_eq!(ch.w.len(), 3 * d * problem.num_observations());
+        assert_eq!(ch.w.len(), 3 * d * problem.num_blocks());
         let curved = ch.w.clone();
         ch.evaluate(&problem, &fixed, &trivial, false).unwrap();
         assert!(ch.w.is_empty());
-        for lo in 0..problem.num_observations() {
+        for lo in 0..problem.num_blocks() {
             let formed = ch.w_block_here(lo, d);
             for i in 0..3 * d {
                 assert_eq!(

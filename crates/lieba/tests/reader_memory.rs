@@ -156,10 +156,13 @@ fn probes() -> Vec<Probe> {
         ),
         (
             "bal",
+            // One camera observing one point N times: N residuals of one
+            // block (read; the scene a converter would make of them is
+            // not the reader's).
             "observations '0 0 1 2'",
             bal,
-            f::bal,
-            Some("observes point 0 twice"),
+            f::bal_read,
+            None,
         ),
         (
             "bundler",

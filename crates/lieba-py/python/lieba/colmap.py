@@ -50,9 +50,10 @@ rig/frame API: ``Image.cam_from_world()`` a method, ``Frame.set_cam_from_world``
   digits; pycolmap does not renormalise them), so lieba starts from the
   rotation of the normalised quaternion; the poses written back are exact rotations.
 * COLMAP lets an image observe a 3-D point with several (near-identical)
-  2-D points; lieba holds one observation per camera and point, so these
-  become one observation at their mean (``duplicates="mean"``, with a
-  warning), or the first, or a ValueError.
+  2-D points; each is a residual of its own, as in COLMAP's bundle
+  adjuster (``duplicates="keep"``, the default), or they become one
+  observation at their mean (``"mean"``, with a warning), or the first, or a
+  ValueError.
 * Not supported (ValueError): a frame holding several registered images (a
   multi-camera rig — this Problem would move its cameras independently;
   ``bundle_adjustment`` solves rigs) and a 3-D point behind a camera that
@@ -260,7 +261,7 @@ def _check_frame(rec: Any, image: Any) -> None:
             "rig's relative poses")
 
 
-def problem_from_reconstruction(rec: Any, duplicates: str = "mean") -> Tuple[Problem, ColmapMapping]:
+def problem_from_reconstruction(rec: Any, duplicates: str = "keep") -> Tuple[Problem, ColmapMapping]:
     """A "kanatani" lieba Problem from a pycolmap Reconstruction.
 
     One lieba camera per registered image (in increasing image id), one point
@@ -272,13 +273,12 @@ def problem_from_reconstruction(rec: Any, duplicates: str = "mean") -> Tuple[Pro
 
     duplicates : what to do when an image observes the same 3-D point with
         several 2-D points (COLMAP allows it: near-identical keypoints of one
-        feature; lieba's problem holds one observation per camera and point).
-        "mean" (default): one observation at their mean; "first": keep the
-        one with the lowest point2D index; "error": ValueError. Either way a
-        UserWarning says how many were merged, and the mapping lists them
-        (``merged_observations``). With duplicates, lieba's cost is not
-        COLMAP's sum over all 2-D points (with "mean", a pair a, b counts
-        once at (a+b)/2 where COLMAP counts both).
+        feature). "keep" (default): one observation per 2-D point, as
+        COLMAP's bundle adjuster has them, so that lieba's cost is COLMAP's;
+        "mean": one observation at their mean; "first": keep the one with
+        the lowest point2D index; "error": ValueError. With "mean" or
+        "first" a UserWarning says how many were merged; the mapping lists
+        them in every case (``merged_observations``).
 
     Returns the problem and the ColmapMapping that `update_reconstruction`
     needs. Raises ValueError for an unsupported camera model (named), a
@@ -286,8 +286,8 @@ def problem_from_reconstruction(rec: Any, duplicates: str = "mean") -> Tuple[Pro
     reconstruction, a 3-D point behind a camera that observes it, or
     duplicates with ``duplicates="error"``.
     """
-    if duplicates not in ("mean", "first", "error"):
-        raise ValueError(f"duplicates {duplicates!r}: expected 'mean', 'first' or 'error'")
+    if duplicates not in ("keep", "mean", "first", "error"):
+        raise ValueError(f"duplicates {duplicates!r}: expected 'keep', 'mean', 'first' or 'error'")
     image_ids = sorted(int(i) for i in rec.reg_image_ids())
     if not image_ids:
         raise ValueError("the reconstruction has no registered images")
@@ -327,18 +327,22 @@ def problem_from_reconstruction(rec: Any, duplicates: str = "mean") -> Tuple[Pro
     row = {pid: j for j, pid in enumerate(point_ids)}
     points = np.array([np.asarray(rec.points3D[pid].xyz, dtype=np.float64).reshape(3)
                        for pid in point_ids])
-    obs = np.empty((len(groups), 4))
+    rows: List[Tuple[int, int, float, float]] = []
     merged: List[Tuple[int, int, List[int]]] = []
-    for n, ((k, pid), items) in enumerate(groups.items()):
+    for (k, pid), items in groups.items():
         if len(items) > 1:
             if duplicates == "error":
                 raise ValueError(
                     f"image {image_ids[k]} observes 3-D point {pid} with several 2-D points "
-                    f"{[i for i, _ in items]}; pass duplicates='mean' or 'first'")
+                    f"{[i for i, _ in items]}; pass duplicates='keep', 'mean' or 'first'")
             merged.append((image_ids[k], pid, [i for i, _ in items]))
+        if duplicates == "keep":
+            rows.extend((k, row[pid], xy[0], xy[1]) for _, xy in items)
+            continue
         xy = items[0][1] if duplicates == "first" else np.mean([xy for _, xy in items], axis=0)
-        obs[n] = (k, row[pid], xy[0], xy[1])
-    if merged:
+        rows.append((k, row[pid], xy[0], xy[1]))
+    obs = np.array(rows, dtype=np.float64).reshape(-1, 4)
+    if merged and duplicates != "keep":
         import warnings
         extra = sum(len(i) - 1 for _, _, i in merged)
         how = "the mean" if duplicates == "mean" else "the first"

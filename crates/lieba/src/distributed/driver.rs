@@ -545,6 +545,7 @@ impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
                 }
             }
         }
+        sums.floor_damping();
         Ok(cost)
     }
 

@@ -42,7 +42,7 @@ impl<C: GaugeParams> AnyShard for ShardOf<C> {
     }
     fn observations(&self) -> Vec<(u32, u64, [f64; 2])> {
         self.problem()
-            .observations()
+            .all_observations()
             .iter()
             .map(|o| (o.camera, self.file_index[o.point as usize], o.xy))
             .collect()
@@ -274,12 +274,18 @@ fn assignment<C: CameraModel>(problem: &Problem<C>, count: usize) -> Result<Vec<
 
 /// A part: [nc, np, no, cameras (WIRE_LEN each), constant bits per
 /// camera, points (3 each), constant flag per point, index in the whole
-/// problem per point, observations (camera, local point, x, y), then the
-/// shared parameter blocks: 0, or 1, the unknown of each camera parameter
-/// (nc × DIM), the number of block starts and the starts].
+/// problem per point, observations (camera, local point, x, y; one per
+/// residual, a camera's repeats included), then the shared parameter
+/// blocks: 0, or 1, the unknown of each camera parameter (nc × DIM), the
+/// number of block starts and the starts; then 1 when an observation
+/// behind its camera has residual 0 (COLMAP's rule), else 0].
 fn encode_part<C: CameraModel>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> {
     let nc = problem.num_cameras();
-    let no: usize = ids.iter().map(|&a| problem.observations_of(a).len()).sum();
+    let observations: Vec<Vec<Observation>> = ids
+        .iter()
+        .map(|&a| problem.all_observations_of(a))
+        .collect();
+    let no: usize = observations.iter().map(Vec::len).sum();
     let mut v = Vec::with_capacity(3 + nc * (C::WIRE_LEN + 1) + ids.len() * 5 + no * 4);
     v.extend([nc as f64, ids.len() as f64, no as f64]);
     problem.cameras.iter().for_each(|c| c.to_wire(&mut v));
@@ -291,12 +297,13 @@ fn encode_part<C: CameraModel>(problem: &Problem<C>, ids: &[usize]) -> Vec<f64> 
             .map(|&a| f64::from(u8::from(problem.fixed_points()[a]))),
     );
     v.extend(ids.iter().map(|&a| a as f64));
-    for (l, &a) in ids.iter().enumerate() {
-        for o in problem.observations_of(a) {
+    for (l, obs) in observations.iter().enumerate() {
+        for o in obs {
             v.extend([o.camera as f64, l as f64, o.xy[0], o.xy[1]]);
         }
     }
     push_layout(&mut v, problem.layout());
+    v.push(f64::from(u8::from(problem.zero_behind())));
     v
 }
 
@@ -353,8 +360,10 @@ fn decode_part<C: CameraModel>(v: &[f64]) -> Result<(Problem<C>, Vec<u64>)> {
             Some(crate::problem::Layout::from_parts(unknown, starts)?)
         }
     };
+    let zero_behind = r.one()? != 0.0;
     let mut problem = Problem::new(cameras, points, observations)?;
     problem.layout = layout;
+    problem.set_zero_behind(zero_behind);
     for (k, &mask) in fixed.iter().enumerate() {
         for p in 0..C::DIM {
             if mask & (1 << p) != 0 {

@@ -603,7 +603,7 @@ fn format_bal(problem: &Problem<BalCamera>) -> String {
         problem.num_points(),
         problem.num_observations()
     );
-    for o in problem.observations() {
+    for o in problem.all_observations() {
         let _ = writeln!(out, "{} {} {:e} {:e}", o.camera, o.point, o.xy[0], o.xy[1]);
     }
     for c in &problem.cameras {
@@ -1104,14 +1104,20 @@ mod tests {
             "5 fields where observation 5",
         );
         assert_err(&with_line(&t, 7, "0 1 1"), 7, "3 fields");
-        // A camera seeing a point twice: Problem::new's error, as it is.
+        // A camera seeing a point twice: two residuals of one block, and a
+        // written file lists both again.
         let dup = with_line(&t, 4, "0 0 -3.844000e+01 4.921200e+02");
-        match parse(&dup) {
-            Err(Error::InvalidProblem(m)) => {
-                assert!(m.contains("camera 0 observes point 0 twice"), "{m}")
-            }
-            other => panic!("{:?}", other.map(|_| ())),
-        }
+        let p = parse(&dup)
+            .expect("a repeated observation is two residuals")
+            .0;
+        let q = parse(&t).unwrap().0;
+        // (The line replaced another observation: as many residuals, one
+        // block fewer.)
+        assert_eq!(p.num_observations(), q.num_observations());
+        assert_eq!(p.observations().len() + 1, q.observations().len());
+        assert_eq!(p.num_repeated(), 1);
+        let again = parse(&format_bal(&p)).unwrap().0;
+        assert_eq!(again.all_observations(), p.all_observations());
     }
 
     #[test]

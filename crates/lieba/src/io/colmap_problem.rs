@@ -35,10 +35,12 @@
 //!   (ids, names, keypoints, colours, track order, what was held) is left
 //!   untouched, bit for bit.
 //!
-//! Observations are gathered as for BAL ([`Scene::gather`]): several
-//! keypoints of one image on one point become one observation at their
-//! mean, points behind their camera are skipped, points left with one
-//! observation are left out; each with a warning.
+//! Observations are gathered as for BAL ([`Scene::gather`]), as COLMAP's
+//! bundle adjuster has them: one residual per keypoint with a 3-D point
+//! (several keypoints of one image on one point are several residuals); a
+//! residual whose point is behind its camera is 0 while it is (COLMAP's
+//! cost function), and counts; points seen by a single image, which
+//! COLMAP's adjuster refuses, are left out; each with a warning.
 
 use super::rigs::{Pose, Rigs, CAMERA};
 use super::scene::{matrix_to_quaternion, quaternion_to_matrix, BalMapping, Pixels, Scene};

@@ -102,7 +102,7 @@ fn check_bal_problem(problem: &crate::Problem<crate::BalCamera>) {
     for p in &problem.points {
         finite(p.iter().copied(), "point");
     }
-    for o in problem.observations() {
+    for o in problem.iter_observations() {
         finite(o.xy, "observation");
         assert!((o.camera as usize) < problem.num_cameras(), "camera index");
         assert!((o.point as usize) < problem.num_points(), "point index");
@@ -115,6 +115,15 @@ pub fn bal(data: &[u8]) -> Result<()> {
     let (problem, _warnings) = bal::read_bal_from(input(), data, data.len() as u64)?;
     check_bal_problem(&problem);
     check_scene(&Scene::from_bal(&problem), false);
+    Ok(())
+}
+
+/// [`bal`] without the conversion to a scene: the reader alone (its
+/// memory is what `tests/reader_memory.rs` meters; a scene of every
+/// observation is the converter's, not the reader's).
+pub fn bal_read(data: &[u8]) -> Result<()> {
+    let (problem, _warnings) = bal::read_bal_from(input(), data, data.len() as u64)?;
+    check_bal_problem(&problem);
     Ok(())
 }
 

@@ -618,52 +618,45 @@ impl Scene {
                 let xy = kp.xy().ok_or_else(|| unplaced(image, pid))?;
                 obs.push((pi as u32, k as u32, px.of(xy)));
             }
-            // By point, and within a point by keypoint: a merged point's
-            // pixels are summed in keypoint order.
+            // By point, and within a point by keypoint: one residual per
+            // keypoint, as in COLMAP's bundle adjuster (several keypoints of
+            // one image on one point are several residuals of one block).
             obs.sort_unstable_by_key(|o| (o.0, o.1));
-            // Runs of one point become one (point, count, sum of pixels).
-            let mut kept = 0;
-            for r in 0..obs.len() {
-                let (pi, _, xy) = obs[r];
-                if kept > 0 && obs[kept - 1].0 == pi {
-                    let last = &mut obs[kept - 1];
-                    last.2[0] += xy[0];
-                    last.2[1] += xy[1];
-                    last.1 += 1;
-                } else {
-                    obs[kept] = (pi, 1, xy);
-                    kept += 1;
+            let mut r = 0;
+            while r < obs.len() {
+                let pi = obs[r].0;
+                let mut e = r + 1;
+                while e < obs.len() && obs[e].0 == pi {
+                    e += 1;
                 }
-            }
-            obs.truncate(kept);
-            obs.retain_mut(|(pi, n, xy)| {
-                let pi = *pi as usize;
-                if *n > 1 {
+                if e - r > 1 {
                     num_merged += 1;
                     if merged.len() < MAX_EXAMPLES {
                         merged.push(format!(
-                            "image {} point {} ({n} keypoints)",
-                            image.id, self.points[pi].id
+                            "image {} point {} ({} keypoints)",
+                            image.id,
+                            self.points[pi as usize].id,
+                            e - r
                         ));
                     }
-                    *xy = [xy[0] / *n as f64, xy[1] / *n as f64];
                 }
-                if bal.project(&self.points[pi].xyz).is_none() {
-                    num_behind += 1;
+                if bal.project(&self.points[pi as usize].xyz).is_none() {
+                    num_behind += e - r;
                     if behind.len() < MAX_EXAMPLES {
-                        behind.push(format!("image {} point {}", image.id, self.points[pi].id));
+                        behind.push(format!(
+                            "image {} point {}",
+                            image.id, self.points[pi as usize].id
+                        ));
                     }
-                    return false;
                 }
-                true
-            });
+                r = e;
+            }
             per_image.push((bal, obs));
         }
         if num_merged > 0 {
             warnings.push(format!(
-                "in {} an image observes one 3-D point with several keypoints; each is one \
-                 observation at their mean (a camera observes a point once in lieba's \
-                 problem): {}{}",
+                "in {} an image observes one 3-D point with several keypoints; each keypoint is \
+                 a residual of its own, as in COLMAP's bundle adjuster: {}{}",
                 count(num_merged, "case", "cases"),
                 merged.join(", "),
                 if num_merged > MAX_EXAMPLES {
@@ -675,8 +668,10 @@ impl Scene {
         }
         if num_behind > 0 {
             warnings.push(format!(
-                "skipped {} whose point is behind the camera (x_cam.z <= 0): {}{}",
-                count(num_behind, "observation", "observations"),
+                "{} of a point behind the camera (x_cam.z <= 0) at the start; as in COLMAP's \
+                 cost function, such a residual is 0 and has no derivative while the point is \
+                 behind: {}{}",
+                count(num_behind, "observation is", "observations are"),
                 behind.join(", "),
                 if num_behind > MAX_EXAMPLES {
                     ", …"
@@ -688,10 +683,15 @@ impl Scene {
 
         // A point needs two usable observations, or its depth is free (the
         // solver would refuse the whole problem): such points are left out.
+        // Views are distinct images: two keypoints of one image do not fix
+        // a depth. (COLMAP's bundle adjuster refuses a track of length 1
+        // outright; such points are left out here, kept unchanged, and said.)
         let mut views = vec![0usize; self.points.len()];
         for (_, obs) in &per_image {
-            for (pi, _, _) in obs {
-                views[*pi as usize] += 1;
+            for (k, (pi, _, _)) in obs.iter().enumerate() {
+                if k == 0 || obs[k - 1].0 != *pi {
+                    views[*pi as usize] += 1;
+                }
             }
         }
         let single: Vec<u64> = (0..self.points.len())
@@ -787,7 +787,8 @@ impl Scene {
             .iter()
             .map(|&pi| self.points[pi].xyz)
             .collect();
-        let problem = Problem::new(cameras, points, observations)?;
+        let mut problem = Problem::new(cameras, points, observations)?;
+        problem.set_zero_behind(true);
         Ok((problem, mapping, warnings))
     }
 
@@ -1202,7 +1203,7 @@ impl Scene {
         for (k, c) in problem.cameras.iter().enumerate() {
             size[k] = [size[k][0].max(c.u0.ceil()), size[k][1].max(c.v0.ceil())];
         }
-        for o in problem.observations() {
+        for o in problem.iter_observations() {
             let s = &mut size[o.camera as usize];
             s[0] = s[0].max(o.xy[0].ceil() + 1.0);
             s[1] = s[1].max(o.xy[1].ceil() + 1.0);
@@ -1240,7 +1241,7 @@ impl Scene {
                 track: Vec::new(),
             })
             .collect();
-        for o in problem.observations() {
+        for o in problem.iter_observations() {
             let image = &mut scene.images[o.camera as usize];
             scene.points[o.point as usize].track.push(TrackElement {
                 image_id: image.id,
@@ -1283,7 +1284,7 @@ impl Scene {
             &cameras,
             &problem.points,
             None,
-            problem.observations(),
+            &problem.all_observations(),
             None,
         )
     }
@@ -1500,15 +1501,14 @@ mod tests {
         let scene = small_scene();
         let (problem, mapping, warnings) = scene.to_bal_problem().unwrap();
         let all = warnings.join("\n");
-        // Point 103 is behind every camera: skipped, then left out.
+        // Point 103 is behind every camera: its 4 residuals count and are
+        // 0, as in COLMAP's cost function.
         assert!(
-            all.contains("skipped 4 observations whose point is behind"),
+            all.contains("4 observations are of a point behind the camera"),
             "{all}"
         );
-        assert!(
-            all.contains("1 of the 4 3-D points has no usable observation"),
-            "{all}"
-        );
+        assert!(!all.contains("no usable observation"), "{all}");
+        assert!(problem.zero_behind());
         assert!(all.contains("image 10 point 100 (2 keypoints)"), "{all}");
         assert!(all.contains("camera 3 (2 images)"), "{all}");
         assert!(
@@ -1516,16 +1516,25 @@ mod tests {
             "{all}"
         );
         assert_eq!(mapping.image_of_camera, vec![0, 1, 2, 3]);
-        assert_eq!(mapping.point_of, vec![0, 1, 2]);
-        assert_eq!(problem.num_observations(), 12);
+        assert_eq!(mapping.point_of, vec![0, 1, 2, 3]);
+        // 12 in front, one of them with a second keypoint, and 4 behind.
+        assert_eq!(problem.num_observations(), 17);
+        assert_eq!(problem.observations().len(), 16);
+        assert_eq!(problem.num_repeated(), 1);
         // Own SIMPLE_RADIAL camera: f and k1 free, k2 fixed; shared
         // PINHOLE: f, k1, k2 fixed.
         assert_eq!(problem.fixed(), &[1 << K2, 1 << K2, 7 << F, 7 << F]);
-        // The merged observation is the mean of the two keypoints.
+        // The block of the two keypoints has their mean; each is a
+        // residual.
         let o = problem.observations()[0];
         assert_eq!((o.camera, o.point), (0, 0));
         let want = scene.images[0].keypoints[1].xy().unwrap()[0] - 0.5 - 320.0;
         assert!((o.xy[0] - want).abs() < 1e-12, "{o:?} vs {want}");
+        let both = problem.all_observations_of(0);
+        let own: Vec<_> = both.iter().filter(|b| b.camera == 0).collect();
+        assert_eq!(own.len(), 2);
+        assert!((own[0].xy[0] + own[1].xy[0] - 2.0 * want).abs() < 1e-12);
+        assert!(own[0].xy != own[1].xy);
     }
 
     #[test]

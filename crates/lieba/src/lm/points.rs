@@ -5,6 +5,7 @@
 //! threads ([`Chunks`]), or in shards on other machines
 //! ([`crate::distributed`]).
 
+use crate::blocks::MIN_DAMPING_SCALE;
 use crate::blocks::{for_each_chunk, Chunk, Pattern};
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -35,6 +36,19 @@ impl CameraSums {
         self.g.fill(0.0);
         self.g_diag_gn.fill(0.0);
         self.gc.fill(0.0);
+    }
+
+    /// After the last [`CameraSums::add`]: a damping scale of exactly 0 (a
+    /// parameter whose every residual has no derivative, e.g. under
+    /// COLMAP's rule for points behind the camera) becomes
+    /// [`MIN_DAMPING_SCALE`], so that the damped system stays definite,
+    /// as Ceres clamps its LM diagonal below by `min_lm_diagonal`.
+    pub fn floor_damping(&mut self) {
+        for d in &mut self.g_diag_gn {
+            if *d == 0.0 {
+                *d = MIN_DAMPING_SCALE;
+            }
+        }
     }
 
     /// Adds a part's sums over the cameras it touches.
@@ -139,6 +153,7 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
             cost += ch.cost;
             sums.add(C::DIM, &ch.touched_cameras, &ch.g, &ch.g_diag_gn, &ch.gc);
         }
+        sums.floor_damping();
         Ok(cost)
     }
 

@@ -264,3 +264,139 @@ fn a_colmap_model_with_a_shared_camera_is_the_same_over_shards_and_written_back(
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The synthetic problem with one observation in every seven repeated by
+/// its camera, 0.6 px and −0.3 px off the first (several keypoints of one
+/// image on one point, as COLMAP has them).
+fn with_repeats() -> Problem<lieba::BalCamera> {
+    let p = synthetic();
+    let mut obs = p.all_observations();
+    let extra: Vec<_> = obs
+        .iter()
+        .step_by(7)
+        .map(|o| lieba::Observation {
+            xy: [o.xy[0] + 0.6, o.xy[1] - 0.3],
+            ..*o
+        })
+        .collect();
+    obs.extend(extra);
+    Problem::new(p.cameras.clone(), p.points.clone(), obs).unwrap()
+}
+
+/// ½Σρ(‖r‖²) over every residual, repeats included, from the cameras'
+/// projections alone (nothing of the solver's).
+fn objective(p: &Problem<lieba::BalCamera>, loss: &lieba::Loss) -> f64 {
+    use lieba::CameraModel;
+    p.all_observations()
+        .iter()
+        .map(|o| {
+            let q = p.cameras[o.camera as usize]
+                .project(&p.points[o.point as usize])
+                .unwrap();
+            let sq = (q[0] - o.xy[0]).powi(2) + (q[1] - o.xy[1]).powi(2);
+            0.5 * loss.evaluate(sq)[0]
+        })
+        .sum()
+}
+
+/// The largest |∂/∂X| over the points of the objective with the repeats
+/// of [`with_repeats`] (whatever `p`'s own observations), by central
+/// differences.
+fn point_gradient(p: &Problem<lieba::BalCamera>, loss: &lieba::Loss) -> f64 {
+    let mut q = with_repeats();
+    q.cameras = p.cameras.clone();
+    q.points = p.points.clone();
+    let p = q.clone();
+    let mut worst: f64 = 0.0;
+    for a in 0..p.num_points() {
+        for k in 0..3 {
+            let h = 1e-6 * p.points[a][k].abs().max(1.0);
+            q.points[a][k] = p.points[a][k] + h;
+            let up = objective(&q, loss);
+            q.points[a][k] = p.points[a][k] - h;
+            let down = objective(&q, loss);
+            q.points[a][k] = p.points[a][k];
+            worst = worst.max(((up - down) / (2.0 * h)).abs());
+        }
+    }
+    worst
+}
+
+#[test]
+fn repeated_observations_are_residuals_of_their_own_in_every_solver_and_over_shards() {
+    let problem = with_repeats();
+    let plain = synthetic();
+    assert_eq!(
+        problem.num_observations(),
+        plain.num_observations() + plain.num_observations().div_ceil(7)
+    );
+    assert_eq!(problem.observations().len(), plain.observations().len());
+    for loss in [lieba::Loss::Trivial, lieba::Loss::Huber(1.0)] {
+        let start = objective(&problem, &loss);
+        let gradient0 = point_gradient(&problem, &loss);
+        let mut finals = Vec::new();
+        for solver in [
+            LinearSolver::Dense,
+            LinearSolver::Sparse,
+            LinearSolver::Iterative,
+        ] {
+            let options = Options {
+                linear_solver: solver,
+                loss,
+                threads: 2,
+                function_tolerance: 1e-14,
+                max_iterations: 1000,
+                ..Options::default()
+            };
+            let what = format!("{loss}, {solver:?}");
+            // Over shards: the same solve. (With Huber's loss this
+            // synthetic problem has a long flat tail, where the shards'
+            // other order of the sums takes another path, with or without
+            // repeats: 149 and 176 iterations without them.)
+            if loss.is_trivial() {
+                let (s1, s2, dx) = both(&problem, 2, &options);
+                assert_same(&s1, &s2, &format!("{what}, 2 shards"));
+                assert!(dx < 1e-6, "{what}: points differ by {dx:e}");
+                assert_eq!(s1.num_observations, problem.num_observations(), "{what}");
+            }
+            // The cost reported is the objective over every residual.
+            let mut solved = problem.clone();
+            let s = lieba::solve(&mut solved, &options).unwrap();
+            assert_eq!(s.num_observations, problem.num_observations(), "{what}");
+            let rel = (s.initial_cost_px2 - start).abs() / start;
+            assert!(
+                rel < 1e-12,
+                "{what}: initial cost {} vs {start}",
+                s.initial_cost_px2
+            );
+            let end = objective(&solved, &loss);
+            assert!(
+                (s.final_cost_px2 - end).abs() <= 1e-9 * end,
+                "{what}: final cost {} vs {end}",
+                s.final_cost_px2
+            );
+            // A minimum of the objective with the repeats (the gradient of
+            // a solver that counted each block once would not vanish).
+            let g = point_gradient(&solved, &loss);
+            assert!(
+                g < 1e-5 * gradient0,
+                "{what}: |∂/∂X| {g:e} at the end, {gradient0:e} at the start"
+            );
+            finals.push(end);
+            if solver == LinearSolver::Dense {
+                // What the check tells apart: the minimum without the
+                // repeats is far from stationary for the objective with them.
+                let mut other = plain.clone();
+                lieba::solve(&mut other, &options).unwrap();
+                let wrong = point_gradient(&other, &loss);
+                assert!(wrong > 1e-3 * gradient0, "{what}: {wrong:e}");
+            }
+        }
+        for f in &finals {
+            assert!(
+                (f - finals[0]).abs() <= 1e-8 * finals[0],
+                "{loss}: {finals:?}"
+            );
+        }
+    }
+}
