@@ -143,7 +143,8 @@ def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
     options.ceres.solver_options.function_tolerance = 1e-10
     options.ceres.solver_options.num_threads = 2
     pycolmap.bundle_adjustment(theirs, options)
-    summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
+    with pytest.warns(UserWarning) as said:
+        summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
     # 1. COLMAP's residuals and cost at the start.
     assert summary.num_observations == blocks == n, name
     assert summary.initial_cost_px2 == pytest.approx(initial_cost, rel=1e-9), name
@@ -156,9 +157,9 @@ def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
     # 3. At least as good as COLMAP.
     colmap_sq, _ = squared(theirs)
     assert math.sqrt(sq / n) <= math.sqrt(colmap_sq / n) * (1 + 1e-6), (name, sq, colmap_sq)
-    # The summary says what was done with the repeated keypoints.
-    assert any("several keypoints" in w and "residual of its own" in w for w in summary.warnings), \
-        summary.warnings
+    # lieba says what was done with the repeated keypoints.
+    notes = [str(w.message) for w in said]
+    assert any("several keypoints" in w and "residual of its own" in w for w in notes), notes
 
 
 def test_a_point_behind_its_cameras_counts_as_colmap_counts_it():
@@ -176,10 +177,12 @@ def test_a_point_behind_its_cameras_counts_as_colmap_counts_it():
     options = pycolmap.BundleAdjustmentOptions()
     options.print_summary = False
     pycolmap.bundle_adjustment(theirs, options)
-    summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
+    with pytest.warns(UserWarning) as said:
+        summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
     assert summary.num_observations == blocks == n == 2616
     assert summary.initial_cost_px2 == pytest.approx(initial_cost, rel=1e-9)
-    assert any("behind the camera" in w and "residual is 0" in w for w in summary.warnings), summary.warnings
+    notes = [str(w.message) for w in said]
+    assert any("behind the camera" in w and "residual is 0" in w for w in notes), notes
     sq, _ = squared(ours)
     assert summary.final_cost_px2 == pytest.approx(0.5 * sq, rel=1e-9)
     assert sq <= squared(theirs)[0] * (1 + 1e-6)
@@ -208,7 +211,8 @@ def test_nothing_lieba_does_not_refine_changes(tmp_path):
     default) of the written model are the input's."""
     src = REAL / "sfm-92"
     out = tmp_path / "out"
-    lieba.colmap.refine(str(src), str(out), threads=2)
+    with pytest.warns(UserWarning, match="several keypoints"):
+        lieba.colmap.refine(str(src), str(out), threads=2)
     a, b = pycolmap.Reconstruction(str(src)), pycolmap.Reconstruction(str(out))
     assert sorted(a.images) == sorted(b.images) and sorted(a.points3D) == sorted(b.points3D)
     for iid, image in a.images.items():
