@@ -118,6 +118,99 @@ fn refuse_overwriting(inputs: &[&Path], output: &Path, to: Format) -> lieba::Res
     Ok(())
 }
 
+/// The files `lieba solve --output DIR` writes in `DIR` (any input format).
+const SOLVE_OUTPUT_FILES: [&str; 15] = [
+    "cameras.txt",
+    "images.txt",
+    "points3D.txt",
+    "cameras.bin",
+    "images.bin",
+    "points3D.bin",
+    "rigs.txt",
+    "frames.txt",
+    "rigs.bin",
+    "frames.bin",
+    "points.ply",
+    "problem.txt",
+    "bundle.out",
+    "projections.txt",
+    "points.txt",
+];
+
+/// Where `path` would be: its deepest existing ancestor canonicalised,
+/// with the rest of the path after it (`..` taken lexically).
+fn resolve_new(path: &Path) -> Option<PathBuf> {
+    let mut rest = Vec::new();
+    let mut at = path.to_path_buf();
+    loop {
+        if let Ok(p) = at.canonicalize() {
+            let mut out = p;
+            for c in rest.iter().rev() {
+                if *c == std::ffi::OsStr::new("..") {
+                    out.pop();
+                } else if *c != std::ffi::OsStr::new(".") {
+                    out.push(c);
+                }
+            }
+            return Some(out);
+        }
+        let name = at.file_name()?.to_os_string();
+        rest.push(name);
+        at = match at.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+    }
+}
+
+/// Refuses, before anything is read, an output file (`flag`, path) that
+/// is or would write over an input (followed through symbolic links and
+/// `..`), that another output names too, or that the `--output` directory
+/// writes. The error names the flag and the input.
+pub fn refuse_outputs_over_inputs(
+    inputs: &[&Path],
+    outputs: &[(&str, &Path)],
+    output_dir: Option<&Path>,
+) -> lieba::Result<()> {
+    let named = |flag: &str, e: lieba::Error| match e {
+        lieba::Error::InvalidOption(m) => lieba::Error::InvalidOption(format!("{flag} {m}")),
+        e => e,
+    };
+    for (flag, path) in outputs {
+        refuse_overwriting(inputs, path, Format::Bal).map_err(|e| named(flag, e))?;
+    }
+    let resolved: Vec<Option<PathBuf>> = outputs.iter().map(|(_, p)| resolve_new(p)).collect();
+    for i in 0..outputs.len() {
+        for j in i + 1..outputs.len() {
+            if resolved[i].is_some() && resolved[i] == resolved[j] {
+                return Err(lieba::Error::InvalidOption(format!(
+                    "{} {} and {} {} are the same file: each output needs its own",
+                    outputs[i].0,
+                    outputs[i].1.display(),
+                    outputs[j].0,
+                    outputs[j].1.display()
+                )));
+            }
+        }
+    }
+    if let Some(dir) = output_dir.and_then(resolve_new) {
+        for ((flag, path), r) in outputs.iter().zip(&resolved) {
+            let Some(r) = r else { continue };
+            let inside = r.parent() == Some(dir.as_path())
+                && r.file_name()
+                    .is_some_and(|n| SOLVE_OUTPUT_FILES.iter().any(|f| n == *f));
+            if inside || *r == dir {
+                return Err(lieba::Error::InvalidOption(format!(
+                    "{flag} {} is a file that --output {} writes: choose another name",
+                    path.display(),
+                    dir.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Refuses a `solve --output DIR` that would write the refined model over
 /// its input (`DIR/bundle.out`, the COLMAP files in `DIR`, `DIR/problem.txt`),
 /// before anything is read or solved.
@@ -227,17 +320,25 @@ pub fn write_solved(
 /// Writes `scene` to `dir` in `format` (a COLMAP model in `dir` itself, or
 /// `dir/bundle.out`), with `dir/points.ply`.
 pub fn write_scene_to(dir: &Path, format: Format, scene: &Scene) -> lieba::Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| lieba::Error::Io {
-        path: dir.to_path_buf(),
-        source: e,
-    })?;
+    // One unit (lieba::io::write_dir): after a crash the directory holds
+    // the old files or the new ones, never a mix.
+    let warnings = match format {
+        Format::Bundler => {
+            let mut warnings = Vec::new();
+            let more = lieba::io::write_dir(dir, |d| {
+                warnings = lieba::io::write_scene(&d.join("bundle.out"), format, scene)?;
+                lieba::io::write_ply(&d.join("points.ply"), scene)
+            })?;
+            warnings.extend(more);
+            warnings
+        }
+        _ => lieba::io::write_scene_with(dir, format, scene, true)?,
+    };
+    warn(&warnings);
     let out = match format {
         Format::Bundler => dir.join("bundle.out"),
         _ => dir.to_path_buf(),
     };
-    let warnings = lieba::io::write_scene(&out, format, scene)?;
-    warn(&warnings);
-    lieba::io::write_ply(&dir.join("points.ply"), scene)?;
     println!("wrote {} ({format}) and points.ply", out.display());
     Ok(())
 }

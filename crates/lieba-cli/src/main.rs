@@ -305,7 +305,31 @@ fn load(input: &InputArgs, f0: f64) -> lieba::Result<Sequence> {
     lieba::init::from_vgg(&tracks, &projections, f0)
 }
 
+/// Errors of the outputs written after the solve (`--json`, `--covariance`,
+/// `--report`): each is said when it happens and the other outputs,
+/// `--output` among them, are still written; the run then fails with the
+/// first (a failed report never costs the solve).
+static DEFERRED: std::sync::Mutex<Vec<lieba::Error>> = std::sync::Mutex::new(Vec::new());
+
+/// Runs an output's write; a failure is said and deferred ([`DEFERRED`]).
+fn deferred(what: &str, write: impl FnOnce() -> lieba::Result<()>) {
+    if let Err(e) = write() {
+        eprintln!("lieba: error: {what}: {e} (the other outputs are still written)");
+        DEFERRED.lock().unwrap_or_else(|p| p.into_inner()).push(e);
+    }
+}
+
 fn solve(args: SolveArgs) -> lieba::Result<()> {
+    let result = solve_and_write(args);
+    let mut failed = std::mem::take(&mut *DEFERRED.lock().unwrap_or_else(|p| p.into_inner()));
+    result?;
+    match failed.is_empty() {
+        true => Ok(()),
+        false => Err(failed.swap_remove(0)),
+    }
+}
+
+fn solve_and_write(args: SolveArgs) -> lieba::Result<()> {
     let options = args.solver.options.clone();
     if let Some(w) = options.threads_warning() {
         eprintln!(
@@ -313,12 +337,28 @@ fn solve(args: SolveArgs) -> lieba::Result<()> {
             w.replace("threads_exact", "--threads-exact")
         );
     }
-    // Refuse an output that cannot be written before spending the solve: a
-    // file is created and removed beside each.
-    for path in [&args.json, &args.report, &args.covariance]
-        .into_iter()
-        .flatten()
-    {
+    // Refuse an output that would replace an input, that another output
+    // names, or that cannot be written, before spending the solve: a file
+    // is created and removed beside each.
+    let inputs: Vec<&Path> = [
+        &args.input.problem,
+        &args.input.tracks,
+        &args.input.projections,
+    ]
+    .into_iter()
+    .flatten()
+    .map(PathBuf::as_path)
+    .collect();
+    let files: Vec<(&str, &Path)> = [
+        ("--json", &args.json),
+        ("--report", &args.report),
+        ("--covariance", &args.covariance),
+    ]
+    .into_iter()
+    .filter_map(|(flag, p)| p.as_deref().map(|p| (flag, p)))
+    .collect();
+    convert::refuse_outputs_over_inputs(&inputs, &files, args.output.as_deref())?;
+    for (_, path) in &files {
         lieba::io::probe_output(path, false)?;
     }
     if let Some(dir) = &args.output {
@@ -479,27 +519,32 @@ fn solve_reported(
     finish(args, &summary)?;
     if let (Some(path), Some(cov)) = (&args.covariance, &covariance) {
         println!("{}", cov.summary_line());
-        if path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("npz"))
-        {
-            cov.write_npz(path)?;
-        } else {
-            write_json(path, &cov.to_json())?;
-        }
-        if verbosity != Verbosity::Quiet {
-            println!("wrote {}", path.display());
-        }
+        deferred("--covariance", || {
+            if path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("npz"))
+            {
+                cov.write_npz(path)?;
+            } else {
+                write_json(path, &cov.to_json())?;
+            }
+            if verbosity != Verbosity::Quiet {
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        });
     }
     if let (Some(path), Some(initial)) = (&args.report, &initial) {
-        write_report(
-            path,
-            initial.as_ref(),
-            problem,
-            &summary,
-            covariance.as_ref(),
-            verbosity,
-        )?;
+        deferred("--report", || {
+            write_report(
+                path,
+                initial.as_ref(),
+                problem,
+                &summary,
+                covariance.as_ref(),
+                verbosity,
+            )
+        });
     }
     Ok(summary)
 }
@@ -629,12 +674,16 @@ fn finish(args: &SolveArgs, summary: &Summary) -> lieba::Result<()> {
         eprintln!("lieba: warning: {w}");
     }
     if let Some(path) = &args.json {
-        write_json(path, summary)?;
+        deferred("--json", || write_json(path, summary));
     }
     Ok(())
 }
 
 fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
+    if let Some(json) = &args.json {
+        convert::refuse_outputs_over_inputs(&[&args.matches], &[("--json", json)], None)?;
+        lieba::io::probe_output(json, false)?;
+    }
     let (matches, _lines) = lieba::io::read_matches(&args.matches)?;
     let pair = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
     let centre = [args.image_size[0] / 2.0, args.image_size[1] / 2.0];

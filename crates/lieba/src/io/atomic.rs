@@ -104,6 +104,16 @@ pub fn probe(path: &Path, directory: bool) -> Result<()> {
     };
     let mut dir = start;
     while !dir.as_os_str().is_empty() && !dir.is_dir() {
+        // A file where a directory is needed: the path cannot be made.
+        if dir.exists() {
+            return Err(Error::io(
+                path,
+                std::io::Error::new(
+                    std::io::ErrorKind::NotADirectory,
+                    format!("{} is a file, not a directory", dir.display()),
+                ),
+            ));
+        }
         if !directory {
             // A file's directory is not created: it must exist.
             return Err(Error::io(

@@ -149,7 +149,7 @@ fn checked(
 
 /// A directory that holds a model in the other encoding would end up with
 /// two models, and readers (lieba's among them) prefer the binary one.
-fn refuse_other_model(dir: &Path, other: &str) -> Result<()> {
+pub(crate) fn refuse_other_model(dir: &Path, other: &str) -> Result<()> {
     if FILES
         .iter()
         .any(|f| dir.join(format!("{f}.{other}")).exists())

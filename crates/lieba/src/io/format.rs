@@ -140,13 +140,43 @@ pub fn read_scene(path: &Path, format: Format) -> Result<(Scene, Vec<String>)> {
     }
 }
 
-/// Writes a scene in `format` (each file of a directory atomically);
+/// Writes a scene in `format` (a file atomically; a COLMAP directory as one
+/// unit, io/unit.rs: after a crash it holds the old model or the new one);
 /// returns warnings: what the format carries that the scene's source did
 /// not, and so was invented ([`Scene::invented`], colours, keypoint
 /// positions), what the scene has that the format cannot carry, and (BAL)
 /// what the conversion to a BAL problem left out. See
 /// [`conversion_warnings`].
 pub fn write_scene(path: &Path, format: Format, scene: &Scene) -> Result<Vec<String>> {
+    write_scene_with(path, format, scene, false)
+}
+
+/// As [`write_scene`]; with `ply`, a directory format also holds
+/// `points.ply`, written in the same unit.
+pub fn write_scene_with(
+    path: &Path,
+    format: Format,
+    scene: &Scene,
+    ply: bool,
+) -> Result<Vec<String>> {
+    // A model in the other encoding is not replaced (the unit's write would
+    // replace it): refused by name before anything is written.
+    match format {
+        Format::Colmap => colmap::refuse_other_model(path, "bin")?,
+        Format::ColmapBin => colmap::refuse_other_model(path, "txt")?,
+        _ => {}
+    }
+    if ply && format.is_directory() {
+        let mut warnings = conversion_warnings(scene, format);
+        warnings.extend(super::unit::write_dir(path, |d| {
+            match format {
+                Format::Colmap => colmap::write_colmap_text(d, scene)?,
+                _ => colmap::write_colmap_binary(d, scene)?,
+            }
+            write_ply(&d.join("points.ply"), scene)
+        })?);
+        return Ok(warnings);
+    }
     let mut warnings = conversion_warnings(scene, format);
     match format {
         Format::Bal => {
@@ -154,8 +184,12 @@ pub fn write_scene(path: &Path, format: Format, scene: &Scene) -> Result<Vec<Str
             bal::write_bal(path, &problem)?;
             warnings.extend(more);
         }
-        Format::Colmap => colmap::write_colmap_text(path, scene)?,
-        Format::ColmapBin => colmap::write_colmap_binary(path, scene)?,
+        Format::Colmap => warnings.extend(super::unit::write_dir(path, |d| {
+            colmap::write_colmap_text(d, scene)
+        })?),
+        Format::ColmapBin => warnings.extend(super::unit::write_dir(path, |d| {
+            colmap::write_colmap_binary(d, scene)
+        })?),
         Format::Bundler => bundler::write_bundler(path, scene)?,
         Format::Ply => write_ply(path, scene)?,
     }

@@ -15,6 +15,7 @@ pub(crate) mod output;
 pub mod rigs;
 pub(crate) mod scene;
 pub(crate) mod text;
+pub(crate) mod unit;
 pub(crate) mod vgg;
 
 use crate::error::Result;
@@ -27,7 +28,9 @@ pub use colmap::{
 pub use colmap_problem::{
     scene_model, visit_colmap, ColmapKind, ColmapProblem, ImageCamera, VisitColmap,
 };
-pub use format::{conversion_warnings, read_scene, write_ply, write_scene, Format};
+pub use format::{
+    conversion_warnings, read_scene, write_ply, write_scene, write_scene_with, Format,
+};
 pub use matches::{parse_matches, read_matches};
 pub use npz::{write_npz, NpyArray};
 pub use output::write_reconstruction;
@@ -35,6 +38,7 @@ pub use scene::{
     matrix_to_quaternion, quaternion_to_matrix, BalMapping, ColmapModel, Invented, Keypoint,
     Reprojection, Scene, SceneCamera, SceneImage, ScenePoint, TrackElement,
 };
+pub use unit::write_dir;
 pub use vgg::{parse_projections, parse_tracks, read_projections, read_tracks, Tracks};
 
 /// Writes a file atomically: a temporary name in the same directory, then a

@@ -12,7 +12,7 @@
 
 use super::atomic;
 use crate::camera::KanataniCamera;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::problem::Problem;
 use std::fmt::Write;
 use std::path::Path;
@@ -24,7 +24,6 @@ pub fn write_reconstruction(
     problem: &Problem<KanataniCamera>,
     track_rows: &[usize],
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut cams = String::from(
         "# lieba cameras: frame f u0 v0 tx ty tz r11 r12 r13 r21 r22 r23 r31 r32 r33\n\
          # t = optical centre, R columns = camera axes, world frame; x = f*(r1.d)/(r3.d)+u0, d = X-t\n",
@@ -53,10 +52,13 @@ pub fn write_reconstruction(
         let _ = writeln!(pts, "{row} {:e} {:e} {:e}", x[0], x[1], x[2]);
     }
     let ply = format_ply(&problem.points, None, "lieba refined points");
-    atomic::write(&dir.join("cameras.txt"), cams.as_bytes())?;
-    atomic::write(&dir.join("projections.txt"), proj.as_bytes())?;
-    atomic::write(&dir.join("points.txt"), pts.as_bytes())?;
-    atomic::write(&dir.join("points.ply"), ply.as_bytes())?;
+    // The four files as one unit (io/unit.rs).
+    super::unit::write_dir(dir, |d| {
+        atomic::write(&d.join("cameras.txt"), cams.as_bytes())?;
+        atomic::write(&d.join("projections.txt"), proj.as_bytes())?;
+        atomic::write(&d.join("points.txt"), pts.as_bytes())?;
+        atomic::write(&d.join("points.ply"), ply.as_bytes())
+    })?;
     Ok(())
 }
 
