@@ -408,6 +408,17 @@ fn solve_colmap(
             input.display()
         )));
     }
+    // The refined model never replaces its input (through links and `..`).
+    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) {
+        if a == b {
+            return Err(PyValueError::new_err(format!(
+                "output {} is the input {}: writing it would replace what is read; choose \
+                 another output",
+                output.display(),
+                input.display()
+            )));
+        }
+    }
     lieba::io::probe_output(&output, true).map_err(to_py)?;
     let (mut scene, mut warnings) = py
         .detach(|| lieba::io::read_scene(&input, format))

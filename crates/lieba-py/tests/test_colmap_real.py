@@ -226,3 +226,14 @@ def test_nothing_lieba_does_not_refine_changes(tmp_path):
     for cid, camera in a.cameras.items():
         pp = list(camera.principal_point_idxs())
         assert list(np.asarray(camera.params)[pp]) == list(np.asarray(b.cameras[cid].params)[pp])
+
+
+def test_refine_never_writes_over_its_input(tmp_path):
+    src = tmp_path / "model"
+    shutil.copytree(REAL / "video-7", src, ignore=shutil.ignore_patterns("images"))
+    before = {p.name: p.read_bytes() for p in src.iterdir()}
+    for out in (src, tmp_path / "sub" / ".." / "model"):
+        (tmp_path / "sub").mkdir(exist_ok=True)
+        with pytest.raises(ValueError, match="is the input"):
+            lieba.colmap.refine(str(src), str(out), threads=1)
+    assert {p.name: p.read_bytes() for p in src.iterdir()} == before

@@ -285,8 +285,9 @@ impl Chunk {
 /// keypoint i's Triggs-corrected factor and residual (Aᵢ = I, r̃ᵢ = rᵢ
 /// without a loss: L = √n·I). Then JᵀM J and Jᵀb, the Gauss–Newton blocks
 /// and gradient, are the sums of the keypoints' own, exactly, and so is
-/// the model's decrease ρ̃ᵀJ̃Δ + ½‖J̃Δ‖².
-#[inline(always)]
+/// the model's decrease ρ̃ᵀJ̃Δ + ½‖J̃Δ‖². Out of line: only blocks of
+/// several keypoints call it, and the evaluation's loop stays as it was.
+#[inline(never)]
 fn combine_keypoints(
     kps: &[[f64; 2]],
     pred: [f64; 2],
