@@ -123,17 +123,12 @@ def synthesized_with_repeats():
 
 
 
-@pytest.fixture(scope="module", params=["video-7", "sfm-92", "synthesized-repeats"])
-def model(request):
-    if request.param == "synthesized-repeats":
-        return request.param, synthesized_with_repeats()
-    return request.param, pycolmap.Reconstruction(str(REAL / request.param))
-
-
-def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
-    name, rec = model
-    assert repeated_keypoints(rec) > 0, name
-    sq0, n = squared(rec)
+def both_adjusters(rec):
+    """(Ceres' initial cost, its residual blocks, COLMAP's refined copy,
+    lieba's refined copy, lieba's summary, lieba's notes) for `rec`:
+    pycolmap.bundle_adjustment with its defaults (function tolerance 1e-10,
+    2 threads) and lieba.colmap.bundle_adjustment with the same options."""
+    sq0, _ = squared(rec)
     initial_cost, blocks = ceres_start(rec)
     # Our own sum is Ceres' (a check of this test's arithmetic).
     assert initial_cost == pytest.approx(0.5 * sq0, rel=1e-12)
@@ -145,6 +140,21 @@ def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
     pycolmap.bundle_adjustment(theirs, options)
     with pytest.warns(UserWarning) as said:
         summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
+    return initial_cost, blocks, theirs, ours, summary, [str(w.message) for w in said]
+
+
+@pytest.fixture(scope="module", params=["video-7", "sfm-92", "synthesized-repeats"])
+def model(request):
+    if request.param == "synthesized-repeats":
+        return request.param, synthesized_with_repeats()
+    return request.param, pycolmap.Reconstruction(str(REAL / request.param))
+
+
+def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
+    name, rec = model
+    assert repeated_keypoints(rec) > 0, name
+    sq0, n = squared(rec)
+    initial_cost, blocks, theirs, ours, summary, notes = both_adjusters(rec)
     # 1. COLMAP's residuals and cost at the start.
     assert summary.num_observations == blocks == n, name
     assert summary.initial_cost_px2 == pytest.approx(initial_cost, rel=1e-9), name
@@ -158,7 +168,6 @@ def test_the_same_residuals_cost_and_rms_as_colmap_and_no_worse(model):
     colmap_sq, _ = squared(theirs)
     assert math.sqrt(sq / n) <= math.sqrt(colmap_sq / n) * (1 + 1e-6), (name, sq, colmap_sq)
     # lieba says what was done with the repeated keypoints.
-    notes = [str(w.message) for w in said]
     assert any("several keypoints" in w and "residual of its own" in w for w in notes), notes
 
 
@@ -170,18 +179,10 @@ def test_a_point_behind_its_cameras_counts_as_colmap_counts_it():
     image = rec.images[rec.reg_image_ids()[0]]
     pid = next(p.point3D_id for p in image.points2D if p.has_point3D())
     rec.points3D[pid].xyz = image.projection_center() - 2 * image.cam_from_world().rotation.matrix()[2]
-    sq0, n = squared(rec)
-    initial_cost, blocks = ceres_start(rec)
-    assert initial_cost == pytest.approx(0.5 * sq0, rel=1e-12)
-    theirs, ours = pycolmap.Reconstruction(rec), pycolmap.Reconstruction(rec)
-    options = pycolmap.BundleAdjustmentOptions()
-    options.print_summary = False
-    pycolmap.bundle_adjustment(theirs, options)
-    with pytest.warns(UserWarning) as said:
-        summary = lieba.colmap.bundle_adjustment(ours, options, threads=2)
+    _, n = squared(rec)
+    initial_cost, blocks, theirs, ours, summary, notes = both_adjusters(rec)
     assert summary.num_observations == blocks == n == 2616
     assert summary.initial_cost_px2 == pytest.approx(initial_cost, rel=1e-9)
-    notes = [str(w.message) for w in said]
     assert any("behind the camera" in w and "residual is 0" in w for w in notes), notes
     sq, _ = squared(ours)
     assert summary.final_cost_px2 == pytest.approx(0.5 * sq, rel=1e-9)
