@@ -260,9 +260,10 @@ fn a_writer_killed_at_any_instant_leaves_the_old_model_or_the_new() {
     let new = model_of(&reference).unwrap();
     assert_ne!(old, new);
     let (mut saw_old, mut saw_new) = (0, 0);
-    // Kill a writer at many instants, from 0.2 to 1.6 times a whole run
-    // (during the solve, during the write, after it), then look: the old
-    // model or the new, and nothing else.
+    // Kill a writer at many instants, from 0.1 to 3 times a whole run
+    // (during the solve, during the write, after it: the latest leave room
+    // for a loaded machine), then look: the old model or the new, and
+    // nothing else.
     for k in 0..40u32 {
         let mut child = Command::new(env!("CARGO_BIN_EXE_lieba"))
             .args([
@@ -278,7 +279,7 @@ fn a_writer_killed_at_any_instant_leaves_the_old_model_or_the_new() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(whole.mul_f64(0.2 + 1.4 * f64::from(k) / 39.0));
+        std::thread::sleep(whole.mul_f64(0.1 + 2.9 * f64::from(k) / 39.0));
         let _ = child.kill();
         let _ = child.wait();
         let now = model_of(&out).expect("the model directory lost a file");

@@ -130,9 +130,12 @@ def test_index_and_value_errors():
     c = cams.copy(); c[2, 6] = 2.0
     with pytest.raises(ValueError, match=r"cameras\[2\]: R is not a rotation"):
         lieba.Problem(c, pts, obs)
+    # A repeated observation is a second residual of its camera and point.
     o = np.vstack([obs, obs[:1]])
-    with pytest.raises(ValueError, match="observes point 0 twice"):
-        lieba.Problem(cams, pts, o)
+    twice = lieba.Problem(cams, pts, o)
+    assert len(twice.observations) == len(obs) + 1
+    once, alone = lieba.Problem(cams, pts, obs), lieba.Problem(cams, pts, obs[:1])
+    assert twice.cost_px2() == pytest.approx(once.cost_px2() + alone.cost_px2(), rel=1e-12)
     with pytest.raises(ValueError, match="linear_solver 'pcg': expected auto, dense, sparse or iterative"):
         lieba.solve(lieba.Problem(cams, pts, obs), linear_solver="pcg")
     with pytest.raises(ValueError, match="unknown loss 'tukey'"):
