@@ -353,3 +353,50 @@ fn a_second_writer_into_the_same_output_is_refused() {
     assert!(e.contains("another process is writing this output"), "{e}");
     drop(f);
 }
+
+/// The bundled Maupertuis model in `dir` with line `line` (1-based) of
+/// `file` replaced by `with`.
+fn edited_model(dir: &Path, file: &str, line: usize, with: &str) -> PathBuf {
+    let model = copy(&data("colmap-maupertuis"), dir);
+    let text = std::fs::read_to_string(model.join(file)).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    lines[line - 1] = with.to_string();
+    std::fs::write(model.join(file), lines.join("\n") + "\n").unwrap();
+    model
+}
+
+#[test]
+fn inputs_that_are_not_cameras_are_refused_with_file_and_line() {
+    let cases = [
+        (
+            "cameras.txt",
+            4,
+            "1 SIMPLE_PINHOLE 0 1079 1847.53 959.5 539.5",
+            "image size 0 x 1079",
+        ),
+        (
+            "cameras.txt",
+            4,
+            "1 SIMPLE_PINHOLE 1919 1079 -1847.53 959.5 539.5",
+            "focal length -1847.53",
+        ),
+        (
+            "images.txt",
+            5,
+            "4 5 5 5 5 -7.96417 -4.99505 4.3645 1 03.jpg",
+            "has norm 10, not 1",
+        ),
+    ];
+    for (k, (file, line, with, what)) in cases.iter().enumerate() {
+        let d = scratch(&format!("not-a-camera-{k}"));
+        let model = edited_model(&d, file, *line, with);
+        let o = lieba(&["solve", model.to_str().unwrap(), "--quiet"]);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{file}: {e}");
+        assert!(e.contains(what), "{file}: {e}");
+        assert!(
+            e.contains(file) && e.contains(&format!("line {line}")),
+            "{file}: {e}"
+        );
+    }
+}

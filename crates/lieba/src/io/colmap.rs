@@ -490,6 +490,11 @@ fn read_records<T: Record>(r: &mut impl Reader) -> Result<(Vec<T>, Vec<Location>
     Ok((records, locations))
 }
 
+/// How far from 1 an image's quaternion's norm may be: text models round
+/// each component (COLMAP writes 17 digits, others fewer; the Maupertuis
+/// model's are off by 3.9e-7).
+pub(crate) const QUATERNION_TOLERANCE: f64 = 1e-3;
+
 impl Record for SceneCamera {
     // id, model, width, height and at least 2 parameters.
     const KIND: &'static Kind = &Kind {
@@ -505,10 +510,32 @@ impl Record for SceneCamera {
         let width = r.value(&Column("WIDTH"))?;
         let height = r.value(&Column("HEIGHT"))?;
         let n = model.num_params();
-        let params = (0..n)
+        let params: Vec<f64> = (0..n)
             .map(|j| r.f64(&Field::Param(j, n, model)))
             .collect::<Result<_>>()?;
         r.end_record(&format!("the {n} parameters of {}", model.name()))?;
+        // Not a camera: an image without size, a focal length that is not
+        // positive (COLMAP's models image nothing then).
+        if width == 0 || height == 0 {
+            return Err(r.error(
+                At::Record,
+                &format!("camera {id}: image size {width} x {height}; a camera's width and height are positive"),
+            ));
+        }
+        if let Some(&k) = model
+            .focal_length_idxs()
+            .iter()
+            .find(|&&k| !(params[k] > 0.0))
+        {
+            return Err(r.error(
+                At::Record,
+                &format!(
+                    "camera {id}: focal length {} ({} parameter {k}); a focal length is positive",
+                    params[k],
+                    model.name()
+                ),
+            ));
+        }
         Ok(SceneCamera {
             id,
             model,
@@ -536,6 +563,20 @@ impl Record for SceneImage {
         }
         if q.iter().all(|v| *v == 0.0) {
             return Err(r.error(At::Record, "the quaternion is zero, not a rotation"));
+        }
+        // A rotation's quaternion has norm 1; a text model rounds it (to
+        // 1e-7 or so), which is normalised away. Beyond QUATERNION_TOLERANCE
+        // it is not a rotation that was rounded.
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !((norm - 1.0).abs() <= QUATERNION_TOLERANCE) {
+            return Err(r.error(
+                At::Record,
+                &format!(
+                    "image {id}: the quaternion ({}, {}, {}, {}) has norm {norm}, not 1 (to \
+                     {QUATERNION_TOLERANCE}): not the rotation of an image",
+                    q[0], q[1], q[2], q[3]
+                ),
+            ));
         }
         let mut t = [0.0; 3];
         for (v, name) in t.iter_mut().zip(["TX", "TY", "TZ"]) {
