@@ -137,7 +137,20 @@ fn random_scene(seed: u64, kind: Kind) -> Scene {
             ]),
         };
         let params = match kind {
-            Kind::Colmap => (0..model.num_params()).map(|_| rng.any_f64()).collect(),
+            // Any numbers, but a camera's: its focal lengths positive (the
+            // readers refuse others).
+            Kind::Colmap => (0..model.num_params())
+                .map(|k| {
+                    let v = rng.any_f64();
+                    if !model.focal_length_idxs().contains(&k) {
+                        v
+                    } else if v == 0.0 {
+                        1.0
+                    } else {
+                        v.abs()
+                    }
+                })
+                .collect(),
             Kind::Bal => {
                 let f = rng.range(300.0, 1500.0);
                 let c = [rng.range(100.0, 700.0), rng.range(100.0, 500.0)];
@@ -156,9 +169,9 @@ fn random_scene(seed: u64, kind: Kind) -> Scene {
             width: if rng.chance(0.2) {
                 u64::MAX
             } else {
-                rng.below(10_000)
+                1 + rng.below(10_000)
             },
-            height: rng.below(10_000),
+            height: 1 + rng.below(10_000),
             params,
         });
     }
@@ -172,10 +185,15 @@ fn random_scene(seed: u64, kind: Kind) -> Scene {
     };
     for id in image_ids {
         let q = match kind {
+            // Any direction, of norm 1 to rounding (the readers refuse a
+            // quaternion far from unit norm).
             Kind::Colmap => loop {
                 let q = [0; 4].map(|_| rng.any_f64());
-                if q.iter().any(|v| *v != 0.0) {
-                    break q;
+                let big = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if big > 0.0 && big.is_finite() {
+                    let q = q.map(|v| v / big);
+                    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    break q.map(|v| v / n);
                 }
             },
             Kind::Bal => {
