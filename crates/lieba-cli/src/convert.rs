@@ -118,24 +118,10 @@ fn refuse_overwriting(inputs: &[&Path], output: &Path, to: Format) -> lieba::Res
     Ok(())
 }
 
-/// The files `lieba solve --output DIR` writes in `DIR` (any input format).
-const SOLVE_OUTPUT_FILES: [&str; 15] = [
-    "cameras.txt",
-    "images.txt",
-    "points3D.txt",
-    "cameras.bin",
-    "images.bin",
-    "points3D.bin",
-    "rigs.txt",
-    "frames.txt",
-    "rigs.bin",
-    "frames.bin",
-    "points.ply",
-    "problem.txt",
-    "bundle.out",
-    "projections.txt",
-    "points.txt",
-];
+/// The files `lieba solve --output DIR` writes in `DIR` beside a model's
+/// own ([`lieba::io::MODEL_FILES`]), by input format.
+const OTHER_OUTPUT_FILES: [&str; 4] =
+    ["problem.txt", "bundle.out", "projections.txt", "points.txt"];
 
 /// Where `path` would be: its deepest existing ancestor canonicalised,
 /// with the rest of the path after it (`..` taken lexically).
@@ -197,8 +183,10 @@ pub fn refuse_outputs_over_inputs(
         for ((flag, path), r) in outputs.iter().zip(&resolved) {
             let Some(r) = r else { continue };
             let inside = r.parent() == Some(dir.as_path())
-                && r.file_name()
-                    .is_some_and(|n| SOLVE_OUTPUT_FILES.iter().any(|f| n == *f));
+                && r.file_name().is_some_and(|n| {
+                    let ours = |f: &&str| n == *f;
+                    lieba::io::MODEL_FILES.iter().any(ours) || OTHER_OUTPUT_FILES.iter().any(ours)
+                });
             if inside || *r == dir {
                 return Err(lieba::Error::InvalidOption(format!(
                     "{flag} {} is a file that --output {} writes: choose another name",

@@ -226,6 +226,21 @@ fn a_report_that_fails_does_not_cost_the_model() {
     assert!(json.exists(), "{e}");
 }
 
+/// `lieba solve` of the bundled Maupertuis model into `out`, one thread.
+fn solve_maupertuis_into(out: &Path) -> Vec<String> {
+    let model = data("colmap-maupertuis");
+    [
+        "solve",
+        model.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+    ]
+    .into_iter()
+    .chain(["--threads", "1", "--quiet"])
+    .map(String::from)
+    .collect()
+}
+
 /// The model `dir` as pycolmap would see it: the three files' contents.
 fn model_of(dir: &Path) -> Option<[Vec<u8>; 3]> {
     let f = |n: &str| std::fs::read(dir.join(n)).ok();
@@ -246,15 +261,7 @@ fn a_writer_killed_at_any_instant_leaves_the_old_model_or_the_new() {
     // The new model: what one complete write gives.
     let reference = d.join("reference");
     let started = std::time::Instant::now();
-    let o = lieba(&[
-        "solve",
-        data("colmap-maupertuis").to_str().unwrap(),
-        "--output",
-        reference.to_str().unwrap(),
-        "--threads",
-        "1",
-        "--quiet",
-    ]);
+    let o = lieba(&solve_maupertuis_into(&reference));
     assert!(o.status.success(), "{}", stderr(&o));
     let whole = started.elapsed();
     let new = model_of(&reference).unwrap();
@@ -266,15 +273,7 @@ fn a_writer_killed_at_any_instant_leaves_the_old_model_or_the_new() {
     // nothing else.
     for k in 0..40u32 {
         let mut child = Command::new(env!("CARGO_BIN_EXE_lieba"))
-            .args([
-                "solve",
-                data("colmap-maupertuis").to_str().unwrap(),
-                "--output",
-                out.to_str().unwrap(),
-                "--threads",
-                "1",
-                "--quiet",
-            ])
+            .args(solve_maupertuis_into(&out))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -303,15 +302,7 @@ fn a_writer_killed_at_any_instant_leaves_the_old_model_or_the_new() {
         }
     }
     // The next complete write removes what the killed ones left.
-    let o = lieba(&[
-        "solve",
-        data("colmap-maupertuis").to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--threads",
-        "1",
-        "--quiet",
-    ]);
+    let o = lieba(&solve_maupertuis_into(&out));
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(model_of(&out).unwrap(), new);
     let left: Vec<_> = std::fs::read_dir(&d)
@@ -339,15 +330,7 @@ fn a_second_writer_into_the_same_output_is_refused() {
         unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) },
         0
     );
-    let o = lieba(&[
-        "solve",
-        data("colmap-maupertuis").to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--threads",
-        "1",
-        "--quiet",
-    ]);
+    let o = lieba(&solve_maupertuis_into(&out));
     let e = stderr(&o);
     assert!(!o.status.success(), "{e}");
     assert!(e.contains("another process is writing this output"), "{e}");

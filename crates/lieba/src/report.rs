@@ -337,8 +337,7 @@ fn escape(s: &str) -> String {
 /// camera's repeats included, in the problem's order), NaN where the point
 /// is behind the camera.
 fn residual_norms<C: CameraModel>(p: &Problem<C>) -> Vec<f64> {
-    p.all_observations()
-        .iter()
+    p.iter_observations()
         .map(|o| {
             p.cameras[o.camera as usize]
                 .project(&p.points[o.point as usize])
@@ -695,7 +694,7 @@ fn histograms<C: CameraModel>(
     });
     let nc = p.num_cameras();
     let mut per = vec![vec![0u64; HISTOGRAM_BINS]; nc];
-    for (o, &r) in p.all_observations().iter().zip(after) {
+    for (o, &r) in p.iter_observations().zip(after) {
         if r.is_finite() {
             per[o.camera as usize][bin(r)] += 1;
         }

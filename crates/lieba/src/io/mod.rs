@@ -38,7 +38,7 @@ pub use scene::{
     matrix_to_quaternion, quaternion_to_matrix, BalMapping, ColmapModel, Invented, Keypoint,
     Reprojection, Scene, SceneCamera, SceneImage, ScenePoint, TrackElement,
 };
-pub use unit::write_dir;
+pub use unit::{write_dir, MODEL_FILES};
 pub use vgg::{parse_projections, parse_tracks, read_projections, read_tracks, Tracks};
 
 /// Writes a file atomically: a temporary name in the same directory, then a

@@ -213,7 +213,7 @@ pub fn write_dir(dir: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<V
 /// The files of a model (either encoding) and its point cloud: the new
 /// unit replaces them all, so an old text model is not kept beside a new
 /// binary one.
-const MODEL_FILES: [&str; 11] = [
+pub const MODEL_FILES: [&str; 11] = [
     "cameras.txt",
     "images.txt",
     "points3D.txt",
