@@ -430,3 +430,17 @@ def update_reconstruction(rec: Any, result_problem: Any, mapping: ColmapMapping)
     for j, pid in enumerate(mapping.point3D_ids):
         rec.points3D[pid].xyz = pts[j]
     rec.update_point_3d_errors()
+
+
+def incremental_mapping(database_path: Any, image_path: Any, output_path: Any,
+                        options: Any = None, input_path: Any = "", *args: Any,
+                        **kwargs: Any) -> Dict[int, Any]:
+    """``pycolmap.incremental_mapping`` with lieba doing the global bundle
+    adjustments: the same arguments and result. See
+    :func:`lieba.mapping.incremental_mapping` and docs/mapping.md."""
+    from .mapping import incremental_mapping as _incremental_mapping
+    return _incremental_mapping(database_path, image_path, output_path, options, input_path,
+                                *args, **kwargs)
+
+
+__all__.append("incremental_mapping")
