@@ -104,7 +104,7 @@ def _open_database(pycolmap: Any, path: str) -> Any:
         raise MappingError(f"database {path} is not a COLMAP database (not an SQLite file)")
     try:
         database = pycolmap.Database.open(path)
-        database.num_images  # noqa: B018 - the tables must be readable
+        database.num_images()  # the tables must be readable
     except Exception as exc:  # pycolmap raises its own types
         raise MappingError(f"database {path} cannot be read as a COLMAP database: {exc}") from None
     return database
