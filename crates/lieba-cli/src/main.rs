@@ -256,6 +256,16 @@ struct BenchArgs {
 /// Set by the first Ctrl-C of a solve.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// Set when a finished solve doubts its result (`Summary::doubts`: a stop
+/// at max_iterations, no step found, a fit far beyond pixel noise,
+/// collapsed focal lengths, receding points): the outputs are written and
+/// the exit status is 3.
+static DOUBTFUL: AtomicBool = AtomicBool::new(false);
+
+/// The exit status of a run that wrote its outputs but whose result the
+/// summary doubts (README, "Exit status").
+const EXIT_DOUBTFUL: u8 = 3;
+
 fn main() -> ExitCode {
     // Output piped into `head` and the like: end quietly when the reader
     // goes away (SIGPIPE's default), instead of failing on every print.
@@ -278,6 +288,7 @@ fn main() -> ExitCode {
         // Interrupted runs wrote their results; the exit code says they
         // did not finish (128 + SIGINT, as shells do).
         Ok(()) if INTERRUPTED.load(Ordering::SeqCst) => ExitCode::from(130),
+        Ok(()) if DOUBTFUL.load(Ordering::SeqCst) => ExitCode::from(EXIT_DOUBTFUL),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             match alloc::threads_under_limit(&e) {
@@ -670,13 +681,26 @@ fn write_report(
 
 fn finish(args: &SolveArgs, summary: &Summary) -> lieba::Result<()> {
     print!("{}", summary.full());
-    for w in summary.warnings() {
-        eprintln!("lieba: warning: {w}");
-    }
+    warn_of(summary);
     if let Some(path) = &args.json {
         deferred("--json", || write_json(path, summary));
     }
     Ok(())
+}
+
+/// Says the summary's warnings on stderr; with doubts about the result,
+/// the run ends with [`EXIT_DOUBTFUL`].
+fn warn_of(summary: &Summary) {
+    for w in summary.warnings() {
+        eprintln!("lieba: warning: {w}");
+    }
+    if !summary.doubts().is_empty() {
+        DOUBTFUL.store(true, Ordering::SeqCst);
+        eprintln!(
+            "lieba: the result is doubtful ({}); the outputs are written, exit status {EXIT_DOUBTFUL}",
+            lieba::counted(summary.doubts().len(), "doubt")
+        );
+    }
 }
 
 fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
@@ -712,11 +736,10 @@ fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
     }
     if !args.quiet {
         println!("{} correspondences", matches.len());
-        let f = |v: Option<f64>| v.map_or("imaginary".to_string(), |v| format!("{v:.4}"));
         println!(
             "focal lengths from the 8-point F: {}, {} px (started from {:.4}, {:.4})",
-            f(r.focal_from_f[0]),
-            f(r.focal_from_f[1]),
+            focal_or_imaginary(r.focal_from_f[0]),
+            focal_or_imaginary(r.focal_from_f[1]),
             r.focal_initial[0],
             r.focal_initial[1]
         );
@@ -727,6 +750,7 @@ fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
         }
     }
     print!("{}", r.summary.full());
+    warn_of(&r.summary);
     let cams = &r.problem.cameras;
     println!(
         "  focal        {:.6}, {:.6} px after bundle adjustment",
@@ -762,6 +786,11 @@ fn two_view(args: TwoViewArgs) -> lieba::Result<()> {
     Ok(())
 }
 
+/// A focal length from F, or "imaginary" where Bougnoux's formula has none.
+fn focal_or_imaginary(f: Option<f64>) -> String {
+    f.map_or("imaginary".to_string(), |v| format!("{v:.6}"))
+}
+
 fn experiment_two_view(args: ExperimentArgs) -> lieba::Result<()> {
     let options = lieba::paper::experiment::ExperimentOptions {
         sigma: args.sigma,
@@ -794,12 +823,13 @@ fn experiment_two_view(args: ExperimentArgs) -> lieba::Result<()> {
         fmt(&first.optimal_f_e_px)
     );
     println!(
-        "  |e_BA - e_F|/e_F = {:.3e}, |F_BA - F_opt| = {:.3e}, focal BA {:.6} {:.6}, from F {:?}, rotation diff {:.3e} rad, translation diff {:.3e} rad",
+        "  |e_BA - e_F|/e_F = {:.3e}, |F_BA - F_opt| = {:.3e}, focal BA {:.6} {:.6}, from F {} {}, rotation diff {:.3e} rad, translation diff {:.3e} rad",
         first.e_relative_difference,
         first.f_distance,
         first.focal_ba[0],
         first.focal_ba[1],
-        first.focal_optimal_f,
+        focal_or_imaginary(first.focal_optimal_f[0]),
+        focal_or_imaginary(first.focal_optimal_f[1]),
         first.rotation_difference,
         first.translation_difference
     );

@@ -181,7 +181,7 @@ pub fn solve_distributed<'py>(
 ) -> PyResult<(
     String,
     Option<&'static str>,
-    Vec<String>,
+    Vec<(String, bool)>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyBytes>,
     Bound<'py, PyDict>,
@@ -217,8 +217,7 @@ pub fn solve_distributed<'py>(
         ),
         _ => (wire.clone(), d.cameras.first().map_or(0, Vec::len)),
     };
-    let mut warnings: Vec<String> = options.threads_warning().into_iter().collect();
-    warnings.extend(d.summary.warnings());
+    let warnings = crate::notes(options.threads_warning().into_iter().collect(), &d.summary);
     let json =
         serde_json::to_string(&d.summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let stats = PyDict::new(py);

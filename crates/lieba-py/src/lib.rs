@@ -396,7 +396,7 @@ fn solve_colmap(
     options: &Bound<'_, PyDict>,
     format: Option<String>,
     callback: Option<Py<PyAny>>,
-) -> PyResult<(String, Option<&'static str>, Vec<String>)> {
+) -> PyResult<(String, Option<&'static str>, Vec<(String, bool)>)> {
     let options = options_from(options)?;
     let format = match format {
         Some(f) => f.parse::<lieba::io::Format>().map_err(to_py)?,
@@ -460,9 +460,21 @@ fn solve_colmap(
         lieba::io::write_scene(&output, format, &scene).map(|w| warnings.extend(w))
     })
     .map_err(to_py)?;
-    warnings.extend(summary.warnings());
     let json = serde_json::to_string(&summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok((json, stop, warnings))
+    Ok((json, stop, notes(warnings, &summary)))
+}
+
+/// What the Python wrapper says with `warnings.warn`: `setup`'s and the
+/// summary's warnings as (text, false), the summary's doubts about the
+/// result as (text, true) (issued as `lieba.ResultWarning`).
+pub(crate) fn notes(setup: Vec<String>, summary: &Summary) -> Vec<(String, bool)> {
+    let all = summary.warnings();
+    let plain = all.len() - summary.doubts().len();
+    setup
+        .into_iter()
+        .map(|w| (w, false))
+        .chain(all.into_iter().enumerate().map(|(i, w)| (w, i >= plain)))
+        .collect()
 }
 
 fn record_dict<'py>(py: Python<'py>, r: &IterationRecord) -> PyResult<Bound<'py, PyDict>> {
@@ -491,7 +503,7 @@ fn solve(
     options: &Bound<'_, PyDict>,
     callback: Option<Py<PyAny>>,
     report: Option<std::path::PathBuf>,
-) -> PyResult<(PyProblem, String, Option<&'static str>, Vec<String>)> {
+) -> PyResult<(PyProblem, String, Option<&'static str>, Vec<(String, bool)>)> {
     let options = options_from(options)?;
     if let Some(name) = options.colmap_only_set() {
         return Err(PyValueError::new_err(format!(
@@ -523,10 +535,8 @@ fn solve(
         })
         .map_err(to_py)?;
     }
-    let mut warnings = warnings;
-    warnings.extend(summary.warnings());
     let json = serde_json::to_string(&summary).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok((out, json, stop, warnings))
+    Ok((out, json, stop, notes(warnings, &summary)))
 }
 
 /// The covariance of `problem`'s parameters at their values, as the CLI's

@@ -46,6 +46,7 @@ mod schur;
 mod linear;
 // The minimizer and what it reports:
 mod summary;
+mod verdict;
 mod strategy;
 mod lm;
 // Past one machine: the same LM over shards of the points.
@@ -71,7 +72,7 @@ pub use loss::Loss;
 pub use options::{
     GaugeAxis, GaugeMethod, LinearSolver, Options, Preconditioner, Refine, Strategy,
 };
-pub use problem::{Observation, Problem};
+pub use problem::{InputNames, Observation, Problem};
 pub use simd::level as simd_level;
 pub use summary::{IterationRecord, Seconds, StopMeasure, Summary, Termination};
 pub use words::counted;

@@ -54,6 +54,87 @@ pub struct Problem<C: CameraModel> {
     /// Which parameters several cameras share; `None`: every camera's
     /// parameters are its own (the paper's and BAL's cameras).
     pub(crate) layout: Option<Layout>,
+    /// What the input calls the cameras and points, for errors
+    /// ([`Problem::set_input_names`]); `None`: their 0-based indices.
+    names: Option<std::sync::Arc<InputNames>>,
+}
+
+/// What an input calls a problem's cameras and points, and where they are:
+/// errors about camera i or point j name them so ("point 942 of
+/// problem.txt (line 8123)"), never by lieba's 0-based index, which
+/// differs where the reader dropped or renumbered.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct InputNames {
+    /// The input file or model directory (empty: not said).
+    pub file: std::path::PathBuf,
+    /// The input's word for a camera ("camera", "image") and a point
+    /// ("point", "point3D").
+    pub camera_word: &'static str,
+    pub point_word: &'static str,
+    /// Per camera and per point, the input's id (empty: the index).
+    pub camera_ids: Vec<u64>,
+    pub point_ids: Vec<u64>,
+    /// Per camera and per point, the line where it is given (empty: none).
+    pub camera_lines: Vec<u32>,
+    pub point_lines: Vec<u32>,
+}
+
+impl InputNames {
+    fn name(&self, word: &str, i: usize, ids: &[u64], lines: &[u32]) -> String {
+        let id = ids.get(i).copied().unwrap_or(i as u64);
+        let mut out = format!("{word} {id}");
+        if !self.file.as_os_str().is_empty() {
+            out += &format!(" of {}", self.file.display());
+        }
+        if let Some(line) = lines.get(i) {
+            out += &format!(" (line {line})");
+        }
+        out
+    }
+
+    /// Camera `i` as the input calls it.
+    pub fn camera(&self, i: usize) -> String {
+        self.name(self.camera_word, i, &self.camera_ids, &self.camera_lines)
+    }
+
+    /// Point `j` as the input calls it.
+    pub fn point(&self, j: usize) -> String {
+        self.name(self.point_word, j, &self.point_ids, &self.point_lines)
+    }
+
+    /// `error` with the cameras and points it names by index named as the
+    /// input does; any other error unchanged.
+    pub fn rename(&self, error: crate::Error) -> crate::Error {
+        use crate::Error as E;
+        let words = match error {
+            E::BehindCamera { point, camera } => format!(
+                "{} is behind {} that observes it",
+                self.point(point),
+                self.camera(camera)
+            ),
+            E::NonFiniteResidual { camera, point } => format!(
+                "the reprojection error of {} in {} is not finite at the initial values (a \
+                 non-finite or huge camera parameter, point or observation)",
+                self.point(point),
+                self.camera(camera)
+            ),
+            E::UnobservedCamera { camera } => format!(
+                "{} has no observations, so its parameters are undetermined (hold them \
+                 constant or remove it)",
+                self.camera(camera)
+            ),
+            E::UnderdeterminedPoint {
+                point,
+                observations,
+            } => format!(
+                "{} is observed {observations} time(s): its depth is undetermined (hold it \
+                 constant or remove it)",
+                self.point(point)
+            ),
+            other => return other,
+        };
+        E::InvalidProblem(words)
+    }
 }
 
 /// Parameters shared by several cameras of a problem: a COLMAP camera's
@@ -208,6 +289,7 @@ impl<C: CameraModel> Problem<C> {
             keypoints,
             zero_behind: false,
             layout: None,
+            names: None,
         })
     }
 
@@ -215,6 +297,25 @@ impl<C: CameraModel> Problem<C> {
     /// 0, as COLMAP does, instead of refusing the state (see the field).
     pub fn set_zero_behind(&mut self, on: bool) {
         self.zero_behind = on;
+    }
+
+    /// Names the cameras and points as the input does, for errors about
+    /// them (see [`InputNames`]).
+    pub fn set_input_names(&mut self, names: InputNames) {
+        self.names = Some(std::sync::Arc::new(names));
+    }
+
+    /// What the input calls the cameras and points, if it was said.
+    pub fn input_names(&self) -> Option<&InputNames> {
+        self.names.as_deref()
+    }
+
+    /// `error` with its cameras and points named as the input does.
+    pub(crate) fn rename(&self, error: crate::Error) -> crate::Error {
+        match &self.names {
+            Some(n) => n.rename(error),
+            None => error,
+        }
     }
 
     /// Whether observations behind their camera count as residual 0.

@@ -205,11 +205,25 @@ pub struct Summary {
     /// caller that made the problem.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub held: Vec<String>,
-    /// Options that this solve could not follow, one line each (the chain
-    /// preconditioner asked for where the solver is not the iterative one).
-    /// Reported by [`Summary::warnings`].
+    /// What the user must be told, one line each, always present (empty
+    /// when all is well): options this solve could not follow, and the
+    /// doubts about its result ([`Summary::doubts`]).
+    pub warnings: Vec<String>,
+    /// How many of `warnings` (the last ones) are doubts about the result:
+    /// a stop before the stopping rule was met, no step found, a fit far
+    /// beyond pixel noise, focal lengths collapsing, points receding.
     #[serde(skip)]
-    pub(crate) ignored: Vec<String>,
+    pub(crate) doubts: usize,
+}
+
+/// A figure in pixels with 6 decimals, or "undefined" for NaN (e without
+/// redundancy), never Rust's "NaN".
+fn px(v: f64) -> String {
+    if v.is_nan() {
+        "undefined".to_string()
+    } else {
+        format!("{v:.6}")
+    }
 }
 
 /// What the LM iterations produced, for the summary.
@@ -318,35 +332,37 @@ impl Summary {
             history: outcome.history,
             initialisation: None,
             held: Vec::new(),
-            ignored,
+            warnings: ignored,
+            doubts: 0,
         }
     }
 
-    /// What the user must be told about this solve: options it could not
-    /// follow (`ignored`), and a solve that found no step at all (stuck:
-    /// the damping ran to its limit before one trial lowered the cost).
+    /// What the user must be told about this solve (the JSON's `warnings`):
+    /// options it could not follow, then the doubts about its result.
     pub fn warnings(&self) -> Vec<String> {
-        let mut out = self.ignored.clone();
-        if let Termination::DampingLimit { damping, .. } = self.termination {
-            if self.iterations == 0 {
-                out.push(format!(
-                    "no step lowered the cost: the damping reached {damping:.1e} before any \
-                     step was accepted, so the result is the initial state (the problem is \
-                     stuck: look for huge or degenerate values, or it is already at its \
-                     minimum to rounding)"
-                ));
-            }
-        }
-        out
+        self.warnings.clone()
+    }
+
+    /// The doubts about the result (the last [`Summary::doubts`] of the
+    /// warnings): a front end that finds any says the solve did not succeed
+    /// (the CLI's exit status 3) though it wrote what it reached.
+    pub fn doubts(&self) -> &[String] {
+        &self.warnings[self.warnings.len() - self.doubts..]
+    }
+
+    /// Adds a doubt about the result (`verdict`'s).
+    pub(crate) fn doubt(&mut self, message: String) {
+        self.warnings.push(message);
+        self.doubts += 1;
     }
 
     /// One line.
     pub fn brief(&self) -> String {
         format!(
-            "{}: e {:.6} -> {:.6} px in {} ({}), {}, {:.3} s",
+            "{}: e {} -> {} px in {} ({}), {}, {:.3} s",
             self.strategy,
-            self.initial_e_px,
-            self.final_e_px,
+            px(self.initial_e_px),
+            px(self.final_e_px),
             counted(self.iterations, "iteration"),
             counted(self.linear_solves, "solve"),
             self.termination.describe(),
@@ -417,11 +433,20 @@ impl Summary {
             },
             counted(self.threads, "thread")
         );
-        let _ = writeln!(
-            out,
-            "  e (Eq. 33)   {:.6} px -> {:.6} px",
-            self.initial_e_px, self.final_e_px
-        );
+        if self.dof > 0 {
+            let _ = writeln!(
+                out,
+                "  e (Eq. 33)   {} px -> {} px",
+                px(self.initial_e_px),
+                px(self.final_e_px)
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "  e (Eq. 33)   undefined: dof {} (no redundancy, so e has no denominator)",
+                self.dof
+            );
+        }
         let _ = writeln!(
             out,
             "  RMS          {:.6} px -> {:.6} px",
@@ -455,6 +480,10 @@ impl Summary {
             counted(self.linear_solves, "linear solve")
         );
         let _ = writeln!(out, "  termination  {}", self.termination.describe());
+        for (i, w) in self.doubts().iter().enumerate() {
+            let label = if i == 0 { "doubts" } else { "" };
+            let _ = writeln!(out, "  {label:<12} {w}");
+        }
         let _ = writeln!(
             out,
             "  time         {:.4} s: evaluate {:.4}, schur {:.4}, solve {:.4}, update {:.4}",

@@ -31,6 +31,7 @@ __all__ = [
     "Problem",
     "Result",
     "Summary",
+    "ResultWarning",
     "read_bal",
     "read_vgg",
     "write_bal",
@@ -54,6 +55,23 @@ CAMERA_PARAMETERS: Dict[str, List[str]] = {
     "kanatani": ["f", "u0", "v0", "tx", "ty", "tz", "wx", "wy", "wz"],
     "bal": ["wx", "wy", "wz", "tx", "ty", "tz", "f", "k1", "k2"],
 }
+
+
+class ResultWarning(UserWarning):
+    """A finished solve doubts its result (the CLI's exit status 3): it
+    stopped at max_iterations before its stopping rule was met, found no
+    step, fits far beyond pixel noise, or reached a degenerate state
+    (focal lengths collapsing towards 0, points receding to infinity). The
+    message gives the quantity that tripped it; the result is returned all
+    the same, and ``summary.warnings`` lists it too."""
+
+
+def _warn(notes: Sequence[Tuple[str, bool]], stacklevel: int) -> None:
+    """Issues a solve's notes: (text, doubt) pairs from the native module,
+    a doubt about the result as ResultWarning, the rest as UserWarning."""
+    import warnings
+    for text, doubt in notes:
+        warnings.warn(text, ResultWarning if doubt else UserWarning, stacklevel=stacklevel)
 
 
 def _float_array(name: str, value: Any, shape: tuple) -> np.ndarray:
@@ -371,9 +389,7 @@ def solve(problem: Problem, strategy: str = "default", *,
     inner, summary_json, stopped_by, notes = _lieba.solve(
         problem._p, {"strategy": strategy, **options}, callback,
         None if report is None else os.fspath(report))
-    for note in notes:
-        import warnings
-        warnings.warn(note, UserWarning, stacklevel=2)
+    _warn(notes, stacklevel=3)
     data = json.loads(summary_json)
     init = problem.initialisation
     if init is not None:

@@ -32,6 +32,9 @@ class Problem:
     def initialisation(self) -> Optional[Dict[str, Any]]: ...
     def cost_px2(self) -> Optional[float]: ...
 
+class ResultWarning(UserWarning):
+    """A finished solve doubts its result (the CLI's exit status 3)."""
+
 class Summary:
     initial_e_px: float
     final_e_px: float
@@ -52,6 +55,9 @@ class Summary:
     num_observations: int
     num_unknowns: int
     dof: int
+    # What the user must be told (always present, empty when all is well):
+    # options not followed, then the doubts about the result.
+    warnings: List[str]
     @property
     def history(self) -> List[Dict[str, Any]]: ...
     def to_dict(self) -> Dict[str, Any]: ...

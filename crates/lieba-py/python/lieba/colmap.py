@@ -72,7 +72,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from . import Problem, Result, Summary, _lieba
+from . import Problem, Result, Summary, _lieba, _warn
 
 #: pycolmap's loss function names → lieba's (loss_function_scale is the A).
 _LOSSES = {"TRIVIAL": None, "HUBER": "huber", "CAUCHY": "cauchy", "SOFT_L1": "soft_l1"}
@@ -122,11 +122,9 @@ def refine(input: Union[str, "os.PathLike[str]"], output: Union[str, "os.PathLik
     constant_images, constant_cameras, constant_points (lists of ids) and
     gauge ("lieba", "two-cams-from-world", "three-points"). Warnings (merged
     duplicate keypoints, points left out) are issued as UserWarning."""
-    import warnings as _warnings
     summary_json, _stop, notes = _lieba.solve_colmap(
         os.fspath(input), os.fspath(output), options, format, callback)
-    for note in notes:
-        _warnings.warn(note, UserWarning, stacklevel=2)
+    _warn(notes, stacklevel=3)
     return Summary(json.loads(summary_json))
 
 

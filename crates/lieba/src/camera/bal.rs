@@ -155,6 +155,9 @@ impl CameraModel for BalCamera {
         Some([fd * p[0], fd * p[1]])
     }
 
+    fn focal_px(&self) -> Option<f64> {
+        Some(self.f)
+    }
     fn centre(&self) -> [f64; 3] {
         so3::pose_centre(&self.r, &self.t)
     }

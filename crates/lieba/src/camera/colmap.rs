@@ -126,6 +126,12 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
         }
     }
 
+    fn focal_px(&self) -> Option<f64> {
+        M::FOCAL_LENGTH_IDXS
+            .iter()
+            .map(|&i| self.params[i])
+            .reduce(f64::min)
+    }
     fn centre(&self) -> [f64; 3] {
         so3::pose_centre(&self.r, &self.t)
     }

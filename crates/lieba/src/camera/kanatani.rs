@@ -209,6 +209,9 @@ impl CameraModel for KanataniCamera {
         true
     }
 
+    fn focal_px(&self) -> Option<f64> {
+        Some(self.f)
+    }
     fn centre(&self) -> [f64; 3] {
         self.t
     }

@@ -65,6 +65,12 @@ pub trait CameraModel: Copy + Send + Sync + std::fmt::Debug + 'static {
 
     /// Optical centre in the world frame.
     fn centre(&self) -> [f64; 3];
+    /// The smallest of the camera's focal lengths in pixels, `None` for a
+    /// model without one: what a finished solve checks for a collapse
+    /// (`verdict`).
+    fn focal_px(&self) -> Option<f64> {
+        None
+    }
     /// Orientation: columns are the camera axes in the world frame.
     fn rotation(&self) -> crate::so3::Mat3;
     /// The same camera in the world frame X′ = Rᵀ(X − t)/s (Eq. 27).

@@ -185,6 +185,12 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
     }
 
     /// −(R_s R_f)ᵀ (R_s t_f + t_s).
+    fn focal_px(&self) -> Option<f64> {
+        M::FOCAL_LENGTH_IDXS
+            .iter()
+            .map(|&i| self.params[i])
+            .reduce(f64::min)
+    }
     fn centre(&self) -> [f64; 3] {
         let (r, t) = self.cam_from_world();
         so3::pose_centre(&r, &t)

@@ -226,6 +226,7 @@ pub fn solve<C: GaugeParams>(
     } else {
         ssr.map(|s| (s / no.max(1) as f64).sqrt())
     };
+    let focal_before = crate::verdict::focal_lengths(&cameras);
     gauge.normalise_cameras(&mut cameras);
 
     let reduced_system_bytes = 8 * (dim * dim * (nc + pattern.pairs.len())) as u64;
@@ -296,8 +297,10 @@ pub fn solve<C: GaugeParams>(
         dof,
     };
     let link = remote.link;
+    let mut summary = Summary::assemble(options, &gauge, counts, outcome, rms);
+    crate::verdict::judge_cameras(&mut summary, &focal_before, &cameras);
     Ok(Distributed {
-        summary: Summary::assemble(options, &gauge, counts, outcome, rms),
+        summary,
         cameras,
         shards: replies.len(),
         bytes_sent: link.sent,

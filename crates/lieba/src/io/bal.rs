@@ -21,7 +21,11 @@
 //! observation (and points the file never observes, which the Schur
 //! complement could not invert), renumbers the remaining points in file
 //! order, and says so in the returned warnings (the solver needs every
-//! point in front of the cameras that observe it). Note that the published initial costs of
+//! point in front of the cameras that observe it). Points seen from one
+//! camera only (a depth that no observation fixes) are dropped with their
+//! observations and a warning, as a COLMAP model's are, unless no point is
+//! seen by two cameras (then the file is kept as read, for conversion, and
+//! a solve refuses it naming the point). Note that the published initial costs of
 //! ladybug (8.5091e5) include the skipped observations; after skipping, the
 //! initial cost is 8.5080e5.
 
@@ -179,6 +183,10 @@ pub fn read_bal_part(
         None => num_params,
     };
     let mut params = Vec::with_capacity(stored);
+    // The line of each camera's and each kept point's first number, for
+    // errors that name them (`InputNames`).
+    let mut camera_lines: Vec<u32> = Vec::with_capacity(nc);
+    let mut point_lines: Vec<u32> = Vec::with_capacity(stored.saturating_sub(9 * nc) / 3);
     while let Some((line_no, line)) = lines.next()? {
         for token in line.split_whitespace() {
             if n == num_params {
@@ -204,10 +212,27 @@ pub fn read_bal_part(
                     format!("{} is {}, not a finite number", what(), truncate(token)),
                 ));
             }
+            if n < 9 * nc && n % 9 == 0 {
+                camera_lines.push(line_no as u32);
+            }
             if kept_point(n) {
+                if n >= 9 * nc && (n - 9 * nc) % 3 == 0 {
+                    point_lines.push(line_no as u32);
+                }
                 params.push(v);
             }
             n += 1;
+            // A BAL camera's f (its 7th number) is a focal length in pixels.
+            if n <= 9 * nc && n % 9 == 7 && !(v > 0.0) {
+                return Err(at(
+                    line_no,
+                    format!(
+                        "camera {} f = {}: a focal length must be positive",
+                        n / 9,
+                        truncate(token)
+                    ),
+                ));
+            }
             // The rotation exp([r]×) needs |r|² finite (else NaN).
             if n <= 9 * nc && n % 9 == 3 {
                 let r = &params[n - 3..];
@@ -251,7 +276,7 @@ pub fn read_bal_part(
         .chunks_exact(3)
         .map(|x| [x[0], x[1], x[2]])
         .collect();
-    let (problem, warnings, remaining) = drop_unprojectable(
+    let (mut problem, warnings, remaining) = drop_unprojectable(
         path,
         cameras,
         points,
@@ -259,9 +284,27 @@ pub fn read_bal_part(
         &obs_lines,
         keep.is_some(),
     )?;
-    let file_index = match remaining {
-        Some(r) if keep.is_some() => r.iter().map(|&l| file_index[l as usize]).collect(),
-        _ => file_index,
+    // Per problem point: its index among those read, then in the file.
+    let read: Vec<u32> = match remaining {
+        Some(r) => r,
+        None => (0..problem.num_points() as u32).collect(),
+    };
+    let in_file = |l: u32| match keep {
+        Some(_) => file_index[l as usize],
+        None => l,
+    };
+    problem.set_input_names(crate::problem::InputNames {
+        file: path.to_path_buf(),
+        camera_word: "camera",
+        point_word: "point",
+        camera_ids: Vec::new(),
+        point_ids: read.iter().map(|&l| in_file(l) as u64).collect(),
+        camera_lines,
+        point_lines: read.iter().map(|&l| point_lines[l as usize]).collect(),
+    });
+    let file_index = match keep {
+        Some(_) => read.iter().map(|&l| file_index[l as usize]).collect(),
+        None => file_index,
     };
     Ok((problem, warnings, file_index))
 }
@@ -282,6 +325,12 @@ fn drop_unprojectable(
     let mut skipped = Vec::new();
     let mut seen = vec![false; np];
     let mut seen_any = vec![false; np];
+    // The first camera that sees each point from the front, and whether a
+    // second one does: a point seen from one camera only has a depth that
+    // no observation fixes. It is dropped with its observations, as a
+    // COLMAP model's are (COLMAP refuses a track of one image).
+    let mut first_camera = vec![u32::MAX; np];
+    let mut two_views = vec![false; np];
     let behind = |o: &Observation| {
         let c = &cameras[o.camera as usize];
         let x = &points[o.point as usize];
@@ -294,12 +343,32 @@ fn drop_unprojectable(
         if behind(o) {
             skipped.push((o.point, o.camera, line));
         } else {
-            seen[o.point as usize] = true;
+            let p = o.point as usize;
+            seen[p] = true;
+            match first_camera[p] {
+                u32::MAX => first_camera[p] = o.camera,
+                c if c != o.camera => two_views[p] = true,
+                _ => {}
+            }
         }
     }
+    // Dropped only where points seen twice remain: a file of single views
+    // alone (dubrovnik-1-1) is kept as read, for conversion, and its solve
+    // is refused by name.
+    let single: Vec<usize> = if two_views.iter().any(|&t| t) {
+        (0..np).filter(|&p| seen[p] && !two_views[p]).collect()
+    } else {
+        two_views.iter_mut().for_each(|t| *t = true);
+        Vec::new()
+    };
+    let single_observations = observations
+        .iter()
+        .filter(|o| !two_views[o.point as usize] && !behind(o))
+        .count();
+    single.iter().for_each(|&p| seen[p] = false);
     // Filtered in place: no second copy of the observations.
     let mut kept = observations;
-    kept.retain(|o| !behind(o));
+    kept.retain(|o| !behind(o) && two_views[o.point as usize]);
     if !skipped.is_empty() {
         let list: Vec<String> = skipped
             .iter()
@@ -318,7 +387,9 @@ fn drop_unprojectable(
             }
         ));
     }
-    let behind_only = (0..np).filter(|&p| seen_any[p] && !seen[p]).count();
+    let behind_only = (0..np)
+        .filter(|&p| seen_any[p] && first_camera[p] == u32::MAX)
+        .count();
     let never = (0..np).filter(|&p| !seen_any[p]).count();
     if kept.is_empty() {
         return Err(Error::parse(
@@ -327,10 +398,11 @@ fn drop_unprojectable(
             "every observation has its point behind the camera: nothing to adjust",
         ));
     }
-    let (points, kept, old_index) = if behind_only + never > 0 {
+    let (points, kept, old_index) = if behind_only + never + single.len() > 0 {
         let mut new_index = vec![u32::MAX; np];
-        let mut remaining = Vec::with_capacity(np - behind_only - never);
-        let mut old_index = Vec::with_capacity(np - behind_only - never);
+        let left = np - behind_only - never - single.len();
+        let mut remaining = Vec::with_capacity(left);
+        let mut old_index = Vec::with_capacity(left);
         for (p, x) in points.iter().enumerate() {
             if seen[p] {
                 new_index[p] = remaining.len() as u32;
@@ -345,9 +417,28 @@ fn drop_unprojectable(
         if never > 0 {
             parts.push(format!("{never} that no observation line mentions"));
         }
+        if !single.is_empty() {
+            parts.push(format!(
+                "{} seen from one camera only, with {}: a depth that no observation \
+                 fixes, as COLMAP refuses such tracks: {}{}",
+                single.len(),
+                count(single_observations, "observation", "observations"),
+                single
+                    .iter()
+                    .take(MAX_EXAMPLES)
+                    .map(|p| format!("point {p}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                if single.len() > MAX_EXAMPLES {
+                    ", …"
+                } else {
+                    ""
+                }
+            ));
+        }
         warnings.push(format!(
             "dropped {} of the {} ({}); the remaining {} {} file order, renumbered from 0",
-            behind_only + never,
+            behind_only + never + single.len(),
             count(np, "point", "points"),
             parts.join(", "),
             remaining.len(),

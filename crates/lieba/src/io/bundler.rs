@@ -189,6 +189,17 @@ pub fn read_bundler_from(
             cameras.push(None);
             continue;
         }
+        if !(v[0] > 0.0) {
+            return Err(Error::parse(
+                path,
+                Location::Line(line),
+                format!(
+                    "camera {k} f = {}: a focal length must be positive (0 marks a camera \
+                     that is not registered)",
+                    v[0]
+                ),
+            ));
+        }
         for i in 0..3 {
             for j in 0..3 {
                 let dot: f64 = (0..3).map(|m| r[i][m] * r[j][m]).sum();

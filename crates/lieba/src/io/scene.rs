@@ -789,6 +789,21 @@ impl Scene {
             .collect();
         let mut problem = Problem::new(cameras, points, observations)?;
         problem.set_zero_behind(true);
+        problem.set_input_names(crate::problem::InputNames {
+            camera_word: "image",
+            point_word: "point3D",
+            camera_ids: mapping
+                .image_of_camera
+                .iter()
+                .map(|&ii| self.images[ii].id as u64)
+                .collect(),
+            point_ids: mapping
+                .point_of
+                .iter()
+                .map(|&pi| self.points[pi].id)
+                .collect(),
+            ..Default::default()
+        });
         Ok((problem, mapping, warnings))
     }
 

@@ -63,7 +63,9 @@ pub fn solve_with_callback<C: GaugeParams>(
     // start without waking threads from outside (the callback therefore
     // runs on a pool thread; it must be Send).
     let inner = Arc::clone(&pool);
-    pool.install(move || run(problem, options, threads, inner, callback))
+    let solved = &mut *problem;
+    pool.install(move || run(solved, options, threads, inner, callback))
+        .map_err(|e| problem.rename(e))
 }
 
 /// Preprocesses, iterates in the normalised frame, restores the caller's
@@ -78,6 +80,7 @@ fn run<C: GaugeParams>(
     let start = Instant::now();
     let pre = Preprocessed::new(problem, options)?;
     let initial_rms = rms(problem, options, None);
+    let before = crate::verdict::Before::of(problem);
     pre.normalise(problem);
     let outcome = iterate(problem, options, threads, pool, &pre, &mut callback, start);
     pre.restore(problem);
@@ -95,7 +98,9 @@ fn run<C: GaugeParams>(
         num_unknowns: pre.num_unknowns,
         dof: pre.dof,
     };
-    Ok(Summary::assemble(options, &pre.gauge, counts, outcome, rms))
+    let mut summary = Summary::assemble(options, &pre.gauge, counts, outcome, rms);
+    crate::verdict::judge(&mut summary, &before, problem);
+    Ok(summary)
 }
 
 /// The RMS reprojection error sqrt(Σ‖ρ‖²/n), px: from the cost ½Σ‖ρ‖²

@@ -42,7 +42,7 @@ from typing import Any, Callable, Dict, List, Optional, Union
 
 import numpy as np
 
-from .. import _lieba, Problem, Summary
+from .. import _lieba, Problem, Summary, _warn
 
 __all__ = ["solve", "DistributedResult"]
 
@@ -311,8 +311,7 @@ def solve(problem_or_path: Union[Problem, str, "os.PathLike[str]"], shards: int 
             model = ray.get(group.actors[0].model.remote())
         summary_json, stopped_by, notes, camera_rows, camera_wire, stats = \
             _lieba.solve_distributed(model, group, opts, callback)
-        for note in notes:
-            warnings.warn(note, UserWarning, stacklevel=2)
+        _warn(notes, stacklevel=3)
         gathered = ray.get([a.points.remote() for a in group.actors])
         ids = np.concatenate([g[0] for g in gathered])
         xyz = np.concatenate([g[1] for g in gathered])

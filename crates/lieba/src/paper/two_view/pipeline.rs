@@ -70,6 +70,12 @@ pub struct TwoViewResult {
     pub warnings: Vec<String>,
 }
 
+/// The focal lengths, in units of the larger image side, that real lenses
+/// have (a 180° fisheye is about 0.16, a 2000 mm telephoto on a full-frame
+/// sensor about 55): beyond these the two views are taken as not
+/// determining the focal length, and the summary doubts the result.
+pub const PLAUSIBLE_FOCAL: [f64; 2] = [0.1, 100.0];
+
 /// Runs the whole pipeline on pixel correspondences `x y x' y'`.
 pub fn two_view(matches: &[[f64; 4]], options: &TwoViewOptions) -> Result<TwoViewResult> {
     options.solve.validate()?;
@@ -87,6 +93,23 @@ pub fn two_view(matches: &[[f64; 4]], options: &TwoViewOptions) -> Result<TwoVie
     ]);
     let f8 = tv::eight_point(&c)?;
     let mut warnings = Vec::new();
+    let [w, h] = options.image_size;
+    let outside = c
+        .iter()
+        .filter(|m| {
+            [m.x, m.x2]
+                .iter()
+                .any(|p| !(p[0] >= 0.0 && p[0] <= w && p[1] >= 0.0 && p[1] <= h))
+        })
+        .count();
+    if outside > 0 {
+        warnings.push(format!(
+            "{outside} of the {} correspondences lie outside the image size {w} × {h} px: \
+             give the images' size (--image-size W H), which sets the default principal \
+             points and the range of plausible focal lengths",
+            c.len()
+        ));
+    }
     let (r1, r2) = tv::focal_lengths(&f8, pp[0], pp[1]);
     let mut focal_from_f = [None, None];
     let mut focal_initial = [options.focal_guess; 2];
@@ -168,7 +191,24 @@ pub fn two_view(matches: &[[f64; 4]], options: &TwoViewOptions) -> Result<TwoVie
         problem.fix(cam, crate::camera::kanatani::U0)?;
         problem.fix(cam, crate::camera::kanatani::V0)?;
     }
-    let summary = solve(&mut problem, &options.solve)?;
+    let mut summary = solve(&mut problem, &options.solve)?;
+    let size = w.max(h);
+    for (k, cam) in problem.cameras.iter().enumerate() {
+        let ratio = cam.f / size;
+        if !(ratio >= PLAUSIBLE_FOCAL[0] && ratio <= PLAUSIBLE_FOCAL[1]) {
+            summary.doubt(format!(
+                "camera {}'s focal length after bundle adjustment is {:.4e} px, {ratio:.3} \
+                 times the image size {w} × {h} px, outside [{}, {}] of it (no real lens): \
+                 check --image-size and the principal points, or the two views are in a \
+                 configuration that does not determine the focal lengths (optical axes that \
+                 nearly meet)",
+                k + 1,
+                cam.f,
+                PLAUSIBLE_FOCAL[0],
+                PLAUSIBLE_FOCAL[1]
+            ));
+        }
+    }
     let optimal = tv::optimal_f(&c)?;
     let mut f_bundle = fundamental_of(&problem.cameras[0], &problem.cameras[1]);
     let dot: f64 = (0..9)
