@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import sys
@@ -52,20 +53,29 @@ def synthesize(directory, num_images, shared, num_points, track_length, noise, o
     o.num_rigs, o.num_frames_per_rig = (1, num_images) if shared else (num_images, 1)
     o.num_cameras_per_rig = 1
     o.num_points3D = num_points
-    o.track_length = track_length
+    o.track_length = -1  # every point in every image; pruned below
     o.num_points2D_without_point3D = 50
+    # pycolmap writes every point's match in every pair it matches (and the
+    # matches are rewritten below): CHAINED keeps that to consecutive pairs
+    # (EXHAUSTIVE takes 7 minutes for 300 images).
+    o.match_config = pycolmap.SyntheticDatasetMatchConfig.CHAINED
     db = pycolmap.Database.open(path)
     gt = pycolmap.synthesize_dataset(o, db)
     n = pycolmap.SyntheticNoiseOptions()
     n.point2D_stddev = noise
     pycolmap.synthesize_noise(n, gt, db)
     rng = np.random.default_rng(seed)
-    # point3D id -> [(image id, keypoint index)] of the pruned ground truth
+    # Each point is tracked over a window of track_length consecutive
+    # images (cyclically, in image id order), as in a video or a walk
+    # around: point3D id -> [(image id, keypoint index)].
+    image_ids = sorted(gt.images)
+    keypoint = {i: {p.point3D_id: k for k, p in enumerate(gt.images[i].points2D)
+                    if p.has_point3D()} for i in image_ids}
     tracks = {}
-    for image_id, image in gt.images.items():
-        for k, p in enumerate(image.points2D):
-            if p.has_point3D():
-                tracks.setdefault(p.point3D_id, []).append((image_id, k))
+    for point_id in sorted(gt.points3D):
+        start = int(rng.integers(len(image_ids)))
+        window = sorted(image_ids[(start + k) % len(image_ids)] for k in range(track_length))
+        tracks[point_id] = [(i, keypoint[i][point_id]) for i in window if point_id in keypoint[i]]
     pairs = {}
     for obs in tracks.values():
         obs.sort()
@@ -101,5 +111,125 @@ def synthesize(directory, num_images, shared, num_points, track_length, noise, o
     os.makedirs(gt_dir)
     gt.write(gt_dir)
     return {"images": num_images, "cameras": len(gt.cameras), "points": num_points,
-            "observations": gt.compute_num_observations(), "pairs": kept,
+            "observations": sum(len(t) for t in tracks.values()), "pairs": kept,
             "outlier_matches": wrong}
+
+
+def rms(rec):
+    """sqrt(mean squared reprojection error) over every observation."""
+    total, n = 0.0, 0
+    for image_id in rec.reg_image_ids():
+        image = rec.images[image_id]
+        camera = rec.cameras[image.camera_id]
+        pose = image.cam_from_world()
+        ids = [(p.point3D_id, p.xy) for p in image.points2D if p.has_point3D()]
+        if not ids:
+            continue
+        xyz = np.array([rec.points3D[i].xyz for i, _ in ids])
+        obs = np.array([xy for _, xy in ids])
+        cam = (pose.matrix()[:, :3] @ xyz.T).T + pose.matrix()[:, 3]
+        proj = np.array(camera.img_from_cam(cam))
+        total += float(np.sum((proj - obs) ** 2))
+        n += len(ids)
+    return math.sqrt(total / n) if n else float("nan")
+
+
+def pose_errors(rec, gt):
+    """Camera centres' and rotations' errors against the ground truth after
+    the least-squares similarity (pycolmap.estimate_sim3d) of the centres:
+    (median, max) of the centre errors as a fraction of the ground truth's
+    camera extent (its centres' RMS distance from their mean), (median,
+    max) of the rotation errors in degrees."""
+    ids = sorted(i for i in rec.reg_image_ids() if gt.exists_image(i))
+    c_rec = np.array([rec.images[i].projection_center() for i in ids])
+    c_gt = np.array([gt.images[i].projection_center() for i in ids])
+    sim = pycolmap.estimate_sim3d(c_rec, c_gt)
+    m = sim.matrix()
+    s = float(sim.scale)
+    r_s = m[:, :3] / s
+    moved = (m[:, :3] @ c_rec.T).T + m[:, 3]
+    extent = float(np.sqrt(np.mean(np.sum((c_gt - c_gt.mean(0)) ** 2, axis=1))))
+    centre = np.linalg.norm(moved - c_gt, axis=1) / extent
+    angles = []
+    for i in ids:
+        r_rec = rec.images[i].cam_from_world().rotation.matrix() @ r_s.T
+        r_gt = gt.images[i].cam_from_world().rotation.matrix()
+        c = (np.trace(r_rec @ r_gt.T) - 1) / 2
+        angles.append(math.degrees(math.acos(max(-1.0, min(1.0, c)))))
+    return (float(np.median(centre)), float(centre.max()),
+            float(np.median(angles)), float(np.max(angles)))
+
+
+def run(kind, database, gt, work, threads, seed):
+    out = os.path.join(work, kind)
+    shutil.rmtree(out, ignore_errors=True)
+    o = pycolmap.IncrementalPipelineOptions()
+    o.num_threads = threads
+    o.random_seed = seed
+    o.extract_colors = False
+    stats = {}
+    t = time.perf_counter()
+    if kind.startswith("colmap"):
+        models = pycolmap.incremental_mapping(database, work, out, o)
+    else:
+        import lieba.mapping
+        models = lieba.mapping.incremental_mapping(
+            database, work, out, o, bundle_adjuster=kind.split("+")[1], quiet=True, stats=stats)
+    total = time.perf_counter() - t
+    best = max(models.values(), key=lambda r: r.num_reg_images()) if models else None
+    row = {"run": kind, "seconds": total, "models": len(models),
+           "registered": best.num_reg_images() if best else 0,
+           "points": best.num_points3D() if best else 0,
+           "observations": best.compute_num_observations() if best else 0}
+    if stats:
+        row.update(global_ba_seconds=stats["global_seconds"], global_bas=len(stats["global"]),
+                   local_ba_seconds=stats["local_seconds"], local_bas=len(stats["local"]))
+    if best:
+        row["rms_px"] = rms(best)
+        (row["centre_median"], row["centre_max"], row["rotation_median_deg"],
+         row["rotation_max_deg"]) = pose_errors(best, gt)
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--images", type=int, nargs="+", default=[100])
+    p.add_argument("--cameras", nargs="+", choices=("shared", "per-image"), default=["shared"])
+    p.add_argument("--points-per-image", type=int, default=40,
+                   help="scene points = this × images (default 40)")
+    p.add_argument("--track-length", type=int, default=12)
+    p.add_argument("--noise", type=float, default=0.5, help="keypoint noise, px (default 0.5)")
+    p.add_argument("--outliers", type=float, default=0.05,
+                   help="wrong matches per right one in the verified matches (default 0.05)")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--runs", nargs="+", default=["colmap", "colmap#2", "re+colmap", "re+lieba"])
+    p.add_argument("--work", default=None, help="directory for the databases and models")
+    p.add_argument("--json", default=None, help="append the rows to this file (JSON lines)")
+    a = p.parse_args()
+    work = a.work or tempfile.mkdtemp(prefix="lieba-mapping-bench-")
+    print(f"# pycolmap {pycolmap.__version__}, {a.threads} threads, seed {a.seed}; work {work}",
+          flush=True)
+    rows = []
+    for n in a.images:
+        for cameras in a.cameras:
+            d = os.path.join(work, f"{n}-{cameras}")
+            scene = synthesize(d, n, cameras == "shared", a.points_per_image * n, a.track_length,
+                               a.noise, a.outliers, a.seed)
+            scene.update(name=f"{n}-{cameras}", track_length=a.track_length, noise=a.noise,
+                         outliers=a.outliers)
+            print("# scene " + json.dumps(scene), flush=True)
+            gt = pycolmap.Reconstruction(os.path.join(d, "gt"))
+            for kind in a.runs:
+                row = run(kind, os.path.join(d, "database.db"), gt, d, a.threads, a.seed)
+                row["scene"] = scene["name"]
+                rows.append(row)
+                if a.json:
+                    with open(a.json, "a") as f:
+                        f.write(json.dumps(row) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

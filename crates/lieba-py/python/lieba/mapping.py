@@ -110,8 +110,78 @@ def _open_database(pycolmap: Any, path: str) -> Any:
     return database
 
 
-class _Stop(Exception):
-    """Raised inside the sub-model loop to end it as COLMAP's CheckIfStopped."""
+def _strip_unobserved_points2D(directory: str) -> None:
+    """Rewrites the binary model in ``directory`` without the 2-D points
+    that have no 3-D point (the keypoints COLMAP keeps in every image,
+    typically 3 to 10 times the observations), renumbering the tracks in
+    points3D.bin to match. The bundle adjustment sees the same problem;
+    lieba reads and writes a model a fraction of the size (a 300-image
+    model with 12 050 keypoints per image: 89 MB -> 4 MB). The ids of
+    images, cameras, frames and points are unchanged, which is all that the
+    solution is copied back by."""
+    import struct
+
+    import numpy as np
+
+    point2d = np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<i8")])
+    element = np.dtype([("image", "<u4"), ("index", "<u4")])
+    path = os.path.join(directory, "images.bin")
+    with open(path, "rb") as f:
+        buf = f.read()
+    (num_images,) = struct.unpack_from("<Q", buf, 0)
+    off = 8
+    out = [buf[:8]]
+    remaps: Dict[int, Any] = {}
+    for _ in range(num_images):
+        (image_id,) = struct.unpack_from("<I", buf, off)
+        name_end = buf.index(b"\0", off + 64)  # id, qvec, tvec, camera id, name
+        (num,) = struct.unpack_from("<Q", buf, name_end + 1)
+        start = name_end + 9
+        points = np.frombuffer(buf, dtype=point2d, count=num, offset=start)
+        keep = points["id"] != -1
+        remaps[image_id] = np.where(keep, np.cumsum(keep) - 1, -1)
+        out.append(buf[off:name_end + 1])
+        out.append(struct.pack("<Q", int(keep.sum())))
+        out.append(points[keep].tobytes())
+        off = start + point2d.itemsize * num
+    if off != len(buf):
+        raise ValueError(f"{path}: {len(buf) - off} bytes after the last image")
+    path3 = os.path.join(directory, "points3D.bin")
+    with open(path3, "rb") as f:
+        buf3 = f.read()
+    (num_points,) = struct.unpack_from("<Q", buf3, 0)
+    heads, spans, off = [], [], 8
+    for _ in range(num_points):
+        (length,) = struct.unpack_from("<Q", buf3, off + 43)  # id, xyz, rgb, error
+        heads.append(buf3[off:off + 51])
+        spans.append((off + 51, length))
+        off += 51 + element.itemsize * length
+    if off != len(buf3):
+        raise ValueError(f"{path3}: {len(buf3) - off} bytes after the last point")
+    ids = sorted(remaps)
+    base = np.zeros(max(ids) + 1 if ids else 1, dtype=np.int64)
+    total = 0
+    for i in ids:
+        base[i] = total
+        total += len(remaps[i])
+    table = np.concatenate([remaps[i] for i in ids]) if ids else np.zeros(0, dtype=np.int64)
+    allel = np.frombuffer(b"".join(buf3[o:o + element.itemsize * n] for o, n in spans),
+                          dtype=element).copy()
+    new = table[base[allel["image"]] + allel["index"]]
+    if (new < 0).any():
+        raise ValueError(f"{path3}: a track element refers to a 2-D point without its 3-D point")
+    allel["index"] = new
+    raw = allel.tobytes()
+    pieces = [buf3[:8]]
+    pos = 0
+    for head, (_, n) in zip(heads, spans):
+        pieces.append(head)
+        pieces.append(raw[pos:pos + element.itemsize * n])
+        pos += element.itemsize * n
+    with open(path, "wb") as f:
+        f.write(b"".join(out))
+    with open(path3, "wb") as f:
+        f.write(b"".join(pieces))
 
 
 class _Mapper:
@@ -269,6 +339,7 @@ class _Mapper:
         settings = _colmap.options_from_pycolmap(ba_options)
         settings.update(overrides)
         rec.write_binary(src)
+        _strip_unobserved_points2D(src)
         summary = _colmap.refine(src, dst, format="colmap-bin", **settings)
         solved = self.pc.Reconstruction(dst)
         _colmap._copy_solution(solved, rec)
