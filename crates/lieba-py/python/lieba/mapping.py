@@ -66,7 +66,6 @@ import json
 import os
 import sys
 import time
-import warnings
 from typing import Any, Callable, Dict, List, Optional
 
 __all__ = ["incremental_mapping", "main", "MappingError"]
@@ -304,14 +303,7 @@ class _Mapper:
                         f"constant_rigs: rig {rig_id} has non-reference sensors, whose "
                         "sensor_from_rig lieba cannot hold per rig (use bundle_adjuster='colmap')")
         overrides.update(self.lieba_options)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            summary = self._bundle_adjustment(rec, ba_options, overrides)
-        for w in caught:
-            # Several keypoints of an image on one point are common in
-            # COLMAP's models and lieba treats them as COLMAP does.
-            if "several keypoints" not in str(w.message):
-                self.log(f"   lieba: {w.message}")
+        summary = self._bundle_adjustment(rec, ba_options, overrides)
         data = summary.to_dict()
         return {"iterations": data.get("iterations"),
                 "final_rms_px": data.get("final_rms_px", float("nan")),
@@ -336,14 +328,26 @@ class _Mapper:
         for d in (src, dst):
             shutil.rmtree(d, ignore_errors=True)
         os.makedirs(src)
+        from . import Summary, _lieba
         settings = _colmap.options_from_pycolmap(ba_options)
         settings.update(overrides)
         rec.write_binary(src)
         _strip_unobserved_points2D(src)
-        summary = _colmap.refine(src, dst, format="colmap-bin", **settings)
+        # lieba.colmap.refine's call, keeping its stop reason: Ctrl-C during
+        # the solve ends it with the best state reached (lieba's own signal
+        # handling), which is copied back before the mapping stops too.
+        summary_json, stop, notes = _lieba.solve_colmap(src, dst, settings, "colmap-bin", None)
         solved = self.pc.Reconstruction(dst)
         _colmap._copy_solution(solved, rec)
-        return summary
+        for note in notes:
+            text = note[0] if isinstance(note, (tuple, list)) else str(note)
+            # Several keypoints of an image on one point are common in
+            # COLMAP's models and lieba treats them as COLMAP does.
+            if "several keypoints" not in text:
+                self.log(f"   lieba: {text}")
+        if stop == "keyboard_interrupt":
+            raise KeyboardInterrupt
+        return Summary(json.loads(summary_json))
 
     def close(self) -> None:
         if self._scratch is not None:
