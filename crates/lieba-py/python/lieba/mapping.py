@@ -316,23 +316,38 @@ class _Mapper:
         there is one): lieba writes its output durably (fsync), which on a
         disk costs ~50 ms a call — more than the solve of most of the
         mapper's bundle adjustments."""
+        import shutil
+        import tempfile
+
+        from . import Summary, _lieba
         from . import colmap as _colmap
         if self._scratch is None:
-            import tempfile
             shm = "/dev/shm"
             base = shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else None
             self._scratch = tempfile.TemporaryDirectory(prefix="lieba-mapping-", dir=base)
         src = os.path.join(self._scratch.name, "in")
         dst = os.path.join(self._scratch.name, "out")
-        import shutil
-        for d in (src, dst):
-            shutil.rmtree(d, ignore_errors=True)
-        os.makedirs(src)
-        from . import Summary, _lieba
         settings = _colmap.options_from_pycolmap(ba_options)
         settings.update(overrides)
-        rec.write_binary(src)
-        _strip_unobserved_points2D(src)
+        for attempt in range(2):
+            for d in (src, dst):
+                shutil.rmtree(d, ignore_errors=True)
+            try:
+                os.makedirs(src)
+                rec.write_binary(src)
+                try:
+                    _strip_unobserved_points2D(src)
+                except ValueError:
+                    pass  # a layout it does not know (checked before writing): the full model
+                break
+            except (OSError, ValueError):
+                # e.g. /dev/shm full: the default temporary directory instead.
+                self._scratch.cleanup()
+                self._scratch = tempfile.TemporaryDirectory(prefix="lieba-mapping-")
+                src = os.path.join(self._scratch.name, "in")
+                dst = os.path.join(self._scratch.name, "out")
+                if attempt:
+                    raise
         # lieba.colmap.refine's call, keeping its stop reason: Ctrl-C during
         # the solve ends it with the best state reached (lieba's own signal
         # handling), which is copied back before the mapping stops too.
