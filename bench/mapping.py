@@ -1,31 +1,37 @@
 """lieba's incremental mapper (lieba.mapping) against COLMAP's
-(pycolmap.incremental_mapping) on databases synthesized by pycolmap.
+(pycolmap.incremental_mapping) on databases synthesized by pycolmap
+(docs/mapping.md has the figures).
 
 A scene is pycolmap.synthesize_dataset's (SIMPLE_RADIAL cameras, 1024x768,
-f 1280, k 0.05; one camera shared by every image, or one camera per image),
-its observations pruned to tracks of --track-length images
-(SyntheticDatasetOptions.track_length), Gaussian noise of --noise px on the
-keypoints (pycolmap.synthesize_noise). pycolmap writes dense two-view
-geometries (every point matched in every pair, whatever track_length says,
-and no outlier among the inlier matches: the outliers of inlier_match_ratio
-stay in the raw matches), so the matches are rewritten from the pruned
-ground truth: a pair's inlier matches are the keypoints of the points both
-images observe, plus --outliers × as many random keypoint pairs (wrong
-matches that passed verification); pairs with fewer than 15 are dropped.
+f 1280, k 0.05; one camera shared by every image, or one camera per image;
+--points-per-image × images points, every one visible in every image),
+each point then tracked over a window of --track-length consecutive images
+(cyclically in image id order), Gaussian noise of --noise px on the
+keypoints (pycolmap.synthesize_noise). pycolmap writes every point matched
+in every pair it matches (SyntheticDatasetOptions.track_length prunes the
+ground truth's observations, not the matches) and no outlier among the
+verified matches (inlier_match_ratio's outliers stay in the raw matches),
+so the matches are rewritten from the windows: a pair's verified matches
+are the keypoints of the points both images track, plus --outliers × as
+many random keypoint pairs (wrong matches that passed verification); pairs
+with fewer than 15 are dropped.
 
 For each database, with --threads each (2 by default) and one random seed:
   colmap     pycolmap.incremental_mapping, twice (its run-to-run spread)
-  re+colmap  lieba.mapping with bundle_adjuster="colmap" (COLMAP's BA timed
-             inside the same pipeline: its share of the mapping time)
+  re+colmap  lieba.mapping with bundle_adjuster="colmap" (COLMAP's bundle
+             adjustments timed inside the same pipeline: their share of
+             COLMAP's mapping time, and the like-for-like comparison)
   re+lieba   lieba.mapping with bundle_adjuster="lieba"
 and per run: total time, time in global / local bundle adjustment,
-registered images, RMS reprojection error (over every observation),
-camera-centre and rotation errors against the ground truth after a
-similarity alignment (pycolmap.align_reconstructions_via_proj_centers, then
-the median and max over the registered images).
+registered images (of the largest model), RMS reprojection error over
+every observation, camera-centre errors (as a fraction of the ground
+truth's camera extent) and rotation errors (degrees) against the ground
+truth after the least-squares similarity of the centres
+(pycolmap.estimate_sim3d), median and max over the registered images. A
+"# floors" line per scene checks the issue's floors.
 
-    nice -n 10 python bench/mapping.py --images 100 --cameras shared per-image
-    nice -n 10 python bench/mapping.py --images 300 --cameras shared
+    nice -n 10 python bench/mapping.py --images 100 300 --cameras shared per-image \
+        --work /tmp/bench --reuse --json rows.jsonl
 """
 from __future__ import annotations
 
@@ -207,6 +213,8 @@ def main():
     p.add_argument("--runs", nargs="+", default=["colmap", "colmap#2", "re+colmap", "re+lieba"])
     p.add_argument("--work", default=None, help="directory for the databases and models")
     p.add_argument("--json", default=None, help="append the rows to this file (JSON lines)")
+    p.add_argument("--reuse", action="store_true",
+                   help="reuse a database of the same parameters already in --work")
     a = p.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="lieba-mapping-bench-")
     print(f"# pycolmap {pycolmap.__version__}, {a.threads} threads, seed {a.seed}; work {work}",
@@ -215,20 +223,65 @@ def main():
     for n in a.images:
         for cameras in a.cameras:
             d = os.path.join(work, f"{n}-{cameras}")
-            scene = synthesize(d, n, cameras == "shared", a.points_per_image * n, a.track_length,
-                               a.noise, a.outliers, a.seed)
-            scene.update(name=f"{n}-{cameras}", track_length=a.track_length, noise=a.noise,
-                         outliers=a.outliers)
+            stamp = os.path.join(d, "scene.json")
+            params = dict(name=f"{n}-{cameras}", points_per_image=a.points_per_image,
+                          track_length=a.track_length, noise=a.noise, outliers=a.outliers,
+                          seed=a.seed)
+            scene = None
+            if a.reuse and os.path.exists(stamp):
+                with open(stamp) as f:
+                    old = json.load(f)
+                if all(old.get(k) == v for k, v in params.items()):
+                    scene = old
+            if scene is None:
+                scene = synthesize(d, n, cameras == "shared", a.points_per_image * n,
+                                   a.track_length, a.noise, a.outliers, a.seed)
+                scene.update(params)
+                with open(stamp, "w") as f:
+                    json.dump(scene, f)
             print("# scene " + json.dumps(scene), flush=True)
             gt = pycolmap.Reconstruction(os.path.join(d, "gt"))
+            scene_rows = {}
             for kind in a.runs:
                 row = run(kind, os.path.join(d, "database.db"), gt, d, a.threads, a.seed)
                 row["scene"] = scene["name"]
                 rows.append(row)
+                scene_rows[kind] = row
                 if a.json:
                     with open(a.json, "a") as f:
                         f.write(json.dumps(row) + "\n")
+            floors(scene["name"], scene_rows)
     return rows
+
+
+def floors(name, r):
+    """The issue's floors for one scene, from its runs."""
+    c1, c2, rc, rl = (r.get(k) for k in ("colmap", "colmap#2", "re+colmap", "re+lieba"))
+    if not (c1 and c2 and rc and rl):
+        return
+    keys = ("rms_px", "centre_median", "centre_max", "rotation_median_deg", "rotation_max_deg")
+    spread = {k: abs(c1[k] - c2[k]) for k in keys}
+    worst = {k: max(c1[k], c2[k], rc[k]) for k in keys}
+    ba_colmap = rc["global_ba_seconds"] + rc["local_ba_seconds"]
+    ba_lieba = rl["global_ba_seconds"] + rl["local_ba_seconds"]
+    out = {
+        "scene": name,
+        "registered": [c1["registered"], c2["registered"], rc["registered"], rl["registered"]],
+        "same_registered": rl["registered"] >= max(c1["registered"], c2["registered"]),
+        "errors_within_spread": all(rl[k] <= worst[k] + spread[k] for k in keys),
+        "colmap_seconds": [c1["seconds"], c2["seconds"]],
+        "colmap_ba_share": ba_colmap / rc["seconds"],
+        "colmap_global_ba_share": rc["global_ba_seconds"] / rc["seconds"],
+        "ba_ratio": ba_lieba / ba_colmap,
+        "global_ba_ratio": rl["global_ba_seconds"] / rc["global_ba_seconds"],
+        "ba_saved_s": ba_colmap - ba_lieba,
+        "total_saved_s_vs_re+colmap": rc["seconds"] - rl["seconds"],
+        "total_saved_s_vs_colmap_mean": (c1["seconds"] + c2["seconds"]) / 2 - rl["seconds"],
+    }
+    out["floor_ba_0.3"] = out["ba_ratio"] <= 0.3
+    out["floor_total_half_of_saving"] = (out["total_saved_s_vs_colmap_mean"]
+                                         >= 0.5 * out["ba_saved_s"])
+    print("# floors " + json.dumps(out), flush=True)
 
 
 if __name__ == "__main__":
