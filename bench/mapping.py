@@ -198,6 +198,95 @@ def run(kind, database, gt, work, threads, seed):
     return row
 
 
+def local_probe(model_dir, threads, images=(30, 90, 150, 210, 270)):
+    """What a local BA by lieba would cost, on a mapped model: for each
+    image of `images`, its local bundle (the 5 images sharing the most
+    points with it, as FindLocalBundle's 6), a model of those images and
+    their points seen twice or more built from pycolmap's objects, lieba's
+    call on it (COLMAP's local BA options: soft L1, the three-points gauge,
+    the camera held) and Ceres' solve of the same model with pycolmap's
+    bundle adjuster. Prints the seconds of each part and their medians."""
+    import collections
+    import statistics
+
+    import lieba.colmap
+    from lieba import _lieba
+    rec = pycolmap.Reconstruction(model_dir)
+    o = pycolmap.IncrementalPipelineOptions()
+    o.num_threads = threads
+    local = o.get_local_bundle_adjustment()
+    columns = collections.defaultdict(list)
+    scratch = tempfile.mkdtemp(prefix="lieba-local-", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+    for x in images:
+        if not rec.exists_image(x):
+            continue
+        t = {}
+        shared = collections.Counter()
+        for p in rec.images[x].get_observation_points2D():
+            for el in rec.points3D[p.point3D_id].track.elements:
+                if el.image_id != x:
+                    shared[el.image_id] += 1
+        config = [x] + [i for i, _ in shared.most_common(5)]
+        t0 = time.perf_counter()
+        sub = pycolmap.Reconstruction()
+        cid = rec.images[x].camera_id
+        for c in {rec.images[i].camera_id for i in config}:
+            sub.add_camera_with_trivial_rig(rec.cameras[c])
+        tracks = collections.defaultdict(list)
+        for i in config:
+            obs = rec.images[i].get_observation_points2D()
+            for k, p in enumerate(obs):
+                tracks[p.point3D_id].append((i, k))
+            image = pycolmap.Image(rec.images[i].name, np.array([p.xy for p in obs]),
+                                   rec.images[i].camera_id, i)
+            sub.add_image_with_trivial_frame(image, rec.images[i].cam_from_world())
+        for pid, els in tracks.items():
+            if len(els) > 1:
+                track = pycolmap.Track()
+                track.add_elements([pycolmap.TrackElement(i, k) for i, k in els])
+                sub.add_point3D(rec.points3D[pid].xyz, track)
+        t["build"] = time.perf_counter() - t0
+        src, dst = os.path.join(scratch, f"{x}-in"), os.path.join(scratch, f"{x}-out")
+        os.makedirs(src)
+        t0 = time.perf_counter()
+        sub.write_binary(src)
+        t["write"] = time.perf_counter() - t0
+        settings = lieba.colmap.options_from_pycolmap(local)
+        settings.update(gauge="three-points", function_tolerance=1e-6,
+                        constant_cameras=sorted({rec.images[i].camera_id for i in config}))
+        t0 = time.perf_counter()
+        summary, _, _ = _lieba.solve_colmap(src, dst, settings, "colmap-bin", None)
+        t["lieba_call"] = time.perf_counter() - t0
+        summary = json.loads(summary)
+        t["lieba_solve"] = summary["seconds"]["total"]
+        t0 = time.perf_counter()
+        solved = pycolmap.Reconstruction(dst)
+        for i in config:
+            solved.images[i].cam_from_world()
+        for p in solved.points3D.values():
+            p.xyz  # noqa: B018 - the copy back's reads
+        t["read_back"] = time.perf_counter() - t0
+        copy = pycolmap.Reconstruction(sub)
+        cfg = pycolmap.BundleAdjustmentConfig()
+        for i in config:
+            cfg.add_image(i)
+        for c in {rec.images[i].camera_id for i in config}:
+            cfg.set_constant_cam_intrinsics(c)
+        cfg.fix_gauge(pycolmap.BundleAdjustmentGauge.THREE_POINTS)
+        t0 = time.perf_counter()
+        pycolmap.create_default_bundle_adjuster(local, cfg, copy).solve()
+        t["ceres_solve"] = time.perf_counter() - t0
+        t["lieba_total"] = t["build"] + t["write"] + t["lieba_call"] + t["read_back"]
+        t["observations"] = sum(len(v) for v in tracks.values() if len(v) > 1)
+        t["lieba_iterations"] = summary["iterations"]
+        for k, v in t.items():
+            columns[k].append(v)
+        print(json.dumps({"image": x, **t}), flush=True)
+    shutil.rmtree(scratch, ignore_errors=True)
+    print("# local probe medians " + json.dumps(
+        {k: statistics.median(v) for k, v in columns.items()}), flush=True)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--images", type=int, nargs="+", default=[100])
@@ -215,7 +304,12 @@ def main():
     p.add_argument("--json", default=None, help="append the rows to this file (JSON lines)")
     p.add_argument("--reuse", action="store_true",
                    help="reuse a database of the same parameters already in --work")
+    p.add_argument("--local-probe", metavar="MODEL",
+                   help="only time a local BA by lieba against Ceres' on this mapped model")
     a = p.parse_args()
+    if a.local_probe:
+        local_probe(a.local_probe, a.threads)
+        return []
     work = a.work or tempfile.mkdtemp(prefix="lieba-mapping-bench-")
     print(f"# pycolmap {pycolmap.__version__}, {a.threads} threads, seed {a.seed}; work {work}",
           flush=True)
