@@ -19,8 +19,9 @@ completion and point filtering until fewer than
 ba_global_max_refinement_change of the observations change), frame
 filtering, the multiple-models loop, min_model_size and the discard rules.
 Every global bundle adjustment — the initial pair's and those of the
-iterative global refinement — is lieba's (``lieba.colmap.bundle_adjustment``)
-set up as COLMAP's ``IncrementalMapper::AdjustGlobalBundle`` sets up Ceres:
+iterative global refinement — is lieba's (its COLMAP-model solve, as in
+``lieba.colmap.bundle_adjustment``, through a scratch model in /dev/shm
+without the keypoints that have no 3-D point) set up as COLMAP's ``IncrementalMapper::AdjustGlobalBundle`` sets up Ceres:
 observations behind their camera deleted first, every registered image, the
 gauge TWO_CAMS_FROM_WORLD, constant cameras and (with fix_existing_frames)
 constant existing images, twice the iterations while fewer than 10 frames
@@ -273,7 +274,6 @@ class _Mapper:
     def _lieba_global_bundle(self, mapper: Any, mapper_options: Any, ba_options: Any,
                              rec: Any) -> Dict[str, Any]:
         """COLMAP's IncrementalMapper::AdjustGlobalBundle with lieba solving."""
-        from . import colmap as _colmap
         mapper.observation_manager.filter_observations_with_negative_depth()
         solver = ba_options.ceres.solver_options
         # lieba has no gradient test; its relative-decrease rule at 1e-6
@@ -291,7 +291,7 @@ class _Mapper:
         if mapper_options.fix_existing_frames:
             existing = set(int(f) for f in mapper.existing_frame_ids)
             constant = sorted(int(d.id) for fid in existing if rec.exists_frame(fid)
-                              and rec.frame(fid).has_pose for d in rec.frame(fid).image_ids)
+                              and rec.frame(fid).has_pose() for d in rec.frame(fid).image_ids)
             if constant:
                 overrides["constant_images"] = constant
         if mapper_options.constant_cameras:
