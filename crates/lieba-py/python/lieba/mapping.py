@@ -24,8 +24,7 @@ iterative global refinement — is lieba's (its COLMAP-model solve, as in
 without the keypoints that have no 3-D point) set up as COLMAP's ``IncrementalMapper::AdjustGlobalBundle`` sets up Ceres:
 observations behind their camera deleted first, every registered image, the
 gauge TWO_CAMS_FROM_WORLD, constant cameras and (with fix_existing_frames)
-constant existing images, twice the iterations while fewer than 10 frames
-are registered, and the solver options of
+constant existing images, and the solver options of
 ``options.get_global_bundle_adjustment()`` (what is refined, iterations,
 threads, loss). The local bundle adjustments stay COLMAP's
 (``IncrementalMapper.iterative_local_refinement``); docs/mapping.md says why,
@@ -283,11 +282,9 @@ class _Mapper:
         tolerance = float(solver.function_tolerance) if solver.function_tolerance > 0 else 1e-6
         overrides: Dict[str, Any] = {"gauge": "two-cams-from-world",
                                      "function_tolerance": tolerance}
-        if rec.num_reg_frames() < 10:
-            # COLMAP: "stricter convergence criteria for first registered
-            # images" (tolerances / 10, which lieba's rule has no
-            # counterpart of, and twice the iterations).
-            overrides["max_iterations"] = 2 * int(solver.max_num_iterations)
+        # (Newer COLMAP sources solve small models with stricter tolerances
+        # and twice the iterations; pycolmap 4.2.1's adjust_global_bundle
+        # does not: with 3 allowed it runs 3 on a two-image model.)
         if mapper_options.fix_existing_frames:
             existing = set(int(f) for f in mapper.existing_frame_ids)
             constant = sorted(int(d.id) for fid in existing if rec.exists_frame(fid)
