@@ -65,7 +65,7 @@ fn bundled_dinosaur_writes_json_and_output() {
         "--output",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(common::finished(&o), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("iter") && stdout.contains("lieba summary"));
     let v: serde_json::Value =
@@ -110,6 +110,14 @@ fn bundled_dinosaur_writes_json_and_output() {
     }
     assert_eq!(v["num_unknowns"], 15266);
     assert_eq!(v["iterations"], 5);
+    // 5 of the paper run's 149 iterations: the stop is doubted, exit 3.
+    assert_eq!(o.status.code(), Some(3));
+    let warnings = v["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0]
+        .as_str()
+        .unwrap()
+        .starts_with("stopped at max_iterations (5 accepted steps)"));
     // 0.5 Σρ² and E agree: E = 2·cost_px2/f0².
     let (e, c) = (
         v["final_cost"].as_f64().unwrap(),
@@ -132,7 +140,7 @@ fn bundled_dinosaur_writes_json_and_output() {
         &out.join("projections.txt"),
         &["--strategy", "paper"],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(common::finished(&o), "{}", stderr(&o));
 }
 
 #[test]
@@ -157,7 +165,7 @@ fn text_and_per_frame_projection_files_read() {
         &["--json", dir.join("b.json").to_str().unwrap()],
     );
     assert!(
-        a.status.success() && b.status.success(),
+        common::finished(&a) && common::finished(&b),
         "{}{}",
         stderr(&a),
         stderr(&b)
@@ -300,7 +308,7 @@ fn single_view_tracks_are_skipped_and_counted() {
         &data("dino_Ps.mat"),
         &["--json", json.to_str().unwrap()],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(common::finished(&o), "{}", stderr(&o));
     assert!(stderr(&o).contains("skipped 1 tracks seen in fewer than two frames"));
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -448,7 +456,11 @@ fn threads_beyond_the_cores_are_capped_with_a_warning() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        common::finished(&o),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains(&format!(
@@ -471,7 +483,7 @@ fn threads_beyond_the_cores_are_capped_with_a_warning() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(o.status.success());
+    assert!(common::finished(&o));
     assert!(!String::from_utf8_lossy(&o.stderr).contains("this machine has"));
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -500,7 +512,7 @@ fn the_preconditioner_is_recorded_and_an_unused_one_is_reported() {
             json.to_str().unwrap(),
         ]);
         let o = lieba(&args);
-        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(common::finished(&o), "{}", stderr(&o));
         let s: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         (stderr(&o), s)

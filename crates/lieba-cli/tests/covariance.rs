@@ -18,7 +18,11 @@ fn the_dinosaurs_covariance_is_written_and_summarised() {
         "--cross",
         "c0:p1",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        common::finished(&o),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         stdout.contains("covariance   gauge minimum-trace, σ"),

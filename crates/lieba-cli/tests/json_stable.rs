@@ -90,8 +90,15 @@ fn run(fixture: &str, args: &[&str]) {
 
 /// Top-level fields added after the fixtures were recorded (issue 15: the
 /// RMS reprojection error users compare with COLMAP and Ceres; issue 14:
-/// the iterative solver's preconditioner).
-const ADDED: &[&str] = &["initial_rms_px", "final_rms_px", "held", "preconditioner"];
+/// the iterative solver's preconditioner; the warnings list of honest
+/// stops, always present).
+const ADDED: &[&str] = &[
+    "initial_rms_px",
+    "final_rms_px",
+    "held",
+    "preconditioner",
+    "warnings",
+];
 
 fn compare(at: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
     match (a, b) {

@@ -35,7 +35,11 @@ fn solve_with_report(dir: &Path, extra: &[&str]) -> (PathBuf, serde_json::Value)
         .args(&args)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        common::finished(&o),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let summary = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     (report, summary)
 }

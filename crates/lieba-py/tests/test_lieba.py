@@ -57,8 +57,12 @@ def test_paper_run_is_the_cli_bit_for_bit(dino, tmp_path):
 def test_arrays_round_trip_to_the_same_solution(dino):
     again = lieba.Problem(dino.cameras, dino.points, dino.observations, camera_model="kanatani")
     np.testing.assert_array_equal(again.cameras, dino.cameras)
-    a = lieba.solve(dino, threads=1, max_iterations=20)
-    b = lieba.solve(again, threads=1, max_iterations=20)
+    # 20 of the 127 iterations the dinosaur takes: the stop is doubted.
+    with pytest.warns(lieba.ResultWarning, match="stopped at max_iterations"):
+        a = lieba.solve(dino, threads=1, max_iterations=20)
+    assert a.summary.warnings and "max_iterations (20 accepted steps)" in a.summary.warnings[-1]
+    with pytest.warns(lieba.ResultWarning):
+        b = lieba.solve(again, threads=1, max_iterations=20)
     assert a.summary.final_cost == b.summary.final_cost
     np.testing.assert_array_equal(a.points, b.points)
     np.testing.assert_array_equal(a.cameras, b.cameras)
@@ -67,10 +71,12 @@ def test_arrays_round_trip_to_the_same_solution(dino):
 
 
 def test_the_preconditioner_is_recorded_and_an_unused_one_is_reported(dino):
-    r = lieba.solve(dino, threads=1, max_iterations=2, linear_solver="iterative",
-                    preconditioner="chain")
+    with pytest.warns(lieba.ResultWarning, match="max_iterations"):
+        r = lieba.solve(dino, threads=1, max_iterations=2, linear_solver="iterative",
+                        preconditioner="chain")
     assert r.summary.to_dict()["preconditioner"] == "chain"
-    with pytest.warns(UserWarning, match="preconditioner chain not used"):
+    with pytest.warns(lieba.ResultWarning, match="max_iterations"), \
+            pytest.warns(UserWarning, match="preconditioner chain not used"):
         r = lieba.solve(dino, threads=1, max_iterations=2, linear_solver="dense",
                         preconditioner="chain")
     assert r.summary.to_dict()["preconditioner"] is None
@@ -78,6 +84,8 @@ def test_the_preconditioner_is_recorded_and_an_unused_one_is_reported(dino):
 
 def test_default_strategy_reaches_the_minimum(dino):
     r = lieba.solve(dino, threads=2)
+    # A clean solve: the summary's warnings list is there, and empty.
+    assert r.summary.warnings == []
     assert r.summary.termination["reason"] == "function_tolerance"
     assert r.summary.iterations < 149
     assert r.summary.final_e_px < 1.6005
@@ -234,7 +242,8 @@ def test_the_gil_is_released_while_solving(dino):
 
 
 def test_write_reconstruction(dino, tmp_path):
-    r = lieba.solve(dino, threads=2, max_iterations=2)
+    with pytest.warns(lieba.ResultWarning, match="max_iterations"):
+        r = lieba.solve(dino, threads=2, max_iterations=2)
     lieba.write_reconstruction(r.problem, tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "cameras.txt", "points.ply", "points.txt", "projections.txt"]
@@ -285,10 +294,26 @@ def test_bal_errors(tmp_path):
 
 def test_solve_writes_the_html_report(dino, tmp_path):
     path = tmp_path / "report.html"
-    r = lieba.solve(dino, threads=2, max_iterations=3, report=path)
+    with pytest.warns(lieba.ResultWarning, match="max_iterations"):
+        r = lieba.solve(dino, threads=2, max_iterations=3, report=path)
     html = path.read_text()
     for fig in ("fig-convergence", "fig-sparsity", "fig-scene", "fig-residuals", "fig-residuals-per-camera"):
         assert f'<div id="{fig}"' in html
     assert "<script src" not in html
     assert f"<td>iterations</td><td class=\"num\">{r.summary.iterations}</td>" in html
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_a_hostile_but_legal_problem_is_doubted_not_reported_as_success():
+    # Dubrovnik's 3 cameras with focal lengths of 1e-12 px: the cost stops
+    # falling after a step, far beyond pixel noise; the result comes back
+    # with a ResultWarning that names the RMS, also in summary.warnings.
+    p = lieba.read_bal(BAL)
+    cams = p.cameras.copy()
+    cams[:, 6] = 1e-12
+    q = lieba.Problem(cams, p.points, p.observations, camera_model="bal")
+    with pytest.warns(lieba.ResultWarning, match="far beyond pixel noise") as caught:
+        r = lieba.solve(q, threads=1)
+    assert r.summary.termination["reason"] != "converged"
+    doubts = [str(w.message) for w in caught if w.category is lieba.ResultWarning]
+    assert doubts and all(d in r.summary.warnings for d in doubts)

@@ -21,3 +21,14 @@ pub fn lieba<S: AsRef<OsStr>>(args: &[S]) -> Output {
 pub fn scratch(name: &str) -> Scratch {
     scratch_dir("lieba-cli-test", name)
 }
+
+/// A solve that ran to its end: exit status 0, or 3 when its one doubt is
+/// the `--max-iterations` limit the test set to keep it short (the summary
+/// then says so: README, "Exit status and honest stops").
+pub fn finished(o: &Output) -> bool {
+    let err = String::from_utf8_lossy(&o.stderr);
+    o.status.success()
+        || o.status.code() == Some(3)
+            && err.contains("stopped at max_iterations")
+            && err.contains("the result is doubtful (1 doubt)")
+}

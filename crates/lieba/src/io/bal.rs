@@ -1033,7 +1033,7 @@ mod tests {
             warnings[0]
         );
         // All of point 1's observations behind: dropped, point 2 becomes 1.
-        let content = "2 3 4\n0 0 1 2\n1 2 5 6\n0 1 3 4\n1 0 3 4\n\
+        let content = "2 3 5\n0 0 1 2\n1 2 5 6\n0 1 3 4\n1 0 3 4\n0 2 7 8\n\
              0 0 0 0 0 0 500 0 0\n0 0 0 0 0 10 500 0 0\n\
              0.1 0.2 -30\n0.1 0.2 3\n0.5 0.5 -70\n";
         let (p, warnings) = parse(content).unwrap();
@@ -1044,13 +1044,27 @@ mod tests {
                 .iter()
                 .map(|o| (o.camera, o.point))
                 .collect::<Vec<_>>(),
-            vec![(0, 0), (1, 0), (1, 1)]
+            vec![(0, 0), (1, 0), (0, 1), (1, 1)]
         );
         assert!(
-            warnings[0].starts_with("skipped 1 of the 4 observations"),
+            warnings[0].starts_with("skipped 1 of the 5 observations"),
             "{warnings:?}"
         );
         assert!(warnings[1].starts_with("dropped 1 of the 3 points (1 seen only from behind"));
+        // Without "0 2 7 8", point 2 is seen from camera 1 only: dropped
+        // with its observation, as COLMAP input drops it.
+        let content = content
+            .replace("2 3 5\n", "2 3 4\n")
+            .replace("0 2 7 8\n", "");
+        let (p, warnings) = parse(&content).unwrap();
+        assert_eq!(p.points, vec![[0.1, 0.2, -30.0]]);
+        assert_eq!(p.num_observations(), 2);
+        assert!(
+            warnings[1].starts_with("dropped 2 of the 3 points")
+                && warnings[1].contains("1 seen from one camera only, with 1 observation")
+                && warnings[1].contains("point 2"),
+            "{warnings:?}"
+        );
         // A point never observed is dropped too; a camera left without
         // observations is reported.
         let content = "2 2 1\n0 1 1 2\n0 0 0 0 0 0 1 0 0 0 0 0 0 0 0 1 0 0 0 0 -1 0 0 -1\n";
