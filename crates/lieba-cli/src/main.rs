@@ -55,6 +55,22 @@ enum Command {
     /// Time the paper's and the default strategy on the bundled dinosaur
     /// (reading and initial values excluded) and print the per-phase split.
     Bench(BenchArgs),
+    /// COLMAP's incremental mapper with lieba's bundle adjustments, from a
+    /// COLMAP database of features and matches to models in DIR/0, DIR/1, …
+    /// (`lieba map DATABASE --images DIR --output DIR`; `lieba map --help`
+    /// lists the options). Runs `python3 -m lieba.mapping` (or the Python
+    /// that LIEBA_PYTHON names), which needs the lieba Python package and
+    /// pycolmap 4.2.1.
+    #[command(disable_help_flag = true)]
+    Map(MapArgs),
+}
+
+#[derive(Args)]
+struct MapArgs {
+    /// DATABASE --images DIR --output DIR [options]: passed to
+    /// `python -m lieba.mapping` as they are.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+    args: Vec<std::ffi::OsString>,
 }
 
 #[derive(Args)]
@@ -278,6 +294,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Solve(args) => solve(args),
         Command::Bench(args) => bench(args),
+        Command::Map(args) => return map(args),
         Command::TwoView(args) => two_view(args),
         Command::Synthetic(args) => synthetic(args),
         Command::Convert(args) => convert::convert(args),
@@ -301,6 +318,73 @@ fn main() -> ExitCode {
             } else {
                 ExitCode::FAILURE
             }
+        }
+    }
+}
+
+/// What `lieba map` runs in Python: the mapper's module as `__main__`,
+/// once it is known to be importable (else a message naming what to
+/// install, exit status 2, as the module's own usage errors).
+const MAP_BOOTSTRAP: &str = r#"
+import importlib.util, sys
+if importlib.util.find_spec("lieba") is None or importlib.util.find_spec("lieba.mapping") is None:
+    sys.stderr.write("lieba map: error: this Python (" + sys.executable + ") has no lieba package "
+                     "with lieba.mapping: pip install ./crates/lieba-py pycolmap==4.2.1, or name "
+                     "a Python that has them in LIEBA_PYTHON\n")
+    sys.exit(2)
+sys.argv[0] = "lieba map"
+import lieba.mapping
+sys.exit(lieba.mapping.main(sys.argv[1:]))
+"#;
+
+/// `lieba map`: runs the mapper in Python with the arguments as given and
+/// ends with its exit status. Ctrl-C reaches the mapper (it writes the
+/// models so far and exits 130); this process only waits for it.
+fn map(args: MapArgs) -> ExitCode {
+    let python = std::env::var_os("LIEBA_PYTHON").unwrap_or_else(|| "python3".into());
+    let child = std::process::Command::new(&python)
+        .arg("-c")
+        .arg(MAP_BOOTSTRAP)
+        .args(&args.args)
+        .spawn();
+    let mut child = match child {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!(
+                "lieba: error: lieba map runs COLMAP's mapper in Python, and {} cannot be \
+                 started: {e} (install Python 3 with the lieba package and pycolmap, or name \
+                 one in LIEBA_PYTHON)",
+                std::path::Path::new(&python).display()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    // The terminal's Ctrl-C goes to both processes: the mapper stops and
+    // writes; this one must outlive it to report its status. Ignored only
+    // after the spawn, so that Python installs its own handler.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to SIG_IGN has no handler to race.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_IGN);
+    }
+    match child.wait() {
+        Ok(status) => match status.code() {
+            Some(code) => ExitCode::from(code.clamp(0, 255) as u8),
+            None => {
+                #[cfg(unix)]
+                {
+                    use std::os::unix::process::ExitStatusExt;
+                    let signal = status.signal().unwrap_or(0);
+                    eprintln!("lieba: error: the mapper was killed by signal {signal}");
+                    ExitCode::from((128 + signal).clamp(0, 255) as u8)
+                }
+                #[cfg(not(unix))]
+                ExitCode::FAILURE
+            }
+        },
+        Err(e) => {
+            eprintln!("lieba: error: waiting for the mapper: {e}");
+            ExitCode::FAILURE
         }
     }
 }

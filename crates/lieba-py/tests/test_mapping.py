@@ -172,3 +172,35 @@ def test_command_line_errors(tmp_path):
         lieba.mapping.incremental_mapping(missing, IMAGES, tmp_path / "x")
     with pytest.raises(ValueError, match="bundle_adjuster"):
         lieba.mapping.incremental_mapping(missing, IMAGES, tmp_path / "x", bundle_adjuster="x")
+
+
+CLI = Path(__file__).resolve().parents[3] / "target" / "release" / "lieba"
+
+
+def test_lieba_map_runs_the_mapper_from_the_shell(database, tmp_path):
+    # `lieba map` (the Rust binary) runs this Python's lieba.mapping with the
+    # arguments as given and ends with its status.
+    assert CLI.exists(), f"{CLI}: build it with cargo build --release -p lieba-cli"
+    env = {**os.environ, "LIEBA_PYTHON": sys.executable}
+    out = tmp_path / "sparse"
+    r = subprocess.run([str(CLI), "map", str(database), "--images", str(IMAGES), "--output",
+                        str(out), "--threads", str(THREADS), "--quiet", "--random-seed", "0"],
+                       capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 0, r.stderr
+    assert pycolmap.Reconstruction(out / "0").num_reg_images() == 7
+    r = subprocess.run([str(CLI), "map", "--help"], capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and r.stdout.startswith("usage: lieba map"), r.stdout
+    # A Python without the package (this one without its site-packages):
+    # the command names what to install.
+    bare = tmp_path / "bare-python"
+    bare.write_text(f"#!/bin/sh\nexec {sys.executable} -S \"$@\"\n")
+    bare.chmod(0o755)
+    r = subprocess.run([str(CLI), "map", str(database), "--images", ".", "--output", "x"],
+                       capture_output=True, text=True, cwd=tmp_path,
+                       env={**env, "LIEBA_PYTHON": str(bare)})
+    assert r.returncode == 2, r.stderr
+    assert "has no lieba package" in r.stderr and "pycolmap==4.2.1" in r.stderr
+    assert not (tmp_path / "x").exists()
+    r = subprocess.run([str(CLI), "map", "x.db"], capture_output=True, text=True,
+                       env={**env, "LIEBA_PYTHON": str(tmp_path / "no-python")})
+    assert r.returncode == 2 and "cannot be started" in r.stderr

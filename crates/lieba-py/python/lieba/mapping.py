@@ -737,7 +737,8 @@ def incremental_mapping(database_path: Any, image_path: Any, output_path: Any,
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m lieba.mapping",
+        # `lieba map` (the CLI) runs this module under that name.
+        prog="lieba map" if sys.argv[0] == "lieba map" else "python -m lieba.mapping",
         description="COLMAP's incremental mapper (through pycolmap) with lieba's global bundle "
                     "adjustment; writes the models to OUTPUT/0, OUTPUT/1, ...")
     p.add_argument("database", metavar="DATABASE", help="COLMAP database with features and matches")
