@@ -467,7 +467,7 @@ fn solve_colmap(
 /// What the Python wrapper says with `warnings.warn`: `setup`'s and the
 /// summary's warnings as (text, false), the summary's doubts about the
 /// result as (text, true) (issued as `lieba.ResultWarning`).
-pub(crate) fn notes(setup: Vec<String>, summary: &Summary) -> Vec<(String, bool)> {
+pub(crate) fn notes(setup: Vec<String>, summary: &lieba::Summary) -> Vec<(String, bool)> {
     let all = summary.warnings();
     let plain = all.len() - summary.doubts().len();
     setup
