@@ -99,8 +99,10 @@ struct SolveArgs {
     solver: options::SolverArgs,
     /// Camera parameters held constant in every camera, comma separated:
     /// the paper's camera (VGG input) f, u0, v0, tx, ty, tz, wx, wy, wz;
-    /// the BAL camera (BAL, COLMAP, Bundler input) wx, wy, wz, tx, ty, tz,
-    /// f, k1, k2. E.g. u0,v0 or k1,k2.
+    /// the BAL camera (BAL, Bundler input) wx, wy, wz, tx, ty, tz, f, k1,
+    /// k2; a COLMAP image wx, wy, wz, tx, ty, tz, p0, p1, … (p its camera
+    /// model's parameters in COLMAP's order; --refine and --constant-*
+    /// say the same in COLMAP's terms). E.g. u0,v0 or k1,k2.
     #[arg(long, value_delimiter = ',')]
     fix: Vec<String>,
     /// Write the summary as JSON.

@@ -350,3 +350,16 @@ fn two_view_matches(dir: &Path, centre: f64) -> PathBuf {
     std::fs::write(&path, s).unwrap();
     path
 }
+
+/// `--max-iterations 0` asks for the evaluation alone (the cost or the
+/// covariance at the given values): a success, nothing doubted.
+#[test]
+fn an_evaluation_alone_is_not_doubted() {
+    let d = scratch("evaluate");
+    let file = d.join("p.bal");
+    synthetic(&d).write(&file);
+    let (o, v) = solve(&file, &["--max-iterations", "0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(v["iterations"], 0);
+    assert_eq!(warnings(&v), Vec::<String>::new());
+}

@@ -658,6 +658,20 @@ fn option_specs() -> Vec<(&'static str, String, &'static str, &'static str)> {
         .collect()
 }
 
+/// Each option's command-line flag (without the dashes) and, for a switch,
+/// the value its flag sets: what every front end's flags are built from
+/// (`python -m lieba.distributed` has `lieba solve`'s).
+#[pyfunction]
+fn option_flags() -> Vec<(&'static str, &'static str, Option<bool>)> {
+    SPECS
+        .iter()
+        .map(|s| match s.kind {
+            Kind::Switch { cli_sets } => (s.name, s.flag, Some(cli_sets)),
+            _ => (s.name, s.flag, None),
+        })
+        .collect()
+}
+
 /// Pixels of camera-frame points (N, 3) under COLMAP camera model
 /// `model_name` with `params` in COLMAP's order (lieba::intrinsics): an
 /// (N, 2) array, NaN rows where the model is undefined.
@@ -720,6 +734,7 @@ fn _lieba(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solve_colmap, m)?)?;
     m.add_function(wrap_pyfunction!(covariance, m)?)?;
     m.add_function(wrap_pyfunction!(option_specs, m)?)?;
+    m.add_function(wrap_pyfunction!(option_flags, m)?)?;
     m.add_function(wrap_pyfunction!(img_from_cam, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

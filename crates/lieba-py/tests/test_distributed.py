@@ -20,7 +20,8 @@ ray = pytest.importorskip("ray")
 import lieba  # noqa: E402
 import lieba.distributed as ld  # noqa: E402
 
-DATA = Path(__file__).resolve().parents[3] / "data"
+ROOT = Path(__file__).resolve().parents[3]
+DATA = ROOT / "data"
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -200,16 +201,24 @@ def test_errors_name_the_problem(tmp_path, dinosaur):
 
 def test_the_shell_command_writes_the_json_and_the_output(tmp_path):
     path = synthetic_bal(tmp_path)
-    js, out = tmp_path / "summary.json", tmp_path / "out.bal"
+    js, out = tmp_path / "summary.json", tmp_path / "out"
+    # lieba solve's flags (--no-extrapolation, not a name of its own), and
+    # --output DIR as lieba solve writes it: DIR/problem.txt.
     run = subprocess.run(
         [sys.executable, "-m", "lieba.distributed", str(path), "--shards", "2", "--threads", "1",
-         "--json", str(js), "--output", str(out), "--quiet"],
+         "--json", str(js), "--output", str(out), "--quiet", "--no-extrapolation"],
         capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     summary = json.loads(js.read_text())
     assert summary["distributed"]["shards"] == 2
     assert summary["iterations"] > 0 and summary["final_cost_px2"] < summary["initial_cost_px2"]
-    assert lieba.read_bal(out).points.shape[0] == summary["num_points"]
+    assert lieba.read_bal(out / "problem.txt").points.shape[0] == summary["num_points"]
+    cli_flags = subprocess.run([str(ROOT / "target" / "release" / "lieba"), "solve", "--help"],
+                               capture_output=True, text=True).stdout
+    ours = subprocess.run([sys.executable, "-m", "lieba.distributed", "--help"],
+                          capture_output=True, text=True).stdout
+    for name, flag, _sets in lieba._lieba.option_flags():
+        assert f"--{flag}" in cli_flags and f"--{flag}" in ours, flag
     assert "MiB moved per iteration" in run.stdout
     bad = subprocess.run([sys.executable, "-m", "lieba.distributed", str(tmp_path / "none.bal")],
                          capture_output=True, text=True, timeout=600)

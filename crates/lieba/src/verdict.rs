@@ -8,8 +8,8 @@
 //! lengths to 1e-152, observations in micro-pixels end at e = 1.5e7 px.
 //! These checks look at what was reached:
 //!
-//! - **the stop**: `max_iterations` reached before the rule was met, or
-//!   no step accepted at all;
+//! - **the stop**: `max_iterations` (other than 0, the evaluation alone)
+//!   reached before the rule was met, or no step accepted at all;
 //! - **the fit**: the final RMS reprojection error beyond [`NOISE_LIMIT_PX`]
 //!   (with a robust loss, the loss's own RMS, √(2·cost/n)): no detector's
 //!   noise is that large, so the model does not explain its observations;
@@ -64,7 +64,9 @@ pub(crate) fn focal_lengths<C: CameraModel>(cameras: &[C]) -> Vec<Option<f64>> {
 pub(crate) fn of_summary(s: &Summary) -> Vec<String> {
     let mut out = Vec::new();
     match s.termination {
-        Termination::MaxIterations { iterations, .. } => {
+        // A limit of 0 asks for the evaluation alone (the cost, the
+        // covariance at the given values): nothing to doubt.
+        Termination::MaxIterations { iterations, max } if max > 0 => {
             let accepted: Vec<f64> = s
                 .history
                 .iter()

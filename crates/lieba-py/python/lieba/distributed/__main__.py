@@ -1,7 +1,8 @@
 """``python -m lieba.distributed FILE --shards K [--address ADDRESS]``: the
 distributed solve of a BAL file or a COLMAP model from the shell, with the ``lieba solve``
-options that apply (the solver's, from the library's one list of them) and
-the same ``--json`` and ``--output``. Exit status 0 on success, 1 on an
+options that apply (the solver's, with lieba solve's flags, from the
+library's one list of them) and the same ``--json`` and ``--output DIR``
+(``DIR/problem.txt`` for a BAL file, the model's files for a COLMAP model). Exit status 0 on success, 1 on an
 error (named on stderr), 130 when interrupted (the best state is written)."""
 
 from __future__ import annotations
@@ -33,18 +34,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cpus-per-shard", type=float, default=0, metavar="X",
                    help="CPUs Ray reserves per shard, default 0")
     p.add_argument("--json", metavar="PATH", help="write the summary as JSON (as lieba solve)")
-    p.add_argument("--output", metavar="PATH",
-                   help="write the refined problem: a BAL file, or a COLMAP model's directory")
+    p.add_argument("--output", metavar="DIR",
+                   help="write the refined problem into DIR, as lieba solve --output does: "
+                        "DIR/problem.txt for a BAL file, the COLMAP model's files for a model")
     p.add_argument("--quiet", action="store_true", help="no iteration table")
+    # The solver's flags are lieba solve's, from the library's one table of
+    # options (names, flags, switches' values, help).
+    flags = {name: (flag, sets) for name, flag, sets in _lieba.option_flags()}
     for name, kind, default, help_ in _lieba.option_specs():
-        flag = "--" + name.replace("_", "-")
+        flag, sets = flags[name]
+        flag = "--" + flag
         text = f"{help_} (default {default})" if default else help_
         if kind == "switch":
-            if default == "true":
-                p.add_argument("--no-" + name.replace("_", "-").removeprefix("geodesic-"),
-                               dest=name, action="store_false", default=None, help=help_)
-            else:
-                p.add_argument(flag, dest=name, action="store_true", default=None, help=help_)
+            p.add_argument(flag, dest=name, action="store_const", const=sets, default=None,
+                           help=help_)
         elif kind.startswith("choice:"):
             p.add_argument(flag, dest=name, choices=kind[7:].split("|"), default=None, help=text)
         elif kind == "count":
@@ -82,9 +85,18 @@ def main(argv=None) -> int:
 
     if not args.quiet:
         print(f"{'iter':>5} {'e (px)':>12} {'damping':>10} {'acc':>4} {'time':>10}")
+    output = args.output
+    if output is not None and not os.path.isdir(args.file):
+        # A BAL file: DIR/problem.txt, as lieba solve --output DIR writes it.
+        try:
+            os.makedirs(output, exist_ok=True)
+        except OSError as e:
+            print(f"lieba.distributed: error: --output {output}: {e}", file=sys.stderr)
+            return 1
+        output = os.path.join(output, "problem.txt")
     try:
         result = solve(args.file, shards=args.shards, address=args.address, callback=table,
-                       output=args.output, checkpoint_every=args.checkpoint_every,
+                       output=output, checkpoint_every=args.checkpoint_every,
                        cpus_per_shard=args.cpus_per_shard, **options)
     except (OSError, ValueError, RuntimeError, ImportError) as e:
         print(f"lieba.distributed: error: {e}", file=sys.stderr)
