@@ -412,11 +412,15 @@ fn mixed_models_and_bad_parameter_counts_are_refused_by_name() {
 }
 
 /// Writes the synthetic scene of the tests as a COLMAP text model to
-/// $LIEBA_WRITE_SCENE (for looking at it with the CLI or pycolmap).
+/// $LIEBA_WRITE_SCENE (for looking at it with the CLI or pycolmap; a
+/// scratch directory without it) and checks that it reads back whole.
 #[test]
 #[ignore]
 fn write_the_synthetic_scene() {
-    let dir = std::path::PathBuf::from(std::env::var("LIEBA_WRITE_SCENE").unwrap());
+    let dir = match std::env::var_os("LIEBA_WRITE_SCENE") {
+        Some(d) => std::path::PathBuf::from(d),
+        None => std::env::temp_dir().join(format!("lieba-synthetic-scene-{}", std::process::id())),
+    };
     let model: AnyModel = std::env::var("LIEBA_MODEL")
         .unwrap_or("SIMPLE_PINHOLE".into())
         .parse()
@@ -426,7 +430,12 @@ fn write_the_synthetic_scene() {
         .parse()
         .unwrap();
     std::fs::create_dir_all(&dir).unwrap();
-    lieba::io::write_colmap_text(&dir, &scene(model, 12, cams, 3)).unwrap();
+    let written = scene(model, 12, cams, 3);
+    lieba::io::write_colmap_text(&dir, &written).unwrap();
+    let back = lieba::io::read_colmap_text(&dir).unwrap();
+    assert_eq!(back.images.len(), written.images.len());
+    assert_eq!(back.points.len(), written.points.len());
+    assert_eq!(back.cameras.len(), written.cameras.len());
 }
 
 #[test]
