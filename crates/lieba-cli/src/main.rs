@@ -275,13 +275,13 @@ struct BenchArgs {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Set when a finished solve doubts its result (`Summary::doubts`: a stop
-/// at max_iterations, no step found, a fit far beyond pixel noise,
+/// at max_iterations, a fit far beyond pixel noise,
 /// collapsed focal lengths, receding points): the outputs are written and
 /// the exit status is 3.
 static DOUBTFUL: AtomicBool = AtomicBool::new(false);
 
 /// The exit status of a run that wrote its outputs but whose result the
-/// summary doubts (README, "Exit status").
+/// summary doubts (docs/cli.md, "Exit status and honest stops").
 const EXIT_DOUBTFUL: u8 = 3;
 
 fn main() -> ExitCode {
@@ -324,71 +324,47 @@ fn main() -> ExitCode {
     }
 }
 
-/// What `lieba map` runs in Python: the mapper's module as `__main__`,
-/// once it is known to be importable (else a message naming what to
-/// install, exit status 2, as the module's own usage errors).
+/// What `lieba map` runs in Python: the mapper's module, once it is known
+/// to import (else a message naming what to install, exit status 2, as the
+/// module's own usage errors).
 const MAP_BOOTSTRAP: &str = r#"
-import importlib.util, sys
-if importlib.util.find_spec("lieba") is None or importlib.util.find_spec("lieba.mapping") is None:
-    sys.stderr.write("lieba map: error: this Python (" + sys.executable + ") has no lieba package "
-                     "with lieba.mapping: pip install ./crates/lieba-py pycolmap==4.2.1, or name "
-                     "a Python that has them in LIEBA_PYTHON\n")
+import sys
+try:
+    import lieba.mapping
+except Exception as e:
+    sys.stderr.write("lieba map: error: this Python (" + sys.executable + ") cannot import "
+                     "lieba.mapping (" + type(e).__name__ + ": " + str(e) + "): pip install "
+                     "./crates/lieba-py pycolmap==4.2.1, or name a Python that has them in "
+                     "LIEBA_PYTHON\n")
     sys.exit(2)
 sys.argv[0] = "lieba map"
-import lieba.mapping
 sys.exit(lieba.mapping.main(sys.argv[1:]))
 "#;
 
-/// `lieba map`: runs the mapper in Python with the arguments as given and
-/// ends with its exit status. Ctrl-C reaches the mapper (it writes the
-/// models so far and exits 130); this process only waits for it.
+/// `lieba map`: becomes the mapper in Python (`exec`), with the arguments
+/// as given: its exit status, Ctrl-C (it writes the models so far and
+/// exits 130) and any other signal are the mapper's own.
 fn map(args: MapArgs) -> ExitCode {
     let python = std::env::var_os("LIEBA_PYTHON").unwrap_or_else(|| "python3".into());
-    let child = std::process::Command::new(&python)
-        .arg("-c")
-        .arg(MAP_BOOTSTRAP)
-        .args(&args.args)
-        .spawn();
-    let mut child = match child {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!(
-                "lieba: error: lieba map runs COLMAP's mapper in Python, and {} cannot be \
-                 started: {e} (install Python 3 with the lieba package and pycolmap, or name \
-                 one in LIEBA_PYTHON)",
-                std::path::Path::new(&python).display()
-            );
-            return ExitCode::from(2);
-        }
-    };
-    // The terminal's Ctrl-C goes to both processes: the mapper stops and
-    // writes; this one must outlive it to report its status. Ignored only
-    // after the spawn, so that Python installs its own handler.
+    let mut command = std::process::Command::new(&python);
+    command.arg("-c").arg(MAP_BOOTSTRAP).args(&args.args);
     #[cfg(unix)]
-    // SAFETY: setting a signal's disposition to SIG_IGN has no handler to race.
-    unsafe {
-        libc::signal(libc::SIGINT, libc::SIG_IGN);
-    }
-    match child.wait() {
-        Ok(status) => match status.code() {
-            Some(code) => ExitCode::from(code.clamp(0, 255) as u8),
-            None => {
-                #[cfg(unix)]
-                {
-                    use std::os::unix::process::ExitStatusExt;
-                    let signal = status.signal().unwrap_or(0);
-                    eprintln!("lieba: error: the mapper was killed by signal {signal}");
-                    ExitCode::from((128 + signal).clamp(0, 255) as u8)
-                }
-                #[cfg(not(unix))]
-                ExitCode::FAILURE
-            }
-        },
-        Err(e) => {
-            eprintln!("lieba: error: waiting for the mapper: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    let error = {
+        use std::os::unix::process::CommandExt;
+        command.exec()
+    };
+    #[cfg(not(unix))]
+    let error = match command.status() {
+        Ok(status) => return ExitCode::from(status.code().unwrap_or(1).clamp(0, 255) as u8),
+        Err(e) => e,
+    };
+    eprintln!(
+        "lieba: error: lieba map runs COLMAP's mapper in Python, and {} cannot be started: \
+         {error} (install Python 3 with the lieba package and pycolmap, or name one in \
+         LIEBA_PYTHON)",
+        std::path::Path::new(&python).display()
+    );
+    ExitCode::from(2)
 }
 
 fn load(input: &InputArgs, f0: f64) -> lieba::Result<Sequence> {

@@ -363,3 +363,32 @@ fn an_evaluation_alone_is_not_doubted() {
     assert_eq!(v["iterations"], 0);
     assert_eq!(warnings(&v), Vec::<String>::new());
 }
+
+/// A Bundler camera's negative focal length is refused at its own line
+/// (0 marks an unregistered camera and is read as such).
+#[test]
+fn a_bundler_focal_length_below_zero_is_refused_at_its_line() {
+    let d = scratch("bundler-focal");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/bundler-kermit/bundle.out"),
+    )
+    .unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    // Line 3 is camera 0's "f k1 k2" (after the header and the counts).
+    let rest: Vec<String> = lines[2]
+        .split_whitespace()
+        .skip(1)
+        .map(str::to_string)
+        .collect();
+    lines[2] = format!(
+        "-{} {}",
+        lines[2].split_whitespace().next().unwrap(),
+        rest.join(" ")
+    );
+    let file = d.join("bundle.out");
+    std::fs::write(&file, lines.join("\n") + "\n").unwrap();
+    let (o, _) = solve(&file, &[]);
+    assert_eq!(o.status.code(), Some(1));
+    let want = format!("{}: line 3: camera 0 f = -", file.display());
+    assert!(stderr(&o).contains(&want), "{want}\n{}", stderr(&o));
+}

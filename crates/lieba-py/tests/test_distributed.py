@@ -219,6 +219,12 @@ def test_the_shell_command_writes_the_json_and_the_output(tmp_path):
                           capture_output=True, text=True).stdout
     for name, flag, _sets in lieba._lieba.option_flags():
         assert f"--{flag}" in cli_flags and f"--{flag}" in ours, flag
+    # A stop at the limit is doubted, as by lieba solve: status 3.
+    cut = subprocess.run(
+        [sys.executable, "-m", "lieba.distributed", str(path), "--shards", "2", "--threads", "1",
+         "--max-iterations", "1", "--quiet"], capture_output=True, text=True, timeout=600)
+    assert cut.returncode == 3, cut.stderr
+    assert "stopped at max_iterations" in cut.stderr
     assert "MiB moved per iteration" in run.stdout
     bad = subprocess.run([sys.executable, "-m", "lieba.distributed", str(tmp_path / "none.bal")],
                          capture_output=True, text=True, timeout=600)

@@ -199,7 +199,7 @@ def test_lieba_map_runs_the_mapper_from_the_shell(database, tmp_path):
                        capture_output=True, text=True, cwd=tmp_path,
                        env={**env, "LIEBA_PYTHON": str(bare)})
     assert r.returncode == 2, r.stderr
-    assert "has no lieba package" in r.stderr and "pycolmap==4.2.1" in r.stderr
+    assert "cannot import lieba.mapping" in r.stderr and "pycolmap==4.2.1" in r.stderr
     assert not (tmp_path / "x").exists()
     r = subprocess.run([str(CLI), "map", "x.db"], capture_output=True, text=True,
                        env={**env, "LIEBA_PYTHON": str(tmp_path / "no-python")})

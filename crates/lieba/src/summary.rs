@@ -210,8 +210,8 @@ pub struct Summary {
     /// doubts about its result ([`Summary::doubts`]).
     pub warnings: Vec<String>,
     /// How many of `warnings` (the last ones) are doubts about the result:
-    /// a stop before the stopping rule was met, no step found, a fit far
-    /// beyond pixel noise, focal lengths collapsing, points receding.
+    /// a stop before the stopping rule was met, a fit far beyond pixel
+    /// noise, focal lengths collapsing, points receding.
     #[serde(skip)]
     pub(crate) doubts: usize,
 }
@@ -347,7 +347,13 @@ impl Summary {
     /// warnings): a front end that finds any says the solve did not succeed
     /// (the CLI's exit status 3) though it wrote what it reached.
     pub fn doubts(&self) -> &[String] {
-        &self.warnings[self.warnings.len() - self.doubts..]
+        &self.warnings[self.warnings.len().saturating_sub(self.doubts)..]
+    }
+
+    /// Adds a warning that is not a doubt (before the doubts).
+    pub(crate) fn note(&mut self, message: String) {
+        let at = self.warnings.len().saturating_sub(self.doubts);
+        self.warnings.insert(at, message);
     }
 
     /// Adds a doubt about the result (`verdict`'s).

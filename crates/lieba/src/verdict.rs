@@ -9,17 +9,20 @@
 //! These checks look at what was reached:
 //!
 //! - **the stop**: `max_iterations` (other than 0, the evaluation alone)
-//!   reached before the rule was met, or no step accepted at all;
+//!   reached before the rule was met (no step accepted at all is a plain
+//!   warning: a converged input ends so too);
 //! - **the fit**: the final RMS reprojection error beyond [`NOISE_LIMIT_PX`]
-//!   (with a robust loss, the loss's own RMS, √(2·cost/n)): no detector's
-//!   noise is that large, so the model does not explain its observations;
+//!   without a robust loss (with one, outliers are expected): no
+//!   detector's noise is that large, so the model does not explain its
+//!   observations;
 //! - **the geometry**: focal lengths that fell below [`COLLAPSE`] of their
 //!   start or changed sign, and points that receded to more than
 //!   [`RECEDED_SPREADS`] camera spreads from the cameras, [`RECEDED_GROWTH`]
-//!   times farther than they started.
+//!   times farther than they started (more than [`RECEDED_SHARE`] of the
+//!   points; fewer are a plain warning).
 //!
 //! Each is a warning in the summary and the JSON; the CLI exits with status
-//! 3 when there is one (README, "Exit status").
+//! 3 when there is one (docs/cli.md, "Exit status and honest stops").
 
 use crate::camera::CameraModel;
 use crate::problem::Problem;
@@ -33,13 +36,24 @@ pub const COLLAPSE: f64 = 1e-3;
 pub const RECEDED_SPREADS: f64 = 1e3;
 /// ... and has receded if it is this many times farther than it started.
 pub const RECEDED_GROWTH: f64 = 1e2;
+/// Receded points beyond this share of all are a degenerate solution (a
+/// doubt); fewer are points of their own with too little parallax, said in
+/// a warning (ladybug 49-7776 has 12 of 7766, as with Ceres).
+pub const RECEDED_SHARE: f64 = 0.01;
 
 /// Adds to `summary` the doubts that it shows alone (the stop and the fit)
 /// and, given the state before the solve, those of the geometry.
 pub(crate) fn judge<C: CameraModel>(summary: &mut Summary, before: &Before, problem: &Problem<C>) {
+    notes_of_summary(summary)
+        .into_iter()
+        .for_each(|n| summary.note(n));
     let mut doubts = of_summary(summary);
     doubts.extend(of_focal(&before.focal, &problem.cameras));
-    doubts.extend(of_points(before, problem));
+    match of_points(before, problem) {
+        Some((text, true)) => doubts.push(text),
+        Some((text, false)) => summary.note(text),
+        None => {}
+    }
     doubts.into_iter().for_each(|d| summary.doubt(d));
 }
 
@@ -50,6 +64,9 @@ pub(crate) fn judge_cameras<C: CameraModel>(
     focal: &[Option<f64>],
     cameras: &[C],
 ) {
+    notes_of_summary(summary)
+        .into_iter()
+        .for_each(|n| summary.note(n));
     let mut doubts = of_summary(summary);
     doubts.extend(of_focal(focal, cameras));
     doubts.into_iter().for_each(|d| summary.doubt(d));
@@ -58,6 +75,21 @@ pub(crate) fn judge_cameras<C: CameraModel>(
 /// Each camera's smallest focal length (`None` for a model without).
 pub(crate) fn focal_lengths<C: CameraModel>(cameras: &[C]) -> Vec<Option<f64>> {
     cameras.iter().map(|c| c.focal_px()).collect()
+}
+
+/// Warnings of the stop that are not doubts: no step found at all is
+/// stuck or already at its minimum to rounding (re-solving a converged
+/// result ends so); a stuck state far from a fit is doubted by the fit.
+fn notes_of_summary(s: &Summary) -> Vec<String> {
+    match s.termination {
+        Termination::DampingLimit { damping, .. } if s.iterations == 0 => vec![format!(
+            "no step lowered the cost: the damping reached {damping:.1e} before any \
+             step was accepted, so the result is the initial state (the problem is \
+             stuck: look for huge or degenerate values, or it is already at its \
+             minimum to rounding)"
+        )],
+        _ => Vec::new(),
+    }
 }
 
 /// The doubts that the summary alone shows: the stop and the fit.
@@ -88,25 +120,13 @@ pub(crate) fn of_summary(s: &Summary) -> Vec<String> {
                 s.stop_threshold
             ));
         }
-        Termination::DampingLimit { damping, .. } if s.iterations == 0 => out.push(format!(
-            "no step lowered the cost: the damping reached {damping:.1e} before any \
-             step was accepted, so the result is the initial state (the problem is \
-             stuck: look for huge or degenerate values, or it is already at its \
-             minimum to rounding)"
-        )),
         _ => {}
     }
-    let n = s.num_observations.max(1) as f64;
-    let (fit, initial, what) = if s.loss.is_trivial() {
-        (s.final_rms_px, s.initial_rms_px, "RMS reprojection error")
-    } else {
-        (
-            (2.0 * s.final_cost_px2 / n).sqrt(),
-            (2.0 * s.initial_cost_px2 / n).sqrt(),
-            "RMS of the robust loss, √(2·cost/n),",
-        )
-    };
-    if fit > NOISE_LIMIT_PX || fit.is_nan() {
+    // An evaluation alone (max_iterations 0) says nothing of a fit; with a
+    // robust loss outliers are expected, so the raw RMS is no measure of it.
+    let evaluation = matches!(s.termination, Termination::MaxIterations { max: 0, .. });
+    let (fit, initial, what) = (s.final_rms_px, s.initial_rms_px, "RMS reprojection error");
+    if !evaluation && s.loss.is_trivial() && (fit > NOISE_LIMIT_PX || fit.is_nan()) {
         out.push(format!(
             "the final {what} is {fit:.4e} px (from {initial:.4e} px): far beyond pixel \
              noise (the limit of this check is {NOISE_LIMIT_PX} px), so the model does not \
@@ -187,8 +207,9 @@ fn of_focal<C: CameraModel>(before: &[Option<f64>], cameras: &[C]) -> Vec<String
     out
 }
 
-/// Points that receded towards infinity.
-fn of_points<C: CameraModel>(before: &Before, problem: &Problem<C>) -> Option<String> {
+/// Points that receded towards infinity, and whether they are so many
+/// that the result is doubted.
+fn of_points<C: CameraModel>(before: &Before, problem: &Problem<C>) -> Option<(String, bool)> {
     let after = reach(problem);
     if !after.is_empty() && after.len() == before.reach.len() {
         let mut receded = 0;
@@ -203,16 +224,80 @@ fn of_points<C: CameraModel>(before: &Before, problem: &Problem<C>) -> Option<St
             }
         }
         if receded > 0 {
-            return Some(format!(
-                "{receded} of the {} receded towards infinity: more than {RECEDED_SPREADS} \
-                 camera spreads from the cameras and over {RECEDED_GROWTH} times farther \
-                 than at the start (the farthest {:.3e} spreads, from {:.3e}); their depth \
-                 is not determined by the observations",
-                crate::words::counted(problem.num_points(), "point"),
-                farthest.0,
-                farthest.1
+            let many = receded as f64 > RECEDED_SHARE * after.len() as f64;
+            return Some((
+                format!(
+                    "{receded} of the {} receded towards infinity: more than \
+                     {RECEDED_SPREADS} camera spreads from the cameras and over \
+                     {RECEDED_GROWTH} times farther than at the start (the farthest {:.3e} \
+                     spreads, from {:.3e}); their depth is not determined by the \
+                     observations{}",
+                    crate::words::counted(problem.num_points(), "point"),
+                    farthest.0,
+                    farthest.1,
+                    if many {
+                        ""
+                    } else {
+                        " (too few, under 1 % of the points, to doubt the result)"
+                    }
+                ),
+                many,
             ));
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::BalCamera;
+    use crate::problem::Observation;
+
+    /// Two BAL cameras a unit apart (spread 0.5) seeing every point.
+    fn problem(points: Vec<[f64; 3]>) -> Problem<BalCamera> {
+        let camera =
+            |x: f64| BalCamera::from_params(&[0.0, 0.0, 0.0, -x, 0.0, 0.0, 500.0, 0.0, 0.0]);
+        let observations = (0..points.len() as u32)
+            .flat_map(|p| {
+                (0..2).map(move |c| Observation {
+                    camera: c,
+                    point: p,
+                    xy: [0.0, 0.0],
+                })
+            })
+            .collect();
+        Problem::new(vec![camera(0.0), camera(1.0)], points, observations).unwrap()
+    }
+
+    #[test]
+    fn a_few_receding_points_are_a_warning_and_many_a_doubt() {
+        let start: Vec<[f64; 3]> = (0..200).map(|i| [i as f64 * 0.01, 0.0, -10.0]).collect();
+        let before = Before::of(&problem(start.clone()));
+        assert!(of_points(&before, &problem(start.clone())).is_none());
+        let mut few = start.clone();
+        few[3][2] = -1e9;
+        let (text, doubt) = of_points(&before, &problem(few)).unwrap();
+        assert!(!doubt, "{text}");
+        assert!(text.starts_with("1 of the 200 points receded"), "{text}");
+        let mut many = start.clone();
+        many.iter_mut().take(5).for_each(|x| x[2] = -1e9);
+        assert!(of_points(&before, &problem(many)).unwrap().1);
+        // Far from the start and farther still is not receding.
+        let far: Vec<[f64; 3]> = start.iter().map(|x| [x[0], x[1], -1e5]).collect();
+        let before = Before::of(&problem(far.clone()));
+        let farther: Vec<[f64; 3]> = far.iter().map(|x| [x[0], x[1], -5e6]).collect();
+        assert!(of_points(&before, &problem(farther)).is_none());
+    }
+
+    #[test]
+    fn a_focal_length_through_zero_or_below_a_thousandth_collapses() {
+        let cams =
+            |f: f64| vec![BalCamera::from_params(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f, 0.0, 0.0]); 3];
+        let before = focal_lengths(&cams(500.0));
+        assert!(of_focal(&before, &cams(400.0)).is_empty());
+        assert!(of_focal(&before, &cams(0.4))[0].starts_with("3 of the 3 cameras collapsed"));
+        assert_eq!(of_focal(&before, &cams(-500.0)).len(), 1);
+        assert_eq!(of_focal(&before, &cams(f64::NAN)).len(), 1);
+    }
 }

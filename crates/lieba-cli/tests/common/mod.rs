@@ -24,7 +24,7 @@ pub fn scratch(name: &str) -> Scratch {
 
 /// A solve that ran to its end: exit status 0, or 3 when its one doubt is
 /// the `--max-iterations` limit the test set to keep it short (the summary
-/// then says so: README, "Exit status and honest stops").
+/// then says so: docs/cli.md, "Exit status and honest stops").
 pub fn finished(o: &Output) -> bool {
     let err = String::from_utf8_lossy(&o.stderr);
     o.status.success()

@@ -59,9 +59,9 @@ CAMERA_PARAMETERS: Dict[str, List[str]] = {
 
 class ResultWarning(UserWarning):
     """A finished solve doubts its result (the CLI's exit status 3): it
-    stopped at max_iterations before its stopping rule was met, found no
-    step, fits far beyond pixel noise, or reached a degenerate state
-    (focal lengths collapsing towards 0, points receding to infinity). The
+    stopped at max_iterations before its stopping rule was met, fits far
+    beyond pixel noise, or reached a degenerate state (focal lengths
+    collapsing towards 0, points receding to infinity). The
     message gives the quantity that tripped it; the result is returned all
     the same, and ``summary.warnings`` lists it too."""
 

@@ -122,9 +122,16 @@ def refine(input: Union[str, "os.PathLike[str]"], output: Union[str, "os.PathLik
     constant_images, constant_cameras, constant_points (lists of ids) and
     gauge ("lieba", "two-cams-from-world", "three-points"). Warnings (merged
     duplicate keypoints, points left out) are issued as UserWarning."""
+    return _refine(input, output, format, callback, options, stacklevel=4)
+
+
+def _refine(input: Any, output: Any, format: Optional[str], callback: Any,
+            options: Dict[str, Any], stacklevel: int) -> Summary:
+    """`refine`, its warnings issued `stacklevel` frames up (the caller's
+    line, through `refine` or `bundle_adjustment`)."""
     summary_json, _stop, notes = _lieba.solve_colmap(
         os.fspath(input), os.fspath(output), options, format, callback)
-    _warn(notes, stacklevel=3)
+    _warn(notes, stacklevel=stacklevel)
     return Summary(json.loads(summary_json))
 
 
@@ -148,7 +155,7 @@ def bundle_adjustment(reconstruction: Any, options: Any = None, **overrides: Any
         src, dst = os.path.join(tmp, "in"), os.path.join(tmp, "out")
         os.makedirs(src)
         reconstruction.write_binary(src)
-        summary = refine(src, dst, format="colmap-bin", **settings)
+        summary = _refine(src, dst, "colmap-bin", None, settings, stacklevel=4)
         import pycolmap
         solved = pycolmap.Reconstruction(dst)
     _copy_solution(solved, reconstruction)

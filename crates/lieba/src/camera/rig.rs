@@ -184,13 +184,20 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
         }
     }
 
-    /// −(R_s R_f)ᵀ (R_s t_f + t_s).
     fn focal_px(&self) -> Option<f64> {
+        // The smallest, NaN if any is (f64::min would drop a NaN).
         M::FOCAL_LENGTH_IDXS
             .iter()
             .map(|&i| self.params[i])
-            .reduce(f64::min)
+            .reduce(|a, b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.min(b)
+                }
+            })
     }
+    /// −(R_s R_f)ᵀ (R_s t_f + t_s).
     fn centre(&self) -> [f64; 3] {
         let (r, t) = self.cam_from_world();
         so3::pose_centre(&r, &t)

@@ -23,7 +23,8 @@
 //! order, and says so in the returned warnings (the solver needs every
 //! point in front of the cameras that observe it). Points seen from one
 //! camera only (a depth that no observation fixes) are dropped with their
-//! observations and a warning, as a COLMAP model's are, unless no point is
+//! observations and a warning, as a COLMAP model's are (by every use of
+//! the reader: a conversion to COLMAP drops them too), unless no point is
 //! seen by two cameras (then the file is kept as read, for conversion, and
 //! a solve refuses it naming the point). Note that the published initial costs of
 //! ladybug (8.5091e5) include the skipped observations; after skipping, the
@@ -354,8 +355,9 @@ fn drop_unprojectable(
     }
     // Dropped only where points seen twice remain: a file of single views
     // alone (dubrovnik-1-1) is kept as read, for conversion, and its solve
-    // is refused by name.
-    let single: Vec<usize> = if two_views.iter().any(|&t| t) {
+    // is refused by name. A shard's part always drops them, as the whole
+    // file's read would (a part of single views has nothing to adjust).
+    let single: Vec<usize> = if part || two_views.iter().any(|&t| t) {
         (0..np).filter(|&p| seen[p] && !two_views[p]).collect()
     } else {
         two_views.iter_mut().for_each(|t| *t = true);
@@ -395,7 +397,11 @@ fn drop_unprojectable(
         return Err(Error::parse(
             path,
             Location::File,
-            "every observation has its point behind the camera: nothing to adjust",
+            if single.is_empty() {
+                "every observation has its point behind the camera: nothing to adjust"
+            } else {
+                "every point is behind its cameras or seen from one camera only: nothing to adjust"
+            },
         ));
     }
     let (points, kept, old_index) = if behind_only + never + single.len() > 0 {

@@ -180,8 +180,13 @@ pub fn read_bundler_from(
     let mut cameras: Vec<Option<BalCamera>> = Vec::with_capacity(nc);
     for k in 0..nc {
         let mut v = [0.0; 15];
+        // The line of f (the first number), for an error about it.
+        let mut f_line = 0;
         for (j, slot) in v.iter_mut().enumerate() {
             *slot = tokens.f64(&|| format!("number {} of the 15 of camera {k}", j + 1))?;
+            if j == 0 {
+                f_line = tokens.line;
+            }
         }
         let line = tokens.line;
         let r = [[v[3], v[4], v[5]], [v[6], v[7], v[8]], [v[9], v[10], v[11]]];
@@ -192,7 +197,7 @@ pub fn read_bundler_from(
         if !(v[0] > 0.0) {
             return Err(Error::parse(
                 path,
-                Location::Line(line),
+                Location::Line(f_line),
                 format!(
                     "camera {k} f = {}: a focal length must be positive (0 marks a camera \
                      that is not registered)",

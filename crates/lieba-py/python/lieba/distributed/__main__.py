@@ -2,8 +2,10 @@
 distributed solve of a BAL file or a COLMAP model from the shell, with the ``lieba solve``
 options that apply (the solver's, with lieba solve's flags, from the
 library's one list of them) and the same ``--json`` and ``--output DIR``
-(``DIR/problem.txt`` for a BAL file, the model's files for a COLMAP model). Exit status 0 on success, 1 on an
-error (named on stderr), 130 when interrupted (the best state is written)."""
+(``DIR/problem.txt`` for a BAL file, the model's files for a COLMAP model).
+Exit status as lieba solve's: 0 on success, 1 on an error (named on stderr),
+3 when the summary doubts the result (written all the same), 130 when
+interrupted (the best state is written)."""
 
 from __future__ import annotations
 
@@ -94,13 +96,22 @@ def main(argv=None) -> int:
             print(f"lieba.distributed: error: --output {output}: {e}", file=sys.stderr)
             return 1
         output = os.path.join(output, "problem.txt")
-    try:
-        result = solve(args.file, shards=args.shards, address=args.address, callback=table,
-                       output=output, checkpoint_every=args.checkpoint_every,
-                       cpus_per_shard=args.cpus_per_shard, **options)
-    except (OSError, ValueError, RuntimeError, ImportError) as e:
-        print(f"lieba.distributed: error: {e}", file=sys.stderr)
-        return 1
+    import warnings as _warnings
+    from .. import ResultWarning
+    # Every warning is said on stderr, as lieba solve says them; a doubt
+    # about the result ends with status 3, as for lieba solve.
+    with _warnings.catch_warnings(record=True) as caught:
+        _warnings.simplefilter("always")
+        try:
+            result = solve(args.file, shards=args.shards, address=args.address, callback=table,
+                           output=output, checkpoint_every=args.checkpoint_every,
+                           cpus_per_shard=args.cpus_per_shard, **options)
+        except (OSError, ValueError, RuntimeError, ImportError) as e:
+            print(f"lieba.distributed: error: {e}", file=sys.stderr)
+            return 1
+    for w in caught:
+        print(f"lieba.distributed: warning: {w.message}", file=sys.stderr)
+    doubtful = any(issubclass(w.category, ResultWarning) for w in caught)
     s, d = result.summary, result.stats
     print(f"{s.termination['reason']}: {s.iterations} iterations, cost {s.initial_cost_px2:.6e} -> "
           f"{s.final_cost_px2:.6e} px², {s.seconds['total']:.2f} s")
@@ -112,7 +123,13 @@ def main(argv=None) -> int:
           + ", ".join(f"{x['peak_rss_bytes'] / mib:.0f}" for x in d["shard"]) + " MiB")
     if args.json:
         _write_atomic(args.json, json.dumps(s.to_dict(), indent=2) + "\n")
-    return 130 if result.interrupted else 0
+    if result.interrupted:
+        return 130
+    if doubtful:
+        print("lieba.distributed: the result is doubtful; the outputs are written, exit status 3",
+              file=sys.stderr)
+        return 3
+    return 0
 
 
 if __name__ == "__main__":
