@@ -125,10 +125,10 @@ pub(crate) fn of_summary(s: &Summary) -> Vec<String> {
     // An evaluation alone (max_iterations 0) says nothing of a fit; with a
     // robust loss outliers are expected, so the raw RMS is no measure of it.
     let evaluation = matches!(s.termination, Termination::MaxIterations { max: 0, .. });
-    let (fit, initial, what) = (s.final_rms_px, s.initial_rms_px, "RMS reprojection error");
+    let (fit, initial) = (s.final_rms_px, s.initial_rms_px);
     if !evaluation && s.loss.is_trivial() && (fit > NOISE_LIMIT_PX || fit.is_nan()) {
         out.push(format!(
-            "the final {what} is {fit:.4e} px (from {initial:.4e} px): far beyond pixel \
+            "the final RMS reprojection error is {fit:.4e} px (from {initial:.4e} px): far beyond pixel \
              noise (the limit of this check is {NOISE_LIMIT_PX} px), so the model does not \
              explain its observations (wrong units or camera model, bad initial values, \
              outliers: a robust loss such as --loss huber:2 bounds them)"

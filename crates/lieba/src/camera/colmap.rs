@@ -127,17 +127,7 @@ impl<M: Intrinsics> CameraModel for ColmapCamera<M> {
     }
 
     fn focal_px(&self) -> Option<f64> {
-        // The smallest, NaN if any is (f64::min would drop a NaN).
-        M::FOCAL_LENGTH_IDXS
-            .iter()
-            .map(|&i| self.params[i])
-            .reduce(|a, b| {
-                if a.is_nan() || b.is_nan() {
-                    f64::NAN
-                } else {
-                    a.min(b)
-                }
-            })
+        M::smallest_focal(&self.params)
     }
     fn centre(&self) -> [f64; 3] {
         so3::pose_centre(&self.r, &self.t)

@@ -185,17 +185,7 @@ impl<M: Intrinsics> CameraModel for RigCamera<M> {
     }
 
     fn focal_px(&self) -> Option<f64> {
-        // The smallest, NaN if any is (f64::min would drop a NaN).
-        M::FOCAL_LENGTH_IDXS
-            .iter()
-            .map(|&i| self.params[i])
-            .reduce(|a, b| {
-                if a.is_nan() || b.is_nan() {
-                    f64::NAN
-                } else {
-                    a.min(b)
-                }
-            })
+        M::smallest_focal(&self.params)
     }
     /// −(R_s R_f)ᵀ (R_s t_f + t_s).
     fn centre(&self) -> [f64; 3] {

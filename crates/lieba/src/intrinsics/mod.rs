@@ -99,6 +99,21 @@ pub trait Intrinsics: Copy + Send + Sync + std::fmt::Debug + 'static {
     const PARAM_NAMES: &'static [&'static str];
     /// COLMAP's `focal_length_idxs`.
     const FOCAL_LENGTH_IDXS: &'static [usize];
+
+    /// The smallest focal length among `params` (COLMAP's order), NaN if
+    /// any is (`f64::min` would drop a NaN); `None` for a model without.
+    fn smallest_focal(params: &[f64]) -> Option<f64> {
+        Self::FOCAL_LENGTH_IDXS
+            .iter()
+            .map(|&i| params[i])
+            .reduce(|a, b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.min(b)
+                }
+            })
+    }
     /// COLMAP's `principal_point_idxs`.
     const PRINCIPAL_POINT_IDXS: &'static [usize];
     /// COLMAP's `extra_params_idxs` (the distortion).

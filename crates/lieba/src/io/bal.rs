@@ -363,14 +363,18 @@ fn drop_unprojectable(
         two_views.iter_mut().for_each(|t| *t = true);
         Vec::new()
     };
-    let single_observations = observations
-        .iter()
-        .filter(|o| !two_views[o.point as usize] && !behind(o))
-        .count();
     single.iter().for_each(|&p| seen[p] = false);
-    // Filtered in place: no second copy of the observations.
+    // Filtered in place: no second copy of the observations; the single
+    // views' observations counted on the way.
+    let mut single_observations = 0;
     let mut kept = observations;
-    kept.retain(|o| !behind(o) && two_views[o.point as usize]);
+    kept.retain(|o| {
+        let front = !behind(o);
+        if front && !two_views[o.point as usize] {
+            single_observations += 1;
+        }
+        front && two_views[o.point as usize]
+    });
     if !skipped.is_empty() {
         let list: Vec<String> = skipped
             .iter()
