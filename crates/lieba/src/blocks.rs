@@ -32,7 +32,7 @@
 //! the same on every run with the same thread count.
 
 use crate::camera::{CameraModel, MAX_DIM};
-use crate::problem::Problem;
+use crate::problem::{Problem, Tracks};
 use crate::simd::{Fused, MulAdd, Separate};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -261,7 +261,12 @@ pub(crate) struct Pattern {
 
 impl Pattern {
     pub fn new<C: CameraModel>(problem: &Problem<C>) -> Self {
-        let mut index = PairIndex::new(problem.num_cameras());
+        Pattern::of(problem.tracks())
+    }
+
+    /// The pattern of `problem`'s tracks.
+    pub(crate) fn of(problem: Tracks) -> Self {
+        let mut index = PairIndex::new(problem.num_cameras);
         let mut pairs = Vec::new();
         let mut pair_start = Vec::with_capacity(problem.num_points() + 1);
         let mut point_pairs = Vec::new();
@@ -577,11 +582,23 @@ impl Chunk {
         with_pairs: bool,
         shared: Option<Arc<SharedPlan>>,
     ) -> Vec<Chunk> {
-        let ranges = problem.point_ranges();
+        Chunk::split_tracks(C::DIM, problem.tracks(), pattern, n, with_pairs, shared)
+    }
+
+    /// [`Chunk::split`] for camera blocks of size `dim`.
+    pub(crate) fn split_tracks(
+        dim: usize,
+        problem: Tracks,
+        pattern: &Pattern,
+        n: usize,
+        with_pairs: bool,
+        shared: Option<Arc<SharedPlan>>,
+    ) -> Vec<Chunk> {
+        let ranges = problem.point_start;
         let np = problem.num_points();
         let work = |a: usize| point_work(ranges, pattern, with_pairs, a);
         let total: usize = (0..np).map(work).sum();
-        let store_w = stores_w(C::DIM, problem.num_blocks(), with_pairs);
+        let store_w = stores_w(dim, problem.observations.len(), with_pairs);
         let mut chunks = Vec::with_capacity(n);
         let (mut start, mut done) = (0, 0);
         for k in 0..n {
@@ -594,10 +611,10 @@ impl Chunk {
             let obs = ranges[start]..ranges[end];
             let cams = problem.observations[obs.clone()].iter().map(|o| o.camera);
             chunks.push(Chunk::new(
-                C::DIM,
+                dim,
                 start..end,
                 obs.clone(),
-                problem.num_cameras(),
+                problem.num_cameras,
                 pattern,
                 with_pairs,
                 store_w,

@@ -59,6 +59,31 @@ pub struct Problem<C: CameraModel> {
     names: Option<std::sync::Arc<InputNames>>,
 }
 
+/// A problem's points and observations without its cameras
+/// ([`Problem::tracks`]): all that the elimination, the back substitution
+/// and the products read besides the blocks of the chunks.
+#[derive(Clone, Copy)]
+pub(crate) struct Tracks<'a> {
+    pub num_cameras: usize,
+    pub points: &'a [[f64; 3]],
+    /// Sorted by (point, camera), as [`Problem`]'s.
+    pub observations: &'a [Observation],
+    /// `point_start[α]..point_start[α+1]` are point α's observations.
+    pub point_start: &'a [usize],
+    pub fixed_points: &'a [bool],
+}
+
+impl Tracks<'_> {
+    pub fn num_points(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Point α's observations.
+    pub fn observations_of(&self, point: usize) -> &[Observation] {
+        &self.observations[self.point_start[point]..self.point_start[point + 1]]
+    }
+}
+
 /// What an input calls a problem's cameras and points, and where they are:
 /// errors about camera i or point j name them so ("point 942 of
 /// problem.txt (line 8123)"), never by lieba's 0-based index, which
@@ -480,6 +505,19 @@ impl<C: CameraModel> Problem<C> {
 
     pub(crate) fn point_ranges(&self) -> &[usize] {
         &self.point_start
+    }
+
+    /// What the point-side kernels read of the problem, without its camera
+    /// model: the block kernels (schur.rs, the covariance) are compiled per
+    /// camera block size, not per camera type ([`crate::camera::BLOCK_SIZES`]).
+    pub(crate) fn tracks(&self) -> Tracks<'_> {
+        Tracks {
+            num_cameras: self.cameras.len(),
+            points: &self.points,
+            observations: &self.observations,
+            point_start: &self.point_start,
+            fixed_points: &self.fixed_points,
+        }
     }
 
     /// Holds tangent parameter `param` (an index into `C::PARAM_NAMES`) of

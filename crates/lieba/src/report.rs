@@ -24,7 +24,7 @@
 use crate::camera::CameraModel;
 use crate::covariance::{symmetric_eigen, worst_sigma, Covariance};
 use crate::error::Result;
-use crate::problem::Problem;
+use crate::problem::{Observation, Problem, Tracks};
 use crate::summary::Summary;
 use serde_json::{json, Value};
 use std::fmt::Write;
@@ -73,11 +73,70 @@ pub fn report_html<C: CameraModel>(
     summary: &Summary,
     covariance: Option<&Covariance>,
 ) -> String {
-    let before = residual_norms(initial);
-    let after = residual_norms(solved);
+    html_of(
+        title,
+        &State::of(initial),
+        &State::of(solved),
+        summary,
+        covariance,
+    )
+}
+
+/// What the report draws of one state of a problem, without its camera
+/// model: the page is compiled once, not per camera type.
+struct State<'a> {
+    tracks: Tracks<'a>,
+    /// Per camera, its centre and its rotation (rows: the camera's axes).
+    centres: Vec<[f64; 3]>,
+    rotations: Vec<crate::so3::Mat3>,
+    /// One per residual, a camera's repeats included
+    /// ([`Problem::all_observations`]).
+    residuals: Vec<Observation>,
+    /// ‖predicted − observed‖ in pixels per residual, NaN where the point
+    /// is behind the camera.
+    norms: Vec<f64>,
+}
+
+impl<'a> State<'a> {
+    fn of<C: CameraModel>(p: &'a Problem<C>) -> Self {
+        let residuals = p.all_observations();
+        let norms = residuals
+            .iter()
+            .map(|o| {
+                p.cameras[o.camera as usize]
+                    .project(&p.points[o.point as usize])
+                    .map_or(f64::NAN, |q| (q[0] - o.xy[0]).hypot(q[1] - o.xy[1]))
+            })
+            .collect();
+        State {
+            tracks: p.tracks(),
+            centres: p.cameras.iter().map(|c| c.centre()).collect(),
+            rotations: p.cameras.iter().map(|c| c.rotation()).collect(),
+            residuals,
+            norms,
+        }
+    }
+
+    fn num_cameras(&self) -> usize {
+        self.tracks.num_cameras
+    }
+
+    fn num_points(&self) -> usize {
+        self.tracks.num_points()
+    }
+}
+
+fn html_of(
+    title: &str,
+    initial: &State,
+    solved: &State,
+    summary: &Summary,
+    covariance: Option<&Covariance>,
+) -> String {
+    let (before, after) = (&initial.norms[..], &solved.norms[..]);
     let (sparsity, sparsity_note) = sparsity(solved);
     let (scene, scene_note) = scene(initial, solved);
-    let (hist, per_camera, range_note) = histograms(solved, &before, &after);
+    let (hist, per_camera, range_note) = histograms(solved, before, after);
     let mut figures = json!({
         "fig-convergence": convergence(summary),
         "fig-sparsity": sparsity,
@@ -179,7 +238,7 @@ Promise.all(ids.map(function (id) {{
         px6(summary.final_e_px),
         crate::words::counted(summary.iterations, "iteration"),
         escape(summary.termination.reason()),
-        worst_table(solved, &before, &after),
+        worst_table(solved, before, after),
         summary_table(summary),
         script_json(&figures),
     );
@@ -192,19 +251,20 @@ const MAX_ELLIPSOIDS: usize = 300;
 /// The final scene with the 3σ ellipsoid of every seen camera centre and of
 /// a sample of points, each drawn as its three principal ellipses; all
 /// magnified by one factor so that the median is visible.
-fn ellipsoids<C: CameraModel>(p: &Problem<C>, cov: &Covariance) -> (Value, String) {
-    let centre: [f64; 3] = std::array::from_fn(|k| median(p.points.iter().map(|q| q[k]).collect()));
-    let radius = percentile(p.points.iter().map(|q| distance(q, &centre)), 0.98)
+fn ellipsoids(p: &State, cov: &Covariance) -> (Value, String) {
+    let centre: [f64; 3] =
+        std::array::from_fn(|k| median(p.tracks.points.iter().map(|q| q[k]).collect()));
+    let radius = percentile(p.tracks.points.iter().map(|q| distance(q, &centre)), 0.98)
         .unwrap_or(1.0)
         .max(1e-12);
     let stride = p.num_points().div_ceil(MAX_ELLIPSOIDS).max(1);
     let mut items: Vec<([f64; 3], [f64; 9], bool)> = Vec::new();
-    for (k, cam) in p.cameras.iter().enumerate() {
+    for (k, centre) in p.centres.iter().enumerate() {
         if cov.cameras[k].iter().any(|&v| v != 0.0) {
-            items.push((cam.centre(), cov.centres[k], true));
+            items.push((*centre, cov.centres[k], true));
         }
     }
-    for (a, q) in p.points.iter().enumerate().step_by(stride) {
+    for (a, q) in p.tracks.points.iter().enumerate().step_by(stride) {
         if cov.points[a].iter().any(|&v| v != 0.0) && distance(q, &centre) <= 3.0 * radius {
             items.push((*q, cov.points[a], false));
         }
@@ -333,19 +393,6 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// ‖predicted − observed‖ in pixels per observation (one per residual, a
-/// camera's repeats included, in the problem's order), NaN where the point
-/// is behind the camera.
-fn residual_norms<C: CameraModel>(p: &Problem<C>) -> Vec<f64> {
-    p.iter_observations()
-        .map(|o| {
-            p.cameras[o.camera as usize]
-                .project(&p.points[o.point as usize])
-                .map_or(f64::NAN, |q| (q[0] - o.xy[0]).hypot(q[1] - o.xy[1]))
-        })
-        .collect()
-}
-
 fn convergence(summary: &Summary) -> Value {
     let h = &summary.history;
     let pick = |accepted: bool| {
@@ -459,15 +506,15 @@ fn pattern_traces(n: usize, blocks: &[(usize, usize)], axis: (&str, &str), name:
         "hovertemplate": "block %{y:.0f}, %{x:.0f}: share non-zero %{z:.3f}<extra></extra>"})
 }
 
-fn sparsity<C: CameraModel>(p: &Problem<C>) -> (Value, String) {
+fn sparsity(p: &State) -> (Value, String) {
     let (nc, np) = (p.num_cameras(), p.num_points());
-    let pairs = crate::blocks::Pattern::new(p).pairs;
+    let pairs = crate::blocks::Pattern::of(p.tracks).pairs;
     // Normal equations: cameras first, then points; camera blocks and point
     // blocks on the diagonal, one camera-point block (and its transpose) per
     // observation.
     let n_h = nc + np;
     let mut h: Vec<(usize, usize)> = (0..n_h).map(|i| (i, i)).collect();
-    for o in p.observations() {
+    for o in p.tracks.observations {
         let (c, a) = (o.camera as usize, nc + o.point as usize);
         h.push((c, a));
         h.push((a, c));
@@ -529,8 +576,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Points (strided, the far 2 % left out so that outliers do not shrink the
 /// view) and camera frusta as line segments, for one state.
-fn scene_traces<C: CameraModel>(
-    p: &Problem<C>,
+fn scene_traces(
+    p: &State,
     label: &str,
     colour: &str,
     centre: [f64; 3],
@@ -543,7 +590,7 @@ fn scene_traces<C: CameraModel>(
     let decimals = (5.0 - radius.log10().floor()).clamp(0.0, 15.0) as usize;
     let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
     let mut hidden = 0;
-    for (i, q) in p.points.iter().enumerate() {
+    for (i, q) in p.tracks.points.iter().enumerate() {
         if distance(q, &centre) > radius {
             hidden += 1;
             continue;
@@ -560,17 +607,15 @@ fn scene_traces<C: CameraModel>(
     // Frusta: the viewing direction is the camera axis that points towards
     // the points it sees (models differ in whether that is +z or −z).
     let mut toward = vec![[0.0f64; 3]; p.num_cameras()];
-    for o in p.observations() {
-        let c = p.cameras[o.camera as usize].centre();
-        let q = p.points[o.point as usize];
+    for o in p.tracks.observations {
+        let c = p.centres[o.camera as usize];
+        let q = p.tracks.points[o.point as usize];
         for k in 0..3 {
             toward[o.camera as usize][k] += q[k] - c[k];
         }
     }
     let (mut fx, mut fy, mut fz) = (Vec::<Option<f64>>::new(), Vec::new(), Vec::new());
-    for (k, cam) in p.cameras.iter().enumerate() {
-        let c = cam.centre();
-        let r = cam.rotation();
+    for (k, (&c, r)) in p.centres.iter().zip(&p.rotations).enumerate() {
         let col = |j: usize| [r[0][j], r[1][j], r[2][j]];
         let (a, b, mut v) = (col(0), col(1), col(2));
         let dot: f64 = (0..3).map(|i| v[i] * toward[k][i]).sum();
@@ -606,19 +651,22 @@ fn scene_traces<C: CameraModel>(
     (points, frusta, hidden)
 }
 
-fn scene<C: CameraModel>(initial: &Problem<C>, solved: &Problem<C>) -> (Value, String) {
+fn scene(initial: &State, solved: &State) -> (Value, String) {
     // One frame for both states: the median final point and the 98th
     // percentile of distances from it.
     let centre: [f64; 3] =
-        std::array::from_fn(|k| median(solved.points.iter().map(|q| q[k]).collect()));
-    let radius = percentile(solved.points.iter().map(|q| distance(q, &centre)), 0.98)
-        .unwrap_or(1.0)
-        .max(1e-12);
+        std::array::from_fn(|k| median(solved.tracks.points.iter().map(|q| q[k]).collect()));
+    let radius = percentile(
+        solved.tracks.points.iter().map(|q| distance(q, &centre)),
+        0.98,
+    )
+    .unwrap_or(1.0)
+    .max(1e-12);
     let cam_dist = median(
         solved
-            .cameras
+            .centres
             .iter()
-            .map(|c| distance(&c.centre(), &centre))
+            .map(|c| distance(c, &centre))
             .collect(),
     );
     let depth = 0.08 * cam_dist.max(radius);
@@ -661,11 +709,7 @@ fn scene<C: CameraModel>(initial: &Problem<C>, solved: &Problem<C>) -> (Value, S
 
 /// The bin edges' upper end: the 99.5th percentile of both states (larger
 /// residuals go in the last bin).
-fn histograms<C: CameraModel>(
-    p: &Problem<C>,
-    before: &[f64],
-    after: &[f64],
-) -> (Value, Value, String) {
+fn histograms(p: &State, before: &[f64], after: &[f64]) -> (Value, Value, String) {
     let pct = |v: &[f64]| percentile(v.iter().copied(), 0.995).unwrap_or(1.0);
     let hi = pct(before).max(pct(after)).max(1e-9);
     let width = hi / HISTOGRAM_BINS as f64;
@@ -694,7 +738,7 @@ fn histograms<C: CameraModel>(
     });
     let nc = p.num_cameras();
     let mut per = vec![vec![0u64; HISTOGRAM_BINS]; nc];
-    for (o, &r) in p.iter_observations().zip(after) {
+    for (o, &r) in p.residuals.iter().zip(after) {
         if r.is_finite() {
             per[o.camera as usize][bin(r)] += 1;
         }
@@ -724,13 +768,13 @@ fn histograms<C: CameraModel>(
     (overall, per_camera, note)
 }
 
-fn worst_table<C: CameraModel>(p: &Problem<C>, before: &[f64], after: &[f64]) -> String {
+fn worst_table(p: &State, before: &[f64], after: &[f64]) -> String {
     let mut idx: Vec<usize> = (0..after.len()).filter(|&i| after[i].is_finite()).collect();
     idx.sort_unstable_by(|&a, &b| after[b].total_cmp(&after[a]).then(a.cmp(&b)));
     let mut out = String::from(
         "<table id=\"worst\"><tr><th>camera</th><th>point</th><th>observed x</th><th>observed y</th><th>final residual [px]</th><th>initial residual [px]</th></tr>\n",
     );
-    let all = p.all_observations();
+    let all = &p.residuals;
     for &i in idx.iter().take(WORST_LISTED) {
         let o = &all[i];
         let _ = writeln!(

@@ -26,8 +26,8 @@
 //! the Gauss–Newton part, which is never negative.
 
 use crate::blocks::{add_wt_times, ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
-use crate::camera::{CameraModel, MAX_DIM};
-use crate::problem::Problem;
+use crate::camera::{block_size, with_block_size, CameraModel, MAX_DIM};
+use crate::problem::{Problem, Tracks};
 use crate::simd::{Fused, MulAdd, Separate};
 
 /// Beyond this a point's own damping gives up: its block is not made
@@ -81,16 +81,16 @@ impl Chunk {
     /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
     /// (Σ Wᵀ E⁻¹ g_α).
     #[inline(always)]
-    fn eliminate_in<C: CameraModel, M: MulAdd, const STORED: bool>(
+    fn eliminate_in<M: MulAdd, const STORED: bool>(
         &mut self,
-        problem: &Problem<C>,
+        dim: usize,
+        tracks: Tracks,
         pattern: &Pattern,
         lambda: f64,
         adaptive: bool,
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
-        let dim = C::DIM;
-        const { assert!(C::DIM <= MAX_DIM) };
+        assert!(dim <= MAX_DIM);
         let dd = dim * dim;
         for &k in &self.touched_cameras {
             let k = k as usize;
@@ -105,7 +105,7 @@ impl Chunk {
         self.s_chain.fill(0.0);
         let shared = self.shared.clone();
         let chain = self.chain.clone();
-        let ranges = problem.point_ranges();
+        let ranges = tracks.point_start;
         // Whether W is stored: a parameter of the kernel, so that the
         // stored path's loop is round 2's as compiled then (with the test
         // for W inside the loop, the elimination was 15 % slower).
@@ -121,7 +121,7 @@ impl Chunk {
             // more damping, ×10 at a time, so that one outlier does not hold
             // the damping of every other unknown high. The quadratic model
             // stays exact: its damping is per point.
-            if problem.fixed_points[a] {
+            if tracks.fixed_points[a] {
                 // A constant point: no step (E⁻¹ = 0) and, its Jacobian
                 // being zero, nothing to eliminate.
                 self.e_inv[la * 9..la * 9 + 9].fill(0.0);
@@ -162,13 +162,13 @@ impl Chunk {
                 // the pairs from the stored W. (The loop below, run
                 // matrix-free, made that path 50 % slower on the ring.)
                 for i in 0..count {
-                    let cam = problem.observations[ranges[a] + i].camera as usize;
+                    let cam = tracks.observations[ranges[a] + i].camera as usize;
                     // W and Y in locals (see `local`).
                     let mut w_copy = [0.0; 3 * MAX_DIM];
                     self.w_stored_or_formed::<M, STORED>(o0 + i, dim, &mut w_copy[..span]);
                     let w = &w_copy[..span];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
-                    self.eliminate_observation::<C, M>(cam, &inv, &v, w, &mut y_copy[..span]);
+                    self.eliminate_observation::<M>(dim, cam, &inv, &v, w, &mut y_copy[..span]);
                     if with_pairs || chain_links {
                         self.y[i * span..(i + 1) * span].copy_from_slice(&y_copy[..span]);
                     }
@@ -186,7 +186,7 @@ impl Chunk {
                             let p = pattern.point_pairs[pid] as usize;
                             pid += 1;
                             let y = &self.y[j * span..(j + 1) * span];
-                            sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
+                            sub_wt_y::<M>(dim, &mut self.s_pairs[p * dd..(p + 1) * dd], w, y);
                         }
                     }
                 }
@@ -199,12 +199,12 @@ impl Chunk {
                 // gets at most one term per point (a point's observations
                 // are of distinct cameras: `Problem::new`).
                 for j in 0..count {
-                    let cam = problem.observations[ranges[a] + j].camera as usize;
+                    let cam = tracks.observations[ranges[a] + j].camera as usize;
                     let mut w_copy = [0.0; 3 * MAX_DIM];
                     self.w_stored_or_formed::<M, false>(o0 + j, dim, &mut w_copy[..span]);
                     let w = &w_copy[..span];
                     let mut y_copy = [0.0; 3 * MAX_DIM];
-                    self.eliminate_observation::<C, M>(cam, &inv, &v, w, &mut y_copy[..span]);
+                    self.eliminate_observation::<M>(dim, cam, &inv, &v, w, &mut y_copy[..span]);
                     let y = &y_copy[..span];
                     for i in 0..j {
                         // (i, j)'s place among the point's pairs, which the
@@ -212,7 +212,7 @@ impl Chunk {
                         let at = i * count - i * (i + 1) / 2 + (j - i - 1);
                         let p = pattern.point_pairs[pair_start + at] as usize;
                         let wi = &self.w_point[i * span..(i + 1) * span];
-                        sub_wt_y::<C, M>(&mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
+                        sub_wt_y::<M>(dim, &mut self.s_pairs[p * dd..(p + 1) * dd], wi, y);
                     }
                     self.w_point[j * span..(j + 1) * span].copy_from_slice(w);
                 }
@@ -238,7 +238,7 @@ impl Chunk {
                         }
                         let s = s as usize;
                         // Rows are the slot's first camera's.
-                        let ci = problem.observations[ranges[a] + i].camera;
+                        let ci = tracks.observations[ranges[a] + i].camera;
                         let (r, c) = if ci == chain.slot_cameras[s].0 {
                             (i, j)
                         } else {
@@ -251,7 +251,7 @@ impl Chunk {
                             &self.w_point[r * span..(r + 1) * span]
                         };
                         let y = &self.y[c * span..(c + 1) * span];
-                        sub_wt_y::<C, M>(&mut self.s_chain[s * dd..(s + 1) * dd], w, y);
+                        sub_wt_y::<M>(dim, &mut self.s_chain[s * dd..(s + 1) * dd], w, y);
                     }
                 }
             }
@@ -264,15 +264,15 @@ impl Chunk {
     /// E⁻¹W into `y`, and the camera's right-hand side Wᵀv, diagonal block
     /// −WᵀY and shared columns.
     #[inline(always)]
-    fn eliminate_observation<C: CameraModel, M: MulAdd>(
+    fn eliminate_observation<M: MulAdd>(
         &mut self,
+        dim: usize,
         cam: usize,
         inv: &[f64; 9],
         v: &[f64; 3],
         w: &[f64],
         y: &mut [f64],
     ) {
-        let dim = C::DIM;
         let dd = dim * dim;
         for r in 0..3 {
             for k in 0..dim {
@@ -290,7 +290,7 @@ impl Chunk {
         // symmetric): full rows vectorise, the triangle's rows of length
         // k + 1 did not. The lower triangle's sums are the same operations
         // as before.
-        sub_wt_y::<C, M>(&mut self.s_diag[cam * dd..(cam + 1) * dd], w, y);
+        sub_wt_y::<M>(dim, &mut self.s_diag[cam * dd..(cam + 1) * dd], w, y);
         if let Some(plan) = &self.shared {
             add_shared_columns(
                 plan,
@@ -307,16 +307,17 @@ impl Chunk {
     /// step `dc` (DIM per camera), into `dp`. Returns
     /// (g_pᵀΔp, Δpᵀ D_p Δp) for the model's predicted decrease, and ‖Δp‖².
     #[inline(always)]
-    fn back_substitute_in<C: CameraModel, M: MulAdd, const STORED: bool>(
+    fn back_substitute_in<M: MulAdd, const STORED: bool>(
         &mut self,
-        problem: &Problem<C>,
+        dim: usize,
+        tracks: Tracks,
         dc: &[f64],
     ) -> (f64, f64, f64) {
         let (mut gdp, mut dpd, mut norm2) = (0.0, 0.0, 0.0);
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp[la * 3], self.gp[la * 3 + 1], self.gp[la * 3 + 2]];
-            let dp = self.point_step::<C, M, STORED>(problem, a, g, dc);
+            let dp = self.point_step::<M, STORED>(dim, tracks, a, g, dc);
             for r in 0..3 {
                 self.dp[la * 3 + r] = dp[r];
                 gdp += g[r] * dp[r];
@@ -330,18 +331,18 @@ impl Chunk {
     /// −E_α⁻¹ (g + Σ_κ W_ακ Δc_κ) for point α, with the E_α⁻¹ of the last
     /// elimination.
     #[inline(always)]
-    fn point_step<C: CameraModel, M: MulAdd, const STORED: bool>(
+    fn point_step<M: MulAdd, const STORED: bool>(
         &self,
-        problem: &Problem<C>,
+        dim: usize,
+        tracks: Tracks,
         a: usize,
         g: [f64; 3],
         dc: &[f64],
     ) -> [f64; 3] {
-        let dim = C::DIM;
-        let ranges = problem.point_ranges();
+        let ranges = tracks.point_start;
         let mut b = g;
         for oi in ranges[a]..ranges[a + 1] {
-            let cam = problem.observations[oi].camera as usize;
+            let cam = tracks.observations[oi].camera as usize;
             let lo = oi - self.obs.start;
             self.add_w_times::<M, STORED>(lo, dim, &dc[cam * dim..(cam + 1) * dim], &mut b);
         }
@@ -355,25 +356,25 @@ impl Chunk {
     /// This chunk's part of the matrix-free product: prod_κ = Σ_α W_ακᵀ
     /// E_α⁻¹ (Σ_λ W_αλ v_λ), with the E_α⁻¹ of the last elimination.
     #[inline(always)]
-    fn schur_product_in<C: CameraModel, M: MulAdd, const STORED: bool>(
+    fn schur_product_in<M: MulAdd, const STORED: bool>(
         &mut self,
-        problem: &Problem<C>,
+        dim: usize,
+        tracks: Tracks,
         v: &[f64],
     ) {
-        let dim = C::DIM;
-        const { assert!(C::DIM <= MAX_DIM) };
+        assert!(dim <= MAX_DIM);
         for &k in &self.touched_cameras {
             let k = k as usize;
             self.prod[k * dim..(k + 1) * dim].fill(0.0);
         }
-        let ranges = problem.point_ranges();
+        let ranges = tracks.point_start;
         // W is stored for the matrix-free product (`Chunk::store_w`) and
         // read in place here; multiplied in product form if it is not.
         for a in self.points.clone() {
             let la = a - self.points.start;
             let mut y = [0.0; 3];
             for oi in ranges[a]..ranges[a + 1] {
-                let cam = problem.observations[oi].camera as usize;
+                let cam = tracks.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
                 self.add_w_times::<M, STORED>(lo, dim, &v[cam * dim..(cam + 1) * dim], &mut y);
             }
@@ -382,7 +383,7 @@ impl Chunk {
                 inv[r * 3] * y[0] + inv[r * 3 + 1] * y[1] + inv[r * 3 + 2] * y[2]
             });
             for oi in ranges[a]..ranges[a + 1] {
-                let cam = problem.observations[oi].camera as usize;
+                let cam = tracks.observations[oi].camera as usize;
                 let lo = oi - self.obs.start;
                 if STORED {
                     let mut w_copy = [0.0; 3 * MAX_DIM];
@@ -402,9 +403,9 @@ impl Chunk {
     }
 
     /// The candidate points X + α·ΔX.
-    pub fn move_points<C: CameraModel>(&mut self, problem: &Problem<C>, alpha: f64) {
+    pub fn move_points(&mut self, points: &[[f64; 3]], alpha: f64) {
         for (la, a) in self.points.clone().enumerate() {
-            let x = &problem.points[a];
+            let x = &points[a];
             let dp = &self.dp[la * 3..la * 3 + 3];
             self.x_new[la] = [
                 x[0] + alpha * dp[0],
@@ -525,26 +526,35 @@ impl Chunk {
 
     /// Geodesic acceleration, second half: Δp₂ = −E⁻¹(gp2 + W Δc₂).
     #[inline(always)]
-    fn acceleration_back_substitute_in<C: CameraModel, M: MulAdd, const STORED: bool>(
+    fn acceleration_back_substitute_in<M: MulAdd, const STORED: bool>(
         &mut self,
-        problem: &Problem<C>,
+        dim: usize,
+        tracks: Tracks,
         dc2: &[f64],
     ) {
         for a in self.points.clone() {
             let la = a - self.points.start;
             let g = [self.gp2[la * 3], self.gp2[la * 3 + 1], self.gp2[la * 3 + 2]];
-            let dp = self.point_step::<C, M, STORED>(problem, a, g, dc2);
+            let dp = self.point_step::<M, STORED>(dim, tracks, a, g, dc2);
             self.dp2[la * 3..la * 3 + 3].copy_from_slice(&dp);
         }
     }
 }
 
-/// The kernels' entry points: each runs its x86-64-v3 twin when the CPU has
-/// AVX2 and FMA ([`crate::simd`]; the same bits, wider vectors).
+/// The kernels' entry points. The kernels that read the camera only for
+/// its block size are compiled once per size of
+/// [`crate::camera::BLOCK_SIZES`] (and once for any other size), not per
+/// camera type: the generic entry points below only pass `C::DIM` and the
+/// problem's [`Tracks`] on. Each runs its x86-64-v3 twin when the CPU has
+/// AVX2 and FMA ([`crate::simd`]; the same bits, wider vectors), and each
+/// (size, W stored or not) is a function of its own (with both cases
+/// inlined into one, the dinosaur's elimination, W stored, ran 20 %
+/// slower).
 impl Chunk {
     /// Eliminates this chunk's points with damping λ: fills `e_inv`, and the
     /// chunk's partial sums `s_diag`, `s_pairs` (−Σ Wᵀ E⁻¹ W) and `rhs`
     /// (Σ Wᵀ E⁻¹ g_α).
+    #[inline]
     pub fn eliminate<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
@@ -553,60 +563,95 @@ impl Chunk {
         adaptive: bool,
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::v3() {
-            // SAFETY: the CPU has AVX2 and FMA (simd::v3).
-            // One function per case (with both inlined into one, the
-            // dinosaur's elimination, W stored, ran 20 % slower).
-            return unsafe {
-                if self.w.is_empty() {
-                    v3::eliminate::<C, false>(self, problem, pattern, lambda, adaptive, with_pairs)
-                } else {
-                    v3::eliminate::<C, true>(self, problem, pattern, lambda, adaptive, with_pairs)
-                }
-            };
-        }
-        if self.w.is_empty() {
-            self.eliminate_in::<C, Separate, false>(problem, pattern, lambda, adaptive, with_pairs)
-        } else {
-            self.eliminate_in::<C, Separate, true>(problem, pattern, lambda, adaptive, with_pairs)
-        }
+        self.eliminate_tracks(
+            C::DIM,
+            problem.tracks(),
+            pattern,
+            lambda,
+            adaptive,
+            with_pairs,
+        )
+    }
+
+    /// [`Chunk::eliminate`] for camera blocks of size `dim`.
+    pub(crate) fn eliminate_tracks(
+        &mut self,
+        dim: usize,
+        tracks: Tracks,
+        pattern: &Pattern,
+        lambda: f64,
+        adaptive: bool,
+        with_pairs: bool,
+    ) -> Result<(), NotPositiveDefinite> {
+        let stored = !self.w.is_empty();
+        with_block_size!(dim, D => {
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::v3() {
+                // SAFETY: the CPU has AVX2 and FMA (simd::v3).
+                return unsafe {
+                    if stored {
+                        v3::eliminate::<D, true>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
+                    } else {
+                        v3::eliminate::<D, false>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
+                    }
+                };
+            }
+            if stored {
+                plain::eliminate::<D, true>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
+            } else {
+                plain::eliminate::<D, false>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
+            }
+        })
     }
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
     /// step `dc`, into `dp`: (g_pᵀΔp, Δpᵀ D_p Δp, ‖Δp‖²).
+    #[inline]
     pub fn back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         dc: &[f64],
     ) -> (f64, f64, f64) {
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::v3() {
-            // SAFETY: as above.
-            return unsafe { v3::back_substitute(self, problem, dc) };
-        }
-        if self.w.is_empty() {
-            self.back_substitute_in::<C, Separate, false>(problem, dc)
-        } else {
-            self.back_substitute_in::<C, Separate, true>(problem, dc)
-        }
+        self.back_substitute_tracks(C::DIM, problem.tracks(), dc)
+    }
+
+    /// [`Chunk::back_substitute`] for camera blocks of size `dim`.
+    pub(crate) fn back_substitute_tracks(
+        &mut self,
+        dim: usize,
+        tracks: Tracks,
+        dc: &[f64],
+    ) -> (f64, f64, f64) {
+        with_block_size!(dim, D => {
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::v3() {
+                // SAFETY: as above.
+                return unsafe { v3::back_substitute::<D>(self, dim, tracks, dc) };
+            }
+            plain::back_substitute::<D>(self, dim, tracks, dc)
+        })
     }
 
     /// This chunk's part of the matrix-free product Σ_α W_ακᵀ E_α⁻¹ W_α v.
+    #[inline]
     pub fn schur_product<C: CameraModel>(&mut self, problem: &Problem<C>, v: &[f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::v3() {
-            // SAFETY: as above.
-            return unsafe { v3::schur_product(self, problem, v) };
-        }
-        if self.w.is_empty() {
-            self.schur_product_in::<C, Separate, false>(problem, v)
-        } else {
-            self.schur_product_in::<C, Separate, true>(problem, v)
-        }
+        self.schur_product_tracks(C::DIM, problem.tracks(), v)
     }
 
-    /// Geodesic acceleration's right-hand side (see `acceleration_rhs_in`).
+    /// [`Chunk::schur_product`] for camera blocks of size `dim`.
+    pub(crate) fn schur_product_tracks(&mut self, dim: usize, tracks: Tracks, v: &[f64]) {
+        with_block_size!(dim, D => {
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::v3() {
+                // SAFETY: as above.
+                return unsafe { v3::schur_product::<D>(self, dim, tracks, v) };
+            }
+            plain::schur_product::<D>(self, dim, tracks, v)
+        })
+    }
+
+    /// Geodesic acceleration's right-hand side (see `acceleration_rhs_in`):
+    /// it projects, so it is compiled per camera type, as the evaluation.
     pub fn acceleration_rhs<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
@@ -627,22 +672,108 @@ impl Chunk {
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
+    #[inline]
     pub fn acceleration_back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
         dc2: &[f64],
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::v3() {
-            // SAFETY: as above.
-            return unsafe { v3::acceleration_back_substitute(self, problem, dc2) };
-        }
-        if self.w.is_empty() {
-            self.acceleration_back_substitute_in::<C, Separate, false>(problem, dc2)
-        } else {
-            self.acceleration_back_substitute_in::<C, Separate, true>(problem, dc2)
-        }
+        self.acceleration_back_substitute_tracks(C::DIM, problem.tracks(), dc2)
     }
+
+    /// [`Chunk::acceleration_back_substitute`] for camera blocks of size
+    /// `dim`.
+    pub(crate) fn acceleration_back_substitute_tracks(
+        &mut self,
+        dim: usize,
+        tracks: Tracks,
+        dc2: &[f64],
+    ) {
+        with_block_size!(dim, D => {
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::v3() {
+                // SAFETY: as above.
+                return unsafe { v3::acceleration_back_substitute::<D>(self, dim, tracks, dc2) };
+            }
+            plain::acceleration_back_substitute::<D>(self, dim, tracks, dc2)
+        })
+    }
+}
+
+/// The sized kernels: one function per camera block size `D` (0: the size
+/// `dim` read at run time; [`block_size`]) and multiply-add mode, compiled
+/// twice by [`sized_kernels`]: plainly, and with AVX2 and FMA enabled.
+macro_rules! sized_kernels {
+    ($M:ty $(, $feature:literal)?) => {
+        $(#[target_feature(enable = $feature)])?
+        #[inline(never)]
+        pub(super) fn eliminate<const D: usize, const STORED: bool>(
+            ch: &mut Chunk,
+            dim: usize,
+            tracks: Tracks,
+            pattern: &Pattern,
+            lambda: f64,
+            adaptive: bool,
+            with_pairs: bool,
+        ) -> Result<(), NotPositiveDefinite> {
+            let dim = block_size::<D>(dim);
+            ch.eliminate_in::<$M, STORED>(dim, tracks, pattern, lambda, adaptive, with_pairs)
+        }
+
+        $(#[target_feature(enable = $feature)])?
+        #[inline(never)]
+        pub(super) fn back_substitute<const D: usize>(
+            ch: &mut Chunk,
+            dim: usize,
+            tracks: Tracks,
+            dc: &[f64],
+        ) -> (f64, f64, f64) {
+            let dim = block_size::<D>(dim);
+            if ch.w.is_empty() {
+                ch.back_substitute_in::<$M, false>(dim, tracks, dc)
+            } else {
+                ch.back_substitute_in::<$M, true>(dim, tracks, dc)
+            }
+        }
+
+        $(#[target_feature(enable = $feature)])?
+        #[inline(never)]
+        pub(super) fn schur_product<const D: usize>(
+            ch: &mut Chunk,
+            dim: usize,
+            tracks: Tracks,
+            v: &[f64],
+        ) {
+            let dim = block_size::<D>(dim);
+            if ch.w.is_empty() {
+                ch.schur_product_in::<$M, false>(dim, tracks, v)
+            } else {
+                ch.schur_product_in::<$M, true>(dim, tracks, v)
+            }
+        }
+
+        $(#[target_feature(enable = $feature)])?
+        #[inline(never)]
+        pub(super) fn acceleration_back_substitute<const D: usize>(
+            ch: &mut Chunk,
+            dim: usize,
+            tracks: Tracks,
+            dc2: &[f64],
+        ) {
+            let dim = block_size::<D>(dim);
+            if ch.w.is_empty() {
+                ch.acceleration_back_substitute_in::<$M, false>(dim, tracks, dc2)
+            } else {
+                ch.acceleration_back_substitute_in::<$M, true>(dim, tracks, dc2)
+            }
+        }
+    };
+}
+
+/// The sized kernels for CPUs without AVX2 and FMA.
+mod plain {
+    use super::*;
+    sized_kernels!(Separate);
 }
 
 /// The x86-64-v3 twins: the kernels above inlined into functions compiled
@@ -650,40 +781,7 @@ impl Chunk {
 #[cfg(target_arch = "x86_64")]
 mod v3 {
     use super::*;
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn eliminate<C: CameraModel, const STORED: bool>(
-        ch: &mut Chunk,
-        problem: &Problem<C>,
-        pattern: &Pattern,
-        lambda: f64,
-        adaptive: bool,
-        with_pairs: bool,
-    ) -> Result<(), NotPositiveDefinite> {
-        ch.eliminate_in::<C, Fused, STORED>(problem, pattern, lambda, adaptive, with_pairs)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn back_substitute<C: CameraModel>(
-        ch: &mut Chunk,
-        problem: &Problem<C>,
-        dc: &[f64],
-    ) -> (f64, f64, f64) {
-        if ch.w.is_empty() {
-            ch.back_substitute_in::<C, Fused, false>(problem, dc)
-        } else {
-            ch.back_substitute_in::<C, Fused, true>(problem, dc)
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn schur_product<C: CameraModel>(ch: &mut Chunk, problem: &Problem<C>, v: &[f64]) {
-        if ch.w.is_empty() {
-            ch.schur_product_in::<C, Fused, false>(problem, v)
-        } else {
-            ch.schur_product_in::<C, Fused, true>(problem, v)
-        }
-    }
+    sized_kernels!(Fused, "avx2,fma");
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn acceleration_rhs<C: CameraModel>(
@@ -697,19 +795,6 @@ mod v3 {
             ch.acceleration_rhs_in::<C, Fused, false>(problem, cameras_h, dc, h)
         } else {
             ch.acceleration_rhs_in::<C, Fused, true>(problem, cameras_h, dc, h)
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn acceleration_back_substitute<C: CameraModel>(
-        ch: &mut Chunk,
-        problem: &Problem<C>,
-        dc2: &[f64],
-    ) {
-        if ch.w.is_empty() {
-            ch.acceleration_back_substitute_in::<C, Fused, false>(problem, dc2)
-        } else {
-            ch.acceleration_back_substitute_in::<C, Fused, true>(problem, dc2)
         }
     }
 }
@@ -796,8 +881,7 @@ impl Chunk {
 
 /// S −= Wᵀ Y for 3×D blocks W, Y (S is D×D, row-major).
 #[inline(always)]
-fn sub_wt_y<C: CameraModel, M: MulAdd>(s: &mut [f64], w: &[f64], y: &[f64]) {
-    let dim = C::DIM;
+fn sub_wt_y<M: MulAdd>(dim: usize, s: &mut [f64], w: &[f64], y: &[f64]) {
     let (s, w, y) = (&mut s[..dim * dim], &w[..3 * dim], &y[..3 * dim]);
     let (y0, y1, y2) = (&y[..dim], &y[dim..2 * dim], &y[2 * dim..]);
     for k in 0..dim {
@@ -1004,7 +1088,7 @@ pub(crate) mod schur_equals_dense {
             let elimination = [bits(&ch.s_diag), bits(&ch.s_pairs), bits(&ch.rhs)];
             let (gdp, dpd, norm2) = ch.back_substitute(&problem, &dc);
             ch.schur_product(&problem, &dc);
-            ch.move_points(&problem, 0.1);
+            ch.move_points(&problem.points, 0.1);
             ch.acceleration_rhs(&problem, &problem.cameras, &dc, 0.1);
             ch.acceleration_back_substitute(&problem, &dc);
             let products = [

@@ -26,6 +26,74 @@ pub use rig::RigCamera;
 /// block. `DIM ≤ MAX_DIM` is checked at compile time where they are made.
 pub(crate) const MAX_DIM: usize = 28;
 
+/// The camera block sizes (`DIM`) of the supported models: 9 for the
+/// paper's and BAL's cameras, 6 + the model's parameters for COLMAP's
+/// (2, 3, 4, 5, 6, 8, 12, 16 of them), the same for a rig's. The block
+/// kernels (elimination, products, back substitution, the covariance's
+/// blocks) are compiled once per size here, as Ceres' Schur eliminators
+/// are compiled for a short list of block sizes, and once for any other
+/// size, which they then read at run time ([`with_block_size`]). The
+/// evaluation (projection and Jacobians) stays compiled per camera type.
+pub(crate) const BLOCK_SIZES: [usize; 8] = [8, 9, 10, 11, 12, 14, 18, 22];
+
+/// Runs `$body` with `$D` a constant: the camera block size `$dim` when it
+/// is one of [`BLOCK_SIZES`], otherwise 0, which tells a kernel to read the
+/// size at run time ([`block_size`]).
+macro_rules! with_block_size {
+    ($dim:expr, $D:ident => $body:expr) => {
+        match $dim {
+            8 => {
+                const $D: usize = 8;
+                $body
+            }
+            9 => {
+                const $D: usize = 9;
+                $body
+            }
+            10 => {
+                const $D: usize = 10;
+                $body
+            }
+            11 => {
+                const $D: usize = 11;
+                $body
+            }
+            12 => {
+                const $D: usize = 12;
+                $body
+            }
+            14 => {
+                const $D: usize = 14;
+                $body
+            }
+            18 => {
+                const $D: usize = 18;
+                $body
+            }
+            22 => {
+                const $D: usize = 22;
+                $body
+            }
+            _ => {
+                const $D: usize = 0;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_block_size;
+
+/// The block size a kernel compiled for `D` ([`with_block_size`]) works
+/// with: `D`, a constant the loops unroll over, or `dim` for the fallback.
+#[inline(always)]
+pub(crate) const fn block_size<const D: usize>(dim: usize) -> usize {
+    if D == 0 {
+        dim
+    } else {
+        D
+    }
+}
+
 /// A camera model with analytic derivatives.
 ///
 /// A camera's state lives on a manifold (its rotation is a matrix); its

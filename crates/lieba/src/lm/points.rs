@@ -194,7 +194,7 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
     fn candidate(&mut self, cameras_new: &[C], alpha: f64) -> f64 {
         let (problem, loss) = (&*self.problem, &self.loss);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.move_points(problem, alpha);
+            c.move_points(&problem.points, alpha);
             c.candidate_cost = c.candidate_cost(problem, cameras_new, loss);
         });
         self.chunks.iter().map(|c| c.candidate_cost).sum()
@@ -203,7 +203,7 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
     fn move_candidate(&mut self, _cameras_new: &[C], alpha: f64) {
         let problem = &*self.problem;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.move_points(problem, alpha)
+            c.move_points(&problem.points, alpha)
         });
     }
 
