@@ -865,10 +865,24 @@ impl Drop for PoolLease {
 }
 
 /// Runs `f` on every chunk in parallel in `pool`.
+#[inline]
 pub(crate) fn for_each_chunk(
     pool: &rayon::ThreadPool,
     chunks: &mut [Chunk],
     f: impl Fn(&mut Chunk) + Send + Sync,
+) {
+    each_chunk(pool, chunks, &f);
+}
+
+/// [`for_each_chunk`] through a trait object: rayon's machinery (the
+/// install, the split, the jobs) is compiled once, not once per closure of
+/// every camera type (about a thousand copies, a fifth of the binary); a
+/// chunk's work is one indirect call.
+#[inline(never)]
+fn each_chunk(
+    pool: &rayon::ThreadPool,
+    chunks: &mut [Chunk],
+    f: &(dyn Fn(&mut Chunk) + Send + Sync),
 ) {
     pool.install(|| chunks.par_iter_mut().for_each(f));
 }

@@ -74,8 +74,16 @@ pub(crate) struct Tracks<'a> {
 }
 
 impl Tracks<'_> {
+    pub fn num_cameras(&self) -> usize {
+        self.num_cameras
+    }
+
     pub fn num_points(&self) -> usize {
         self.points.len()
+    }
+
+    pub fn point_ranges(&self) -> &[usize] {
+        self.point_start
     }
 
     /// Point α's observations.
@@ -242,6 +250,70 @@ impl Layout {
     }
 }
 
+/// [`Problem::new`]'s checks and arrangement of the observations, which do
+/// not depend on the camera model (compiled once): the blocks sorted by
+/// (point, camera), each point's start, and the keypoints of blocks of
+/// several.
+#[allow(clippy::type_complexity)]
+fn arrange(
+    nc: usize,
+    points: &[[f64; 3]],
+    mut observations: Vec<Observation>,
+) -> Result<(Vec<Observation>, Vec<usize>, Vec<u32>, Vec<[f64; 2]>)> {
+    let np = points.len();
+    for (i, o) in observations.iter().enumerate() {
+        if o.camera as usize >= nc {
+            return Err(Error::InvalidProblem(format!(
+                "observation {i}: camera {} out of range (there are {nc})",
+                o.camera
+            )));
+        }
+        if o.point as usize >= np {
+            return Err(Error::InvalidProblem(format!(
+                "observation {i}: point {} out of range (there are {np})",
+                o.point
+            )));
+        }
+        if !o.xy.iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidProblem(format!(
+                "observation {i} (camera {}, point {}): non-finite coordinate",
+                o.camera, o.point
+            )));
+        }
+    }
+    for (i, p) in points.iter().enumerate() {
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidProblem(format!(
+                "point {i}: non-finite coordinate"
+            )));
+        }
+    }
+    if u32::try_from(observations.len()).is_err() {
+        return Err(Error::InvalidProblem(format!(
+            "{} observations: lieba numbers observations in 32 bits",
+            observations.len()
+        )));
+    }
+    // In place (a stable sort's buffer is half the observations again):
+    // a block's keypoints are ordered by their pixels, so that the
+    // order is the same whatever the input's.
+    observations.sort_unstable_by(|a, b| {
+        (a.point, a.camera)
+            .cmp(&(b.point, b.camera))
+            .then(a.xy[0].total_cmp(&b.xy[0]))
+            .then(a.xy[1].total_cmp(&b.xy[1]))
+    });
+    let (observations, keypoint_start, keypoints) = group_keypoints(observations);
+    let mut point_start = vec![0usize; np + 1];
+    for o in &observations {
+        point_start[o.point as usize + 1] += 1;
+    }
+    for i in 0..np {
+        point_start[i + 1] += point_start[i];
+    }
+    Ok((observations, point_start, keypoint_start, keypoints))
+}
+
 impl<C: CameraModel> Problem<C> {
     /// Builds a problem, sorting the observations by (point, camera) and
     /// checking that every index is in range and every number finite. A
@@ -250,59 +322,11 @@ impl<C: CameraModel> Problem<C> {
     pub fn new(
         cameras: Vec<C>,
         points: Vec<[f64; 3]>,
-        mut observations: Vec<Observation>,
+        observations: Vec<Observation>,
     ) -> Result<Self> {
         let (nc, np) = (cameras.len(), points.len());
-        for (i, o) in observations.iter().enumerate() {
-            if o.camera as usize >= nc {
-                return Err(Error::InvalidProblem(format!(
-                    "observation {i}: camera {} out of range (there are {nc})",
-                    o.camera
-                )));
-            }
-            if o.point as usize >= np {
-                return Err(Error::InvalidProblem(format!(
-                    "observation {i}: point {} out of range (there are {np})",
-                    o.point
-                )));
-            }
-            if !o.xy.iter().all(|v| v.is_finite()) {
-                return Err(Error::InvalidProblem(format!(
-                    "observation {i} (camera {}, point {}): non-finite coordinate",
-                    o.camera, o.point
-                )));
-            }
-        }
-        for (i, p) in points.iter().enumerate() {
-            if !p.iter().all(|v| v.is_finite()) {
-                return Err(Error::InvalidProblem(format!(
-                    "point {i}: non-finite coordinate"
-                )));
-            }
-        }
-        if u32::try_from(observations.len()).is_err() {
-            return Err(Error::InvalidProblem(format!(
-                "{} observations: lieba numbers observations in 32 bits",
-                observations.len()
-            )));
-        }
-        // In place (a stable sort's buffer is half the observations again):
-        // a block's keypoints are ordered by their pixels, so that the
-        // order is the same whatever the input's.
-        observations.sort_unstable_by(|a, b| {
-            (a.point, a.camera)
-                .cmp(&(b.point, b.camera))
-                .then(a.xy[0].total_cmp(&b.xy[0]))
-                .then(a.xy[1].total_cmp(&b.xy[1]))
-        });
-        let (observations, keypoint_start, keypoints) = group_keypoints(observations);
-        let mut point_start = vec![0usize; np + 1];
-        for o in &observations {
-            point_start[o.point as usize + 1] += 1;
-        }
-        for i in 0..np {
-            point_start[i + 1] += point_start[i];
-        }
+        let (observations, point_start, keypoint_start, keypoints) =
+            arrange(nc, &points, observations)?;
         Ok(Problem {
             fixed: vec![0; nc],
             fixed_points: vec![false; np],
@@ -482,6 +506,7 @@ impl<C: CameraModel> Problem<C> {
     }
 
     /// Number of blocks: distinct (point, camera) pairs.
+    #[cfg(test)]
     pub(crate) fn num_blocks(&self) -> usize {
         self.observations.len()
     }

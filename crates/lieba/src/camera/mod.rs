@@ -34,6 +34,7 @@ pub(crate) const MAX_DIM: usize = 28;
 /// are compiled for a short list of block sizes, and once for any other
 /// size, which they then read at run time ([`with_block_size`]). The
 /// evaluation (projection and Jacobians) stays compiled per camera type.
+#[cfg_attr(not(test), allow(dead_code))] // the list with_block_size matches
 pub(crate) const BLOCK_SIZES: [usize; 8] = [8, 9, 10, 11, 12, 14, 18, 22];
 
 /// Runs `$body` with `$D` a constant: the camera block size `$dim` when it

@@ -43,7 +43,7 @@ use crate::error::{Error, Result};
 use crate::gauge::GaugeParams;
 use crate::linear::{check_dense_size, CameraBlocks};
 use crate::loss::Loss;
-use crate::problem::Problem;
+use crate::problem::{Problem, Tracks};
 use crate::so3;
 use faer::Mat;
 use linalg::{dot7, mat7, mul7, small_solve, spd_inverse, transpose};
@@ -357,6 +357,24 @@ struct MinimumTrace {
     residual: f64,
 }
 
+/// What [`Engine::new`] hands [`Engine::assemble`]: the blocks at the
+/// solution and which parameters are held.
+struct Setup {
+    names: &'static [&'static str],
+    dim: usize,
+    chunks: Vec<Chunk>,
+    pattern: Pattern,
+    held: Vec<u32>,
+    gauge_held: Vec<u32>,
+    fixed: Vec<u32>,
+    unknown: Vec<u32>,
+    nu: usize,
+    gauge: &'static str,
+    frame_fixed: bool,
+    num_observations: usize,
+    free: usize,
+}
+
 impl Engine {
     fn new<C: GaugeParams>(
         problem: &Problem<C>,
@@ -459,7 +477,7 @@ impl Engine {
         if bad.into_inner().unwrap().is_some() {
             let ranges = problem.point_ranges();
             let a = (0..problem.num_points())
-                .find(|&a| !problem.fixed_points[a] && point_block_singular(problem, &chunks, a))
+                .find(|&a| !problem.fixed_points[a] && point_block_singular(&chunks, a))
                 .unwrap_or(0);
             return Err(Error::Covariance(format!(
                 "point {a} is not determined: its {} observations do not fix its position \
@@ -467,9 +485,50 @@ impl Engine {
                 ranges[a + 1] - ranges[a]
             )));
         }
-        let cost: f64 = chunks.iter().map(|c| c.cost).sum();
-        let n_obs = problem.num_observations();
         let free = 3 * problem.num_free_points() + problem.num_free_camera_params(&held);
+        let setup = Setup {
+            names: C::PARAM_NAMES,
+            dim,
+            chunks,
+            pattern,
+            held,
+            gauge_held,
+            fixed,
+            unknown,
+            nu,
+            gauge,
+            frame_fixed,
+            num_observations: problem.num_observations(),
+            free,
+        };
+        Engine::assemble(problem.tracks(), setup, options, threads)
+    }
+
+    /// The rest of [`Engine::new`], without the camera model: σ̂, S in the
+    /// unknowns and its inverse, and the minimum-trace gauge's generators.
+    fn assemble(
+        problem: Tracks,
+        setup: Setup,
+        options: &CovarianceOptions,
+        threads: usize,
+    ) -> Result<Self> {
+        let Setup {
+            names,
+            dim,
+            chunks,
+            pattern,
+            held,
+            gauge_held,
+            fixed,
+            unknown,
+            nu,
+            gauge,
+            frame_fixed,
+            num_observations: n_obs,
+            free,
+        } = setup;
+        let nc = problem.num_cameras;
+        let cost: f64 = chunks.iter().map(|c| c.cost).sum();
         let freedoms = if frame_fixed { 0 } else { 7.min(free) };
         let dof = 2 * n_obs as i64 - (free - freedoms) as i64;
         let (sigma, sigma_estimated) = match options.sigma {
@@ -565,7 +624,7 @@ impl Engine {
                 "the parameters are not determined in gauge {gauge}: camera {c}'s {} (and those \
                  it trades off with) can change without changing any residual; a camera that \
                  sees too few points, or parameters that need holding",
-                C::PARAM_NAMES[k]
+                names[k]
             ))
         };
         let s2 = sigma * sigma;
@@ -638,11 +697,7 @@ impl Engine {
     }
 
     /// Point α's views: (camera, Y = E⁻¹ W, 3×DIM) and E⁻¹.
-    fn loadings<C: CameraModel>(
-        &self,
-        problem: &Problem<C>,
-        a: usize,
-    ) -> (Vec<(usize, Vec<f64>)>, [f64; 9]) {
+    fn loadings(&self, problem: Tracks, a: usize) -> (Vec<(usize, Vec<f64>)>, [f64; 9]) {
         let dim = self.dim;
         let ch = self
             .chunks
@@ -672,7 +727,7 @@ impl Engine {
 
     /// The gauge's covariance of blocks (a, b), rows(a) × rows(b), before
     /// the minimum-trace projection.
-    fn gauge_block<C: CameraModel>(&self, problem: &Problem<C>, a: Block, b: Block) -> Vec<f64> {
+    fn gauge_block(&self, problem: Tracks, a: Block, b: Block) -> Vec<f64> {
         let dim = self.dim;
         let s2 = self.sigma * self.sigma;
         let mut sc = vec![0.0; dim * dim];
@@ -743,7 +798,7 @@ impl Engine {
 
     /// A point's own block in the gauge, E⁻¹σ² + Σ_i Σ_j Y_i Σ[c_i, c_j] Y_jᵀ,
     /// each unordered pair of views once (the block is symmetric).
-    fn point_diagonal<C: CameraModel>(&self, problem: &Problem<C>, a: usize) -> [f64; 9] {
+    fn point_diagonal(&self, problem: Tracks, a: usize) -> [f64; 9] {
         let dim = self.dim;
         let s2 = self.sigma * self.sigma;
         let (views, einv) = self.loadings(problem, a);
@@ -793,7 +848,7 @@ impl Engine {
     }
 
     /// The covariance of blocks (a, b) in the requested gauge.
-    fn block<C: CameraModel>(&self, problem: &Problem<C>, a: Block, b: Block) -> Vec<f64> {
+    fn block(&self, problem: Tracks, a: Block, b: Block) -> Vec<f64> {
         let mut out = match (a, b) {
             (Block::Point(p), Block::Point(q)) if p == q => {
                 self.point_diagonal(problem, p).to_vec()
@@ -819,7 +874,7 @@ impl Engine {
 
     /// The cameras' joint covariance in the requested gauge (nu × nu), its
     /// largest eigenvalues and their eigenvectors' largest components.
-    fn directions<C: CameraModel>(&self) -> Vec<Direction> {
+    fn directions(&self, names: &'static [&'static str]) -> Vec<Direction> {
         let nu = self.nu;
         if nu > MAX_DIRECTIONS_UNKNOWNS || nu == 0 {
             return Vec::new();
@@ -846,7 +901,7 @@ impl Engine {
         // Per unknown, a camera and parameter that has it.
         let mut name = vec![(0usize, ""); nu];
         for (i, &x) in self.unknown.iter().enumerate().rev() {
-            name[x as usize] = (i / self.dim, C::PARAM_NAMES[i % self.dim]);
+            name[x as usize] = (i / self.dim, names[i % self.dim]);
         }
         (0..DIRECTIONS.min(nu))
             .map(|r| {
@@ -866,11 +921,7 @@ impl Engine {
 
     /// Calls `f(point, camera, J_c, J_p)` for every observation (J_c 2×D,
     /// J_p 2×3, row-major).
-    fn each_view<C: CameraModel>(
-        &self,
-        problem: &Problem<C>,
-        mut f: impl FnMut(usize, usize, &[f64], &[f64]),
-    ) {
+    fn each_view(&self, problem: Tracks, mut f: impl FnMut(usize, usize, &[f64], &[f64])) {
         let dim = self.dim;
         let ranges = problem.point_ranges();
         for ch in &self.chunks {
@@ -889,12 +940,12 @@ impl Engine {
     }
 
     /// N (the similarity generators in the parameters) and K = G N.
-    fn minimum_trace<C: GaugeParams>(&self, problem: &Problem<C>) -> Result<MinimumTrace> {
+    fn minimum_trace(&self, problem: Tracks) -> Result<MinimumTrace> {
         let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
         // Generators about the points' centroid: translation along x, y,
         // z, rotation about x, y, z, scale.
         let mut centroid = [0.0; 3];
-        for x in &problem.points {
+        for x in problem.points {
             for i in 0..3 {
                 centroid[i] += x[i] / np as f64;
             }
@@ -1107,6 +1158,20 @@ impl Engine {
         problem: &Problem<C>,
         options: &CovarianceOptions,
     ) -> Result<Covariance> {
+        let centre = |c: usize, cov: &[f64]| centre_covariance(&problem.cameras[c], cov);
+        self.finish_tracks(problem.tracks(), C::PARAM_NAMES, &centre, options)
+    }
+
+    /// [`Engine::finish`] without the camera model: `names` are its
+    /// parameters', `centre(c, cov)` camera c's centre's covariance from
+    /// its parameters' `cov`.
+    fn finish_tracks(
+        self,
+        problem: Tracks,
+        names: &'static [&'static str],
+        centre: &(dyn Fn(usize, &[f64]) -> [f64; 9] + Sync),
+        options: &CovarianceOptions,
+    ) -> Result<Covariance> {
         let (dim, nc, np) = (self.dim, problem.num_cameras(), problem.num_points());
         for &(a, b) in &options.cross {
             for x in [a, b] {
@@ -1132,9 +1197,7 @@ impl Engine {
                 v.try_into().unwrap()
             })
             .collect();
-        let centres: Vec<[f64; 9]> = (0..nc)
-            .map(|c| centre_covariance(&problem.cameras[c], &cameras[c]))
-            .collect();
+        let centres: Vec<[f64; 9]> = (0..nc).map(|c| centre(c, &cameras[c])).collect();
         let cross: Vec<CrossCovariance> = options
             .cross
             .iter()
@@ -1165,7 +1228,7 @@ impl Engine {
                     .into(),
             ));
         }
-        let directions = self.directions::<C>();
+        let directions = self.directions(names);
         // Minimum-trace holds nothing (the lieba gauge it starts from is
         // projected out).
         let gauge_held = if self.trace.is_some() {
@@ -1180,7 +1243,7 @@ impl Engine {
             sigma: self.sigma,
             sigma_estimated: self.sigma_estimated,
             dof: self.dof,
-            parameter_names: C::PARAM_NAMES,
+            parameter_names: names,
             cameras,
             points,
             centres,
@@ -1193,8 +1256,7 @@ impl Engine {
 }
 
 /// Whether point α's block E_α (from its chunk) is singular.
-fn point_block_singular<C: CameraModel>(problem: &Problem<C>, chunks: &[Chunk], a: usize) -> bool {
-    let _ = problem;
+fn point_block_singular(chunks: &[Chunk], a: usize) -> bool {
     let ch = chunks.iter().find(|c| c.points.contains(&a)).unwrap();
     let la = a - ch.points.start;
     let e: Vec<f64> = ch.e[la * 9..la * 9 + 9].to_vec();

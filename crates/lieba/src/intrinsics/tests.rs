@@ -403,3 +403,33 @@ fn visit_reaches_the_static_type() {
         assert_eq!(m.visit(Name), (m.name(), m.num_params()));
     }
 }
+
+/// Every supported camera's block size has kernels of its own
+/// (camera::BLOCK_SIZES): none runs the block kernels' fallback, which
+/// reads the size at run time.
+#[test]
+fn every_camera_block_size_has_its_kernels() {
+    use crate::camera::{
+        BalCamera, CameraModel, ColmapCamera, KanataniCamera, RigCamera, BLOCK_SIZES,
+    };
+    struct Dims;
+    impl ModelVisitor for Dims {
+        type Output = [usize; 2];
+        fn visit<M: Intrinsics>(self) -> Self::Output {
+            [ColmapCamera::<M>::DIM, RigCamera::<M>::DIM]
+        }
+    }
+    let mut dims = vec![BalCamera::DIM, KanataniCamera::DIM];
+    for m in AnyModel::ALL {
+        dims.extend(m.visit(Dims));
+    }
+    for d in &dims {
+        assert!(
+            BLOCK_SIZES.contains(d),
+            "block size {d} has no kernels of its own"
+        );
+    }
+    for s in BLOCK_SIZES {
+        assert!(dims.contains(&s), "block size {s} is no camera's");
+    }
+}
