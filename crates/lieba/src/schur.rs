@@ -606,7 +606,7 @@ impl Chunk {
 
     /// Back substitution (Eq. 31) for this chunk's points given the camera
     /// step `dc`, into `dp`: (g_pᵀΔp, Δpᵀ D_p Δp, ‖Δp‖²).
-    #[inline]
+    #[cfg(test)]
     pub fn back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,
@@ -633,7 +633,7 @@ impl Chunk {
     }
 
     /// This chunk's part of the matrix-free product Σ_α W_ακᵀ E_α⁻¹ W_α v.
-    #[inline]
+    #[cfg(test)]
     pub fn schur_product<C: CameraModel>(&mut self, problem: &Problem<C>, v: &[f64]) {
         self.schur_product_tracks(C::DIM, problem.tracks(), v)
     }
@@ -672,7 +672,7 @@ impl Chunk {
     }
 
     /// Geodesic acceleration's point part Δp₂ = −E⁻¹(gp2 + W Δc₂).
-    #[inline]
+    #[cfg(test)]
     pub fn acceleration_back_substitute<C: CameraModel>(
         &mut self,
         problem: &Problem<C>,

@@ -236,8 +236,10 @@ pub fn solve<C: GaugeParams>(
         .collect();
     let failure = Arc::new(Mutex::new(None::<Error>));
     let sums = vec![Chunk::sums(dim, nc, &pattern, with_pairs)];
-    let remote = Remote {
+    let mut remote = Remote {
         link,
+        cameras_new: cameras.clone(),
+        scaled: vec![0.0; dim],
         cameras,
         pattern,
         shards,
@@ -249,7 +251,7 @@ pub fn solve<C: GaugeParams>(
     };
     let pool = thread_pool(threads)?;
     let mut solver = Solver::new(
-        remote,
+        &mut remote,
         rcs,
         &fixed,
         options.initial_damping,
@@ -263,7 +265,7 @@ pub fn solve<C: GaugeParams>(
     };
     let outcome =
         pool.install(|| iterate_with(&mut solver, options, no, dof, &mut on_record, start));
-    let mut remote = solver.points;
+    drop(solver);
     if let Some(e) = failure.lock().ok().and_then(|mut f| f.take()) {
         return Err(e);
     }
@@ -435,6 +437,11 @@ impl Link<'_> {
 struct Remote<'t, C> {
     link: Link<'t>,
     cameras: Vec<C>,
+    /// The candidate cameras ([`PointSide::retract`]), which become
+    /// `cameras` when accepted (the shards form the same).
+    cameras_new: Vec<C>,
+    /// Scratch: one camera's scaled step.
+    scaled: Vec<f64>,
     /// The camera pairs of all shards (only `pairs` is filled).
     pattern: Pattern,
     shards: Vec<ShardInfo>,
@@ -511,9 +518,13 @@ impl<C: CameraModel> Remote<'_, C> {
     }
 }
 
-impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
-    fn cameras(&self) -> &[C] {
-        &self.cameras
+impl<C: CameraModel> PointSide for Remote<'_, C> {
+    fn dim(&self) -> usize {
+        C::DIM
+    }
+
+    fn num_cameras(&self) -> usize {
+        self.cameras.len()
     }
 
     fn pattern(&self) -> &Pattern {
@@ -616,7 +627,18 @@ impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
         });
     }
 
-    fn candidate(&mut self, _cameras_new: &[C], alpha: f64) -> f64 {
+    fn retract(&mut self, dc: &[f64], alpha: f64) {
+        // As `Chunks::retract` (the shards form the same cameras).
+        let dim = C::DIM;
+        for (k, cam) in self.cameras.iter().enumerate() {
+            for i in 0..dim {
+                self.scaled[i] = alpha * dc[k * dim + i];
+            }
+            self.cameras_new[k] = cam.retract(&self.scaled);
+        }
+    }
+
+    fn candidate(&mut self, alpha: f64) -> f64 {
         // The shards retract their cameras by α·Δc as the driver did.
         let dc = std::mem::take(&mut self.dc);
         let replies = self.ask(Op::Candidate, &[&[alpha], &dc]);
@@ -634,7 +656,7 @@ impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
         cost
     }
 
-    fn acceleration_rhs(&mut self, _cameras_new: &[C], _dc: &[f64], h: f64) {
+    fn acceleration_rhs(&mut self, _dc: &[f64], h: f64) {
         let mut sums = std::mem::take(&mut self.sums);
         sums[0].gc2.fill(0.0);
         sums[0].rhs2.fill(0.0);
@@ -673,8 +695,8 @@ impl<C: CameraModel> PointSide<C> for Remote<'_, C> {
         }
     }
 
-    fn accept(&mut self, cameras_new: &[C]) {
-        self.cameras.copy_from_slice(cameras_new);
+    fn accept(&mut self) {
+        self.cameras.copy_from_slice(&self.cameras_new);
         if let Some(replies) = self.ask(Op::Accept, &[]) {
             self.each(&replies, &mut false, |_, _, _| Ok(()));
         }

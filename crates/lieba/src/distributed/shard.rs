@@ -396,9 +396,7 @@ pub struct ShardOf<C: GaugeParams> {
     restored: bool,
     constant_points: Vec<(usize, [f64; 3])>,
     sums: CameraSums,
-    cameras_new: Vec<C>,
     dc: Vec<f64>,
-    scaled: Vec<f64>,
 }
 
 impl<C: GaugeParams> ShardOf<C> {
@@ -412,7 +410,6 @@ impl<C: GaugeParams> ShardOf<C> {
             options: options.clone(),
             file_index,
             touched,
-            cameras_new: problem.cameras.clone(),
             pending: Some((Box::new(problem), pattern)),
             points: None,
             _pool: None,
@@ -421,7 +418,6 @@ impl<C: GaugeParams> ShardOf<C> {
             constant_points: Vec::new(),
             sums: CameraSums::new(nc, C::DIM),
             dc: vec![0.0; nc * C::DIM],
-            scaled: vec![0.0; C::DIM],
         })
     }
 
@@ -467,7 +463,7 @@ impl<C: GaugeParams> ShardOf<C> {
             Op::Info => Ok(self.info()),
             Op::Prepare => self.prepare(&mut r),
             Op::SetState => {
-                let nc = self.cameras_new.len();
+                let nc = self.dc.len() / C::DIM;
                 let cams: Vec<C> = r
                     .take(nc * C::WIRE_LEN)?
                     .chunks_exact(C::WIRE_LEN)
@@ -563,19 +559,15 @@ impl<C: GaugeParams> ShardOf<C> {
                 let n = self.dc.len();
                 self.dc.copy_from_slice(r.take(n)?);
                 let points = self.points.as_mut().unwrap();
-                // As the driver forms them (`trial.rs`): the same numbers.
-                for (k, cam) in points.problem.cameras.iter().enumerate() {
-                    for i in 0..dim {
-                        self.scaled[i] = alpha * self.dc[k * dim + i];
-                    }
-                    self.cameras_new[k] = cam.retract(&self.scaled);
-                }
-                Ok(vec![OK, points.candidate(&self.cameras_new, alpha)])
+                // As the driver forms them (`Chunks::retract`): the same
+                // numbers.
+                points.retract(&self.dc, alpha);
+                Ok(vec![OK, points.candidate(alpha)])
             }
             Op::AccelerationRhs => {
                 let h = r.one()?;
                 let points = self.points.as_mut().unwrap();
-                points.acceleration_rhs(&self.cameras_new, &self.dc, h);
+                points.acceleration_rhs(&self.dc, h);
                 let mut out = vec![OK];
                 sum_per_camera(&mut out, &self.touched, dim, points.partials(), |c| &c.gc2);
                 sum_per_camera(&mut out, &self.touched, dim, points.partials(), |c| &c.rhs2);
@@ -595,7 +587,7 @@ impl<C: GaugeParams> ShardOf<C> {
                 Ok(vec![OK])
             }
             Op::Accept => {
-                self.points.as_mut().unwrap().accept(&self.cameras_new);
+                self.points.as_mut().unwrap().accept();
                 Ok(vec![OK])
             }
             Op::NonFinite => Ok(match first_non_finite(self.problem()) {
@@ -715,16 +707,15 @@ impl<C: GaugeParams> ShardOf<C> {
         let pool = thread_pool(threads)?;
         let n = threads.min(problem.num_points()).max(1);
         let chunks = Chunk::split(&*problem, &pattern, n, with_pairs, None);
-        self.cameras_new.copy_from_slice(&problem.cameras);
-        self.points = Some(Chunks {
-            pool: std::sync::Arc::clone(&pool),
+        self.points = Some(Chunks::new(
+            std::sync::Arc::clone(&pool),
             pattern,
             chunks,
             fixed,
-            loss: self.options.loss,
-            adaptive_point_damping: self.options.exact_hessian,
+            self.options.loss,
+            self.options.exact_hessian,
             problem,
-        });
+        ));
         self._pool = Some(pool);
         self.gauge = Some(gauge);
         Ok(vec![OK, ssr])

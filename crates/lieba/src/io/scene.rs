@@ -513,6 +513,17 @@ fn examples<T: std::fmt::Display>(items: &[T]) -> String {
     )
 }
 
+/// What [`Scene::gather`] collects of a scene besides its cameras: the
+/// problem's points and observations, which image and 3-D point each
+/// camera and point is, their names for errors, and the warnings.
+struct Gathered {
+    points: Vec<[f64; 3]>,
+    observations: Vec<Observation>,
+    mapping: BalMapping,
+    names: crate::problem::InputNames,
+    warnings: Vec<String>,
+}
+
 impl Scene {
     pub(crate) fn camera_index(&self) -> HashMap<u32, usize> {
         self.cameras
@@ -571,6 +582,38 @@ impl Scene {
         &self,
         camera: impl Fn(&SceneImage, &SceneCamera) -> Result<(C, Pixels)>,
     ) -> Result<(Problem<C>, BalMapping, Vec<String>)> {
+        // Per image, its camera (made as the image is reached, so that the
+        // errors come in the model's order).
+        let made = std::cell::RefCell::new(Vec::with_capacity(self.images.len()));
+        let make = |image: &SceneImage, scene_camera: &SceneCamera| -> Result<Pixels> {
+            let (c, px) = camera(image, scene_camera)?;
+            made.borrow_mut().push(c);
+            Ok(px)
+        };
+        let behind = |image: usize, x: &[f64; 3]| made.borrow()[image].project(x).is_none();
+        let gathered = self.gather_tracks(&make, &behind)?;
+        let made = made.into_inner();
+        let cameras = gathered
+            .mapping
+            .image_of_camera
+            .iter()
+            .map(|&ii| made[ii])
+            .collect();
+        let mut problem = Problem::new(cameras, gathered.points, gathered.observations)?;
+        problem.set_zero_behind(true);
+        problem.set_input_names(gathered.names);
+        Ok((problem, gathered.mapping, gathered.warnings))
+    }
+
+    /// [`Scene::gather`] without the camera model (compiled once):
+    /// `camera` makes image i's camera (the i-th call) and says in which
+    /// pixels its keypoints are, `behind(i, x)` whether x is behind image
+    /// i's camera.
+    fn gather_tracks(
+        &self,
+        camera: &dyn Fn(&SceneImage, &SceneCamera) -> Result<Pixels>,
+        behind_camera: &dyn Fn(usize, &[f64; 3]) -> bool,
+    ) -> Result<Gathered> {
         let cam_of = self.camera_index();
         let point_of = self.point_index();
         let mut warnings = Vec::new();
@@ -580,10 +623,9 @@ impl Scene {
                 self.points.len()
             )));
         }
-        // Per image: its BAL camera and observations (scene point, how many
-        // keypoints were merged, BAL xy).
-        let mut per_image: Vec<(C, Vec<(u32, u32, [f64; 2])>)> =
-            Vec::with_capacity(self.images.len());
+        // Per image: its observations (scene point, keypoint index, pixel in
+        // the problem's convention).
+        let mut per_image: Vec<Vec<(u32, u32, [f64; 2])>> = Vec::with_capacity(self.images.len());
         let mut behind = Vec::new();
         let mut merged = Vec::new();
         let mut num_behind = 0usize;
@@ -595,7 +637,8 @@ impl Scene {
                     image.id, image.name, image.camera_id
                 ))
             })?;
-            let (bal, px) = camera(image, &self.cameras[ci])?;
+            let px = camera(image, &self.cameras[ci])?;
+            let ii = per_image.len();
             // (scene point, keypoint index, pixel), allocated once at its
             // size and then merged and filtered in place (issue 15: the
             // copies made a hostile model cost 16x its size).
@@ -640,7 +683,7 @@ impl Scene {
                         ));
                     }
                 }
-                if bal.project(&self.points[pi as usize].xyz).is_none() {
+                if behind_camera(ii, &self.points[pi as usize].xyz) {
                     num_behind += e - r;
                     if behind.len() < MAX_EXAMPLES {
                         behind.push(format!(
@@ -651,7 +694,7 @@ impl Scene {
                 }
                 r = e;
             }
-            per_image.push((bal, obs));
+            per_image.push(obs);
         }
         if num_merged > 0 {
             warnings.push(format!(
@@ -687,7 +730,7 @@ impl Scene {
         // a depth. (COLMAP's bundle adjuster refuses a track of length 1
         // outright; such points are left out here, kept unchanged, and said.)
         let mut views = vec![0usize; self.points.len()];
-        for (_, obs) in &per_image {
+        for obs in &per_image {
             for (k, (pi, _, _)) in obs.iter().enumerate() {
                 if k == 0 || obs[k - 1].0 != *pi {
                     views[*pi as usize] += 1;
@@ -699,7 +742,7 @@ impl Scene {
             .map(|pi| self.points[pi].id)
             .collect();
         if !single.is_empty() {
-            for (_, obs) in &mut per_image {
+            for obs in &mut per_image {
                 obs.retain(|(pi, _, _)| views[*pi as usize] >= 2);
             }
             let n = single.len();
@@ -715,7 +758,7 @@ impl Scene {
         }
         // Number the images and points that keep an observation.
         let mut point_new = vec![u32::MAX; self.points.len()];
-        for (_, obs) in &per_image {
+        for obs in &per_image {
             for (pi, _, _) in obs {
                 point_new[*pi as usize] = 0;
             }
@@ -747,16 +790,14 @@ impl Scene {
                 examples(&unused_points)
             ));
         }
-        let mut cameras = Vec::new();
-        let mut observations = Vec::with_capacity(per_image.iter().map(|(_, o)| o.len()).sum());
+        let mut observations = Vec::with_capacity(per_image.iter().map(|o| o.len()).sum());
         let mut unused_images = Vec::new();
-        for (ii, (bal, obs)) in per_image.into_iter().enumerate() {
+        for (ii, obs) in per_image.into_iter().enumerate() {
             if obs.is_empty() {
                 unused_images.push(self.images[ii].id);
                 continue;
             }
-            let camera = cameras.len() as u32;
-            cameras.push(bal);
+            let camera = mapping.image_of_camera.len() as u32;
             mapping.image_of_camera.push(ii);
             for (pi, _, xy) in obs {
                 observations.push(Observation {
@@ -777,7 +818,7 @@ impl Scene {
                 examples(&unused_images)
             ));
         }
-        if cameras.is_empty() {
+        if mapping.image_of_camera.is_empty() {
             return Err(Error::InvalidProblem(
                 "no image observes a 3-D point in front of it: nothing to adjust".into(),
             ));
@@ -787,9 +828,7 @@ impl Scene {
             .iter()
             .map(|&pi| self.points[pi].xyz)
             .collect();
-        let mut problem = Problem::new(cameras, points, observations)?;
-        problem.set_zero_behind(true);
-        problem.set_input_names(crate::problem::InputNames {
+        let names = crate::problem::InputNames {
             camera_word: "image",
             point_word: "point3D",
             camera_ids: mapping
@@ -803,8 +842,14 @@ impl Scene {
                 .map(|&pi| self.points[pi].id)
                 .collect(),
             ..Default::default()
-        });
-        Ok((problem, mapping, warnings))
+        };
+        Ok(Gathered {
+            points,
+            observations,
+            mapping,
+            names,
+            warnings,
+        })
     }
 
     /// The BAL problem of the scene (see the module documentation), which

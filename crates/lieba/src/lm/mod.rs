@@ -34,7 +34,7 @@ use crate::strategy;
 use crate::summary::{
     big_e, e_of, Counts, IterationRecord, Outcome, Seconds, Summary, Termination,
 };
-use points::{Chunks, PointSide};
+use points::Chunks;
 use std::sync::Arc;
 use std::time::Instant;
 use trial::Solver;
@@ -121,13 +121,13 @@ pub(crate) fn rms_of(cost: f64, num_observations: usize) -> f64 {
 
 /// The points of `problem` in `threads` chunks, and the reduced camera
 /// system chosen for it.
-pub(crate) fn local_solver<C: CameraModel, B: std::ops::DerefMut<Target = Problem<C>> + Send>(
+pub(crate) fn local_points<C: CameraModel, B: std::ops::DerefMut<Target = Problem<C>> + Send>(
     problem: B,
     options: &Options,
     threads: usize,
     pool: Arc<rayon::ThreadPool>,
     fixed: &[u32],
-) -> Result<Solver<C, Chunks<C, B>>> {
+) -> Result<(Chunks<C, B>, ReducedSystem)> {
     // More chunks than points would only add empty partial sums.
     let threads = threads.min(problem.num_points()).max(1);
     let pattern = Pattern::new(&*problem);
@@ -144,22 +144,16 @@ pub(crate) fn local_solver<C: CameraModel, B: std::ops::DerefMut<Target = Proble
             ch.set_chain(Arc::clone(&plan), C::DIM);
         }
     }
-    let points = Chunks {
-        pool: Arc::clone(&pool),
+    let points = Chunks::new(
+        pool,
         pattern,
         chunks,
-        fixed: fixed.to_vec(),
-        loss: options.loss,
-        adaptive_point_damping: options.exact_hessian,
+        fixed.to_vec(),
+        options.loss,
+        options.exact_hessian,
         problem,
-    };
-    Ok(Solver::new(
-        points,
-        rcs,
-        fixed,
-        options.initial_damping,
-        pool,
-    ))
+    );
+    Ok((points, rcs))
 }
 
 /// The reduced camera system for `problem`'s cameras (folded when they
@@ -203,7 +197,8 @@ fn iterate<C: CameraModel>(
     start: Instant,
 ) -> Result<Outcome> {
     let num_observations = problem.num_observations();
-    let mut solver = local_solver(problem, options, threads, pool, &pre.fixed)?;
+    let (mut points, rcs) = local_points(problem, options, threads, Arc::clone(&pool), &pre.fixed)?;
+    let mut solver = Solver::new(&mut points, rcs, &pre.fixed, options.initial_damping, pool);
     iterate_with(
         &mut solver,
         options,
@@ -215,12 +210,13 @@ fn iterate<C: CameraModel>(
 }
 
 /// The LM iterations of `solver` (its points here or in shards).
-pub(crate) fn iterate_with<C: CameraModel, P: PointSide<C>>(
-    solver: &mut Solver<C, P>,
+#[inline(never)]
+pub(crate) fn iterate_with(
+    solver: &mut Solver<'_>,
     options: &Options,
     num_observations: usize,
     dof: i64,
-    callback: &mut impl FnMut(&IterationRecord) -> bool,
+    callback: &mut dyn FnMut(&IterationRecord) -> bool,
     start: Instant,
 ) -> Result<Outcome> {
     let mut seconds = Seconds::default();

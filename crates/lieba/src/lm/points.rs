@@ -69,10 +69,13 @@ impl CameraSums {
 /// What the camera side of a trial asks of the points. The partial sums
 /// over the points (`s_diag`, `s_pairs`, `rhs`, `prod`, `gc2`, `rhs2`) are
 /// read from [`PointSide::partials`] after the call that fills them; every
-/// sum is taken in a fixed order, so that a solve is deterministic.
-pub(crate) trait PointSide<C: CameraModel>: Send {
-    /// The cameras of the current state.
-    fn cameras(&self) -> &[C];
+/// sum is taken in a fixed order, so that a solve is deterministic. The
+/// camera model is the point side's own: the camera side (`trial.rs`) and
+/// the LM loop are compiled once, whatever the cameras.
+pub(crate) trait PointSide: Send {
+    /// The camera block size (the model's `DIM`).
+    fn dim(&self) -> usize;
+    fn num_cameras(&self) -> usize;
     /// The camera pairs some point sees together (the reduced system's
     /// sparsity).
     fn pattern(&self) -> &Pattern;
@@ -89,25 +92,29 @@ pub(crate) trait PointSide<C: CameraModel>: Send {
     /// The point steps for the camera step `dc`; adds g_pᵀΔp, λΔpᵀD_pΔp
     /// and ‖Δp‖² into `dots`.
     fn back_substitute(&mut self, dc: &[f64], dots: &mut (f64, f64, f64));
-    /// The candidate points X + α·ΔX with the candidate cameras; its cost
-    /// (+∞ when a point is behind a camera).
-    fn candidate(&mut self, cameras_new: &[C], alpha: f64) -> f64;
-    /// The candidate points X + α·ΔX with the candidate cameras, where its
-    /// cost is not needed (geodesic acceleration's finite difference).
-    fn move_candidate(&mut self, cameras_new: &[C], alpha: f64) {
-        self.candidate(cameras_new, alpha);
+    /// The candidate cameras at α·Δc (on the manifold), from the current
+    /// ones and the camera step `dc`.
+    fn retract(&mut self, dc: &[f64], alpha: f64);
+    /// The candidate points X + α·ΔX with the candidate cameras of the last
+    /// [`PointSide::retract`]; its cost (+∞ when a point is behind a
+    /// camera).
+    fn candidate(&mut self, alpha: f64) -> f64;
+    /// As [`PointSide::candidate`], where its cost is not needed (geodesic
+    /// acceleration's finite difference).
+    fn move_candidate(&mut self, alpha: f64) {
+        self.candidate(alpha);
     }
     /// Geodesic acceleration's right-hand side into the partials' `gc2`
-    /// and `rhs2` (after `move_candidate(cameras_new, h)`).
-    fn acceleration_rhs(&mut self, cameras_new: &[C], dc: &[f64], h: f64);
+    /// and `rhs2` (after `retract(dc, h)` and `move_candidate(h)`).
+    fn acceleration_rhs(&mut self, dc: &[f64], h: f64);
     /// The point parts Δp₂ for the camera part `dc2`; adds ‖Δp‖²_D and
     /// ‖Δp₂‖²_D into `norms`.
     fn acceleration_back_substitute(&mut self, dc2: &[f64], norms: &mut (f64, f64));
     /// The point steps become Δp + ½Δp₂.
     fn keep_acceleration(&mut self);
-    /// The candidate (cameras `cameras_new`, the points of the last
-    /// `candidate`) becomes the current state.
-    fn accept(&mut self, cameras_new: &[C]);
+    /// The candidate (the cameras of the last retract, the points of the
+    /// last `candidate`) becomes the current state.
+    fn accept(&mut self);
     /// Why the initial cost is not finite.
     fn non_finite(&mut self) -> Error;
 }
@@ -123,11 +130,43 @@ pub(crate) struct Chunks<C: CameraModel, B: DerefMut<Target = Problem<C>>> {
     /// Points whose damped block is indefinite get their own damping.
     pub adaptive_point_damping: bool,
     pub problem: B,
+    /// The candidate cameras ([`PointSide::retract`]).
+    cameras_new: Vec<C>,
+    /// Scratch: one camera's scaled step.
+    scaled: Vec<f64>,
 }
 
-impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for Chunks<C, B> {
-    fn cameras(&self) -> &[C] {
-        &self.problem.cameras
+impl<C: CameraModel, B: DerefMut<Target = Problem<C>>> Chunks<C, B> {
+    pub fn new(
+        pool: Arc<rayon::ThreadPool>,
+        pattern: Pattern,
+        chunks: Vec<Chunk>,
+        fixed: Vec<u32>,
+        loss: Loss,
+        adaptive_point_damping: bool,
+        problem: B,
+    ) -> Self {
+        Chunks {
+            pool,
+            pattern,
+            chunks,
+            fixed,
+            loss,
+            adaptive_point_damping,
+            cameras_new: problem.cameras.clone(),
+            scaled: vec![0.0; C::DIM],
+            problem,
+        }
+    }
+}
+
+impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide for Chunks<C, B> {
+    fn dim(&self) -> usize {
+        C::DIM
+    }
+
+    fn num_cameras(&self) -> usize {
+        self.problem.num_cameras()
     }
 
     fn pattern(&self) -> &Pattern {
@@ -159,10 +198,10 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
 
     fn eliminate(&mut self, lambda: f64, with_pairs: bool) -> bool {
         let adaptive = self.adaptive_point_damping;
-        let (problem, pattern) = (&*self.problem, &self.pattern);
+        let (tracks, pattern) = (self.problem.tracks(), &self.pattern);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.indefinite = c
-                .eliminate(problem, pattern, lambda, adaptive, with_pairs)
+                .eliminate_tracks(C::DIM, tracks, pattern, lambda, adaptive, with_pairs)
                 .is_err()
         });
         !self.chunks.iter().any(|c| c.indefinite)
@@ -173,16 +212,16 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
     }
 
     fn product(&mut self, v: &[f64]) {
-        let problem = &*self.problem;
+        let tracks = self.problem.tracks();
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.schur_product(problem, v)
+            c.schur_product_tracks(C::DIM, tracks, v)
         });
     }
 
     fn back_substitute(&mut self, dc: &[f64], dots: &mut (f64, f64, f64)) {
-        let problem = &*self.problem;
+        let tracks = self.problem.tracks();
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.step_dot = c.back_substitute(problem, dc)
+            c.step_dot = c.back_substitute_tracks(C::DIM, tracks, dc)
         });
         for c in &self.chunks {
             dots.0 += c.step_dot.0;
@@ -191,8 +230,18 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
         }
     }
 
-    fn candidate(&mut self, cameras_new: &[C], alpha: f64) -> f64 {
-        let (problem, loss) = (&*self.problem, &self.loss);
+    fn retract(&mut self, dc: &[f64], alpha: f64) {
+        let dim = C::DIM;
+        for (k, cam) in self.problem.cameras.iter().enumerate() {
+            for i in 0..dim {
+                self.scaled[i] = alpha * dc[k * dim + i];
+            }
+            self.cameras_new[k] = cam.retract(&self.scaled);
+        }
+    }
+
+    fn candidate(&mut self, alpha: f64) -> f64 {
+        let (problem, loss, cameras_new) = (&*self.problem, &self.loss, &self.cameras_new);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.move_points(&problem.points, alpha);
             c.candidate_cost = c.candidate_cost(problem, cameras_new, loss);
@@ -200,24 +249,24 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
         self.chunks.iter().map(|c| c.candidate_cost).sum()
     }
 
-    fn move_candidate(&mut self, _cameras_new: &[C], alpha: f64) {
+    fn move_candidate(&mut self, alpha: f64) {
         let problem = &*self.problem;
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.move_points(&problem.points, alpha)
         });
     }
 
-    fn acceleration_rhs(&mut self, cameras_new: &[C], dc: &[f64], h: f64) {
-        let problem = &*self.problem;
+    fn acceleration_rhs(&mut self, dc: &[f64], h: f64) {
+        let (problem, cameras_new) = (&*self.problem, &self.cameras_new);
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
             c.acceleration_rhs(problem, cameras_new, dc, h)
         });
     }
 
     fn acceleration_back_substitute(&mut self, dc2: &[f64], norms: &mut (f64, f64)) {
-        let problem = &*self.problem;
+        let tracks = self.problem.tracks();
         for_each_chunk(&self.pool, &mut self.chunks, |c| {
-            c.acceleration_back_substitute(problem, dc2)
+            c.acceleration_back_substitute_tracks(C::DIM, tracks, dc2)
         });
         for ch in &self.chunks {
             for i in 0..ch.dp.len() {
@@ -236,9 +285,9 @@ impl<C: CameraModel, B: DerefMut<Target = Problem<C>> + Send> PointSide<C> for C
         }
     }
 
-    fn accept(&mut self, cameras_new: &[C]) {
+    fn accept(&mut self) {
         let problem = &mut *self.problem;
-        problem.cameras.copy_from_slice(cameras_new);
+        problem.cameras.copy_from_slice(&self.cameras_new);
         for ch in &self.chunks {
             problem.points[ch.points.clone()].copy_from_slice(&ch.x_new);
         }

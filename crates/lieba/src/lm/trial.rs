@@ -5,7 +5,6 @@
 
 use super::points::{CameraSums, PointSide};
 use crate::blocks::NotPositiveDefinite;
-use crate::camera::CameraModel;
 use crate::error::Result;
 use crate::linear::{CameraBlocks, ReducedSystem};
 use crate::schur::apply_schur;
@@ -19,23 +18,24 @@ use std::time::Instant;
 /// back to the unaccelerated Δ and lets the cost decide.
 const ACCELERATION_LIMIT: f64 = 0.75;
 
-pub(crate) struct Solver<C: CameraModel, P: PointSide<C>> {
+/// The camera side over a [`PointSide`], compiled once: the camera model
+/// is the point side's.
+pub(crate) struct Solver<'a> {
     pool: std::sync::Arc<rayon::ThreadPool>,
+    /// The camera block size.
+    dim: usize,
     fixed: Vec<u32>,
     sums: CameraSums,
     /// The reduced camera system and its solver.
     pub(crate) rcs: ReducedSystem,
     /// The damping of the last trial (for the matrix-free product).
     lambda: f64,
-    cameras_new: Vec<C>,
     /// The camera step of the last trial (DIM per camera).
     dc: Vec<f64>,
     /// The geodesic-acceleration correction of the cameras.
     dc2: Vec<f64>,
-    /// Scratch: one camera's scaled step.
-    scaled: Vec<f64>,
     /// The points: here, or in shards.
-    pub(crate) points: P,
+    pub(crate) points: &'a mut dyn PointSide,
 }
 
 /// Outcome of one trial step.
@@ -50,27 +50,25 @@ enum Trial {
     Indefinite,
 }
 
-impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
+impl<'a> Solver<'a> {
     /// The camera side over `points`, with the reduced system `rcs`; `fixed`
     /// holds the constant parameters' bits per camera.
     pub(crate) fn new(
-        points: P,
+        points: &'a mut dyn PointSide,
         rcs: ReducedSystem,
         fixed: &[u32],
         initial_damping: f64,
         pool: std::sync::Arc<rayon::ThreadPool>,
     ) -> Self {
-        let nc = points.cameras().len();
-        let dim = C::DIM;
+        let (nc, dim) = (points.num_cameras(), points.dim());
         Solver {
             pool,
+            dim,
             fixed: fixed.to_vec(),
             sums: CameraSums::new(nc, dim),
             rcs,
             lambda: initial_damping,
-            cameras_new: points.cameras().to_vec(),
             dc: vec![0.0; dim * nc],
-            scaled: vec![0.0; dim],
             dc2: vec![0.0; dim * nc],
             points,
         }
@@ -125,7 +123,7 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
             return Trial::Indefinite;
         }
         let blocks = CameraBlocks {
-            dim: C::DIM,
+            dim: self.dim,
             g: &self.sums.g,
             g_diag_gn: &self.sums.g_diag_gn,
             gc: &self.sums.gc,
@@ -150,9 +148,9 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
         let t2 = Instant::now();
         seconds.solve += (t2 - t1).as_secs_f64();
         // The predicted decrease ½(−gᵀΔ + λΔᵀDΔ), cameras then points.
-        let dim = C::DIM;
+        let dim = self.dim;
         let (mut gd, mut dd) = (0.0, 0.0);
-        for k in 0..self.cameras_new.len() {
+        for k in 0..self.points.num_cameras() {
             for i in k * dim..(k + 1) * dim {
                 gd += self.sums.gc[i] * self.dc[i];
                 dd += lambda * self.sums.g_diag_gn[i] * self.dc[i] * self.dc[i];
@@ -184,10 +182,10 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     /// chunks' `dp2`) and returns ‖Δ₂‖_D/‖Δ‖_D; the step is left as Δ.
     fn accelerate(&mut self) -> f64 {
         const H: f64 = 0.1;
-        let dim = C::DIM;
+        let dim = self.dim;
         self.retract(H);
-        self.points.move_candidate(&self.cameras_new, H);
-        self.points.acceleration_rhs(&self.cameras_new, &self.dc, H);
+        self.points.move_candidate(H);
+        self.points.acceleration_rhs(&self.dc, H);
         let parts = self.points.partials();
         for i in 0..self.dc2.len() {
             let (c, k) = (i / dim, i % dim);
@@ -224,7 +222,7 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     /// `rcs.solution()`), or with `again` re-solves it for the right-hand
     /// side in `dc2` (geodesic acceleration), in place.
     fn solve_rcs(&mut self, again: bool) -> std::result::Result<(), NotPositiveDefinite> {
-        let (dim, lambda) = (C::DIM, self.lambda);
+        let (dim, lambda) = (self.dim, self.lambda);
         let (sums, fixed, points) = (&self.sums, &self.fixed, &mut self.points);
         let mut op = |v: &[f64], out: &mut [f64]| {
             points.product(v);
@@ -252,18 +250,12 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     /// last step and returns its cost (+∞ when a point is behind a camera).
     fn candidate(&mut self, alpha: f64) -> f64 {
         self.retract(alpha);
-        self.points.candidate(&self.cameras_new, alpha)
+        self.points.candidate(alpha)
     }
 
     /// The candidate cameras (on the manifold) at α·Δ.
     fn retract(&mut self, alpha: f64) {
-        let dim = C::DIM;
-        for (k, cam) in self.points.cameras().iter().enumerate() {
-            for i in 0..dim {
-                self.scaled[i] = alpha * self.dc[k * dim + i];
-            }
-            self.cameras_new[k] = cam.retract(&self.scaled);
-        }
+        self.points.retract(&self.dc, alpha);
     }
 
     /// After accepting the step Δ at cost `cost`, tries the candidates at
@@ -279,7 +271,7 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
                 // (its cost is known: locally only the points are moved, a
                 // distributed solve sends one more candidate request).
                 self.retract(alpha);
-                self.points.move_candidate(&self.cameras_new, alpha);
+                self.points.move_candidate(alpha);
                 break;
             }
             cost = longer;
@@ -289,6 +281,6 @@ impl<C: CameraModel, P: PointSide<C>> Solver<C, P> {
     }
 
     pub(crate) fn accept(&mut self) {
-        self.points.accept(&self.cameras_new);
+        self.points.accept();
     }
 }
