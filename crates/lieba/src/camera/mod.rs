@@ -23,19 +23,21 @@ pub use rig::RigCamera;
 /// The most parameters a camera model has (a rig's camera of
 /// RAD_TAN_THIN_PRISM_FISHEYE: 12 of the rig and sensor poses, 16 of the
 /// model): the size of the kernels' local copies of a Jacobian or a W
-/// block. `DIM ≤ MAX_DIM` is checked at compile time where they are made.
+/// block. `DIM ≤ MAX_DIM` is checked where they are made (at compile time
+/// in the evaluation, on entry in the block kernels).
 pub(crate) const MAX_DIM: usize = 28;
 
 /// The camera block sizes (`DIM`) of the supported models: 9 for the
 /// paper's and BAL's cameras, 6 + the model's parameters for COLMAP's
-/// (2, 3, 4, 5, 6, 8, 12, 16 of them), the same for a rig's. The block
-/// kernels (elimination, products, back substitution, the covariance's
-/// blocks) are compiled once per size here, as Ceres' Schur eliminators
-/// are compiled for a short list of block sizes, and once for any other
-/// size, which they then read at run time ([`with_block_size`]). The
-/// evaluation (projection and Jacobians) stays compiled per camera type.
+/// (2, 3, 4, 5, 6, 8, 12 or 16 of them: 8 to 22) and 12 + them for a rig's
+/// (14 to 28). The block kernels (elimination, products, back
+/// substitution) are compiled once per size here, as Ceres' Schur
+/// eliminators are compiled for a short list of block sizes, and once for
+/// any other size, which they then read at run time ([`with_block_size`]).
+/// The evaluation (projection and Jacobians) stays compiled per camera
+/// type.
 #[cfg_attr(not(test), allow(dead_code))] // the list with_block_size matches
-pub(crate) const BLOCK_SIZES: [usize; 8] = [8, 9, 10, 11, 12, 14, 18, 22];
+pub(crate) const BLOCK_SIZES: [usize; 14] = [8, 9, 10, 11, 12, 14, 15, 16, 17, 18, 20, 22, 24, 28];
 
 /// Runs `$body` with `$D` a constant: the camera block size `$dim` when it
 /// is one of [`BLOCK_SIZES`], otherwise 0, which tells a kernel to read the
@@ -67,12 +69,36 @@ macro_rules! with_block_size {
                 const $D: usize = 14;
                 $body
             }
+            15 => {
+                const $D: usize = 15;
+                $body
+            }
+            16 => {
+                const $D: usize = 16;
+                $body
+            }
+            17 => {
+                const $D: usize = 17;
+                $body
+            }
             18 => {
                 const $D: usize = 18;
                 $body
             }
+            20 => {
+                const $D: usize = 20;
+                $body
+            }
             22 => {
                 const $D: usize = 22;
+                $body
+            }
+            24 => {
+                const $D: usize = 24;
+                $body
+            }
+            28 => {
+                const $D: usize = 28;
                 $body
             }
             _ => {
