@@ -26,7 +26,7 @@
 //! the Gauss–Newton part, which is never negative.
 
 use crate::blocks::{add_wt_times, ChainPlan, Chunk, NotPositiveDefinite, Pattern, SharedPlan};
-use crate::camera::{block_size, with_block_size, CameraModel, MAX_DIM};
+use crate::camera::{block_size, with_baseline_block_size, with_block_size, CameraModel, MAX_DIM};
 use crate::problem::{Problem, Tracks};
 use crate::simd::{Fused, MulAdd, Separate};
 
@@ -543,8 +543,9 @@ impl Chunk {
 
 /// The kernels' entry points. The kernels that read the camera only for
 /// its block size are compiled once per size of
-/// [`crate::camera::BLOCK_SIZES`] (and once for any other size), not per
-/// camera type: the generic entry points below only pass `C::DIM` and the
+/// [`crate::camera::BLOCK_SIZES`] (and once for any other size; the
+/// baseline kernels for fewer sizes on x86-64, `with_baseline_block_size`),
+/// not per camera type: the generic entry points below only pass `C::DIM` and the
 /// problem's [`Tracks`] on. Each runs its x86-64-v3 twin when the CPU has
 /// AVX2 and FMA ([`crate::simd`]; the same bits, wider vectors), and each
 /// (size, W stored or not) is a function of its own (with both cases
@@ -584,18 +585,20 @@ impl Chunk {
         with_pairs: bool,
     ) -> Result<(), NotPositiveDefinite> {
         let stored = !self.w.is_empty();
-        with_block_size!(dim, D => {
-            #[cfg(target_arch = "x86_64")]
-            if crate::simd::v3() {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            return with_block_size!(dim, D => {
                 // SAFETY: the CPU has AVX2 and FMA (simd::v3).
-                return unsafe {
+                unsafe {
                     if stored {
                         v3::eliminate::<D, true>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
                     } else {
                         v3::eliminate::<D, false>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
                     }
-                };
-            }
+                }
+            });
+        }
+        with_baseline_block_size!(dim, D => {
             if stored {
                 plain::eliminate::<D, true>(self, dim, tracks, pattern, lambda, adaptive, with_pairs)
             } else {
@@ -622,14 +625,12 @@ impl Chunk {
         tracks: Tracks,
         dc: &[f64],
     ) -> (f64, f64, f64) {
-        with_block_size!(dim, D => {
-            #[cfg(target_arch = "x86_64")]
-            if crate::simd::v3() {
-                // SAFETY: as above.
-                return unsafe { v3::back_substitute::<D>(self, dim, tracks, dc) };
-            }
-            plain::back_substitute::<D>(self, dim, tracks, dc)
-        })
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return with_block_size!(dim, D => unsafe { v3::back_substitute::<D>(self, dim, tracks, dc) });
+        }
+        with_baseline_block_size!(dim, D => plain::back_substitute::<D>(self, dim, tracks, dc))
     }
 
     /// This chunk's part of the matrix-free product Σ_α W_ακᵀ E_α⁻¹ W_α v.
@@ -640,14 +641,12 @@ impl Chunk {
 
     /// [`Chunk::schur_product`] for camera blocks of size `dim`.
     pub(crate) fn schur_product_tracks(&mut self, dim: usize, tracks: Tracks, v: &[f64]) {
-        with_block_size!(dim, D => {
-            #[cfg(target_arch = "x86_64")]
-            if crate::simd::v3() {
-                // SAFETY: as above.
-                return unsafe { v3::schur_product::<D>(self, dim, tracks, v) };
-            }
-            plain::schur_product::<D>(self, dim, tracks, v)
-        })
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return with_block_size!(dim, D => unsafe { v3::schur_product::<D>(self, dim, tracks, v) });
+        }
+        with_baseline_block_size!(dim, D => plain::schur_product::<D>(self, dim, tracks, v))
     }
 
     /// Geodesic acceleration's right-hand side (see `acceleration_rhs_in`):
@@ -689,14 +688,12 @@ impl Chunk {
         tracks: Tracks,
         dc2: &[f64],
     ) {
-        with_block_size!(dim, D => {
-            #[cfg(target_arch = "x86_64")]
-            if crate::simd::v3() {
-                // SAFETY: as above.
-                return unsafe { v3::acceleration_back_substitute::<D>(self, dim, tracks, dc2) };
-            }
-            plain::acceleration_back_substitute::<D>(self, dim, tracks, dc2)
-        })
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::v3() {
+            // SAFETY: as above.
+            return with_block_size!(dim, D => unsafe { v3::acceleration_back_substitute::<D>(self, dim, tracks, dc2) });
+        }
+        with_baseline_block_size!(dim, D => plain::acceleration_back_substitute::<D>(self, dim, tracks, dc2))
     }
 }
 

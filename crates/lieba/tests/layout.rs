@@ -46,9 +46,44 @@ fn files(name: &str) -> Vec<PathBuf> {
     out
 }
 
-/// The crate modules a file refers to (`crate::x`), outside comments and
-/// before its tests (a `tests.rs` is all tests).
+/// The items lib.rs re-exports (`pub use module::{A, b as c};`), each with
+/// the module it comes from: `crate::Problem` is a use of `problem`.
+fn reexports() -> HashMap<String, String> {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    let mut out = HashMap::new();
+    let mut rest = lib.as_str();
+    while let Some(i) = rest.find("\npub use ") {
+        rest = &rest[i + "\npub use ".len()..];
+        let end = rest.find(';').unwrap();
+        let (stmt, tail) = (&rest[..end], &rest[end..]);
+        rest = tail;
+        let Some((module, items)) = stmt.split_once("::") else {
+            continue;
+        };
+        let items = items.trim().trim_start_matches('{').trim_end_matches('}');
+        for item in items.split(',') {
+            // `a as b` exports b.
+            let name = item.split(" as ").last().unwrap().trim();
+            if !name.is_empty() {
+                out.insert(name.to_string(), module.trim().to_string());
+            }
+        }
+    }
+    out
+}
+
+/// The crate modules a file refers to (`crate::x`, or `crate::Item` of an
+/// item lib.rs re-exports from module x), outside comments and before its
+/// tests (a `tests.rs` is all tests).
 fn uses(path: &Path, known: &[String]) -> Vec<String> {
+    let exported = reexports();
+    let module_of = |name: &str| -> Option<String> {
+        if known.iter().any(|k| k == name) {
+            Some(name.to_string())
+        } else {
+            exported.get(name).cloned()
+        }
+    };
     if path.file_name().is_some_and(|n| n == "tests.rs") {
         return Vec::new();
     }
@@ -69,8 +104,8 @@ fn uses(path: &Path, known: &[String]) -> Vec<String> {
                 .chars()
                 .take_while(|c| c.is_alphanumeric() || *c == '_')
                 .collect();
-            if known.contains(&name) && !found.contains(&name) {
-                found.push(name);
+            if let Some(m) = module_of(&name).filter(|m| !found.contains(m)) {
+                found.push(m);
             }
         }
         // `use crate::{a, b::c}` groups.
@@ -81,8 +116,8 @@ fn uses(path: &Path, known: &[String]) -> Vec<String> {
                     .chars()
                     .take_while(|c| c.is_alphanumeric() || *c == '_')
                     .collect();
-                if known.contains(&name) && !found.contains(&name) {
-                    found.push(name);
+                if let Some(m) = module_of(&name).filter(|m| !found.contains(m)) {
+                    found.push(m);
                 }
             }
         }
@@ -118,4 +153,34 @@ fn each_module_uses_only_the_modules_above_it() {
         "modules that use modules listed below them in lib.rs:\n{}",
         wrong.join("\n")
     );
+}
+
+/// The re-exports are read: an import through them is caught like one
+/// through the module's path.
+#[test]
+fn reexports_are_resolved_to_their_modules() {
+    let r = reexports();
+    assert_eq!(r.get("Problem").map(String::as_str), Some("problem"));
+    assert_eq!(r.get("simd_level").map(String::as_str), Some("simd"));
+    assert_eq!(r.get("Preconditioner").map(String::as_str), Some("options"));
+    assert_eq!(r.get("solve_with_callback").map(String::as_str), Some("lm"));
+}
+
+/// An import through a re-export counts as a use of the module behind it:
+/// `crate::Summary` in a file is a use of `summary`, `use crate::{Options,
+/// Problem}` of `options` and `problem`.
+#[test]
+fn an_import_through_a_reexport_is_a_use_of_its_module() {
+    let dir = std::env::temp_dir().join(format!("lieba-layout-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("probe.rs");
+    std::fs::write(
+        &file,
+        "use crate::{Options, Problem};\nfn f(s: &crate::Summary) {}\n#[cfg(test)]\nuse crate::Covariance;\n",
+    )
+    .unwrap();
+    let mut found = uses(&file, &modules());
+    found.sort();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(found, ["options", "problem", "summary"]);
 }

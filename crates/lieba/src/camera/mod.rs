@@ -110,6 +110,44 @@ macro_rules! with_block_size {
 }
 pub(crate) use with_block_size;
 
+/// As [`with_block_size`] for the baseline kernels (CPUs without AVX2 and
+/// FMA, [`crate::simd`]). On x86-64 those are the rare fallback of the
+/// x86-64-v3 twins, so only the most common sizes get their own (9: BAL's
+/// and the paper's cameras; 10: SIMPLE_RADIAL, PINHOLE and the other
+/// four-parameter models; 14: OPENCV, OPENCV_FISHEYE) and every other
+/// size reads its size at run time; elsewhere (aarch64) they are the only
+/// kernels and every size of [`BLOCK_SIZES`] has its own.
+#[cfg(target_arch = "x86_64")]
+macro_rules! with_baseline_block_size {
+    ($dim:expr, $D:ident => $body:expr) => {
+        match $dim {
+            9 => {
+                const $D: usize = 9;
+                $body
+            }
+            10 => {
+                const $D: usize = 10;
+                $body
+            }
+            14 => {
+                const $D: usize = 14;
+                $body
+            }
+            _ => {
+                const $D: usize = 0;
+                $body
+            }
+        }
+    };
+}
+#[cfg(not(target_arch = "x86_64"))]
+macro_rules! with_baseline_block_size {
+    ($dim:expr, $D:ident => $body:expr) => {
+        with_block_size!($dim, $D => $body)
+    };
+}
+pub(crate) use with_baseline_block_size;
+
 /// The block size a kernel compiled for `D` ([`with_block_size`]) works
 /// with: `D`, a constant the loops unroll over, or `dim` for the fallback.
 #[inline(always)]
