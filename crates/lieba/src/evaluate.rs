@@ -418,3 +418,417 @@ mod v3 {
         ch.candidate_cost_in(problem, cameras, loss)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::blocks::{BehindCamera, Chunk, Pattern, MIN_DAMPING_SCALE};
+    use crate::camera::{CameraModel, KanataniCamera};
+    use crate::loss::Loss;
+    use crate::problem::{Observation, Problem};
+    use crate::schur::schur_equals_dense::problem;
+
+    const D: usize = KanataniCamera::DIM;
+
+    /// The whole problem as one chunk, evaluated.
+    fn evaluated(p: &Problem<KanataniCamera>, fixed: &[u32], loss: &Loss) -> Chunk {
+        let pattern = Pattern::new(p);
+        let mut ch = Chunk::split(p, &pattern, 1, true, None).remove(0);
+        assert_eq!(ch.points, 0..p.num_points());
+        assert_eq!(
+            ch.evaluate(p, fixed, loss, false),
+            Ok(()),
+            "every point is in front of its cameras"
+        );
+        ch
+    }
+
+    /// ½Σρ(‖ρ‖²) from the projections alone.
+    fn cost(p: &Problem<KanataniCamera>, loss: &Loss) -> f64 {
+        p.observations
+            .iter()
+            .map(|o| {
+                let xy = p.cameras[o.camera as usize]
+                    .project(&p.points[o.point as usize])
+                    .expect("in front");
+                let (dx, dy) = (xy[0] - o.xy[0], xy[1] - o.xy[1]);
+                0.5 * loss.evaluate(dx * dx + dy * dy)[0]
+            })
+            .sum()
+    }
+
+    /// Central differences of `f` along camera parameter k of camera c
+    /// (on the manifold, by `retract`) and along point coordinate i.
+    fn d_camera<T>(
+        p: &Problem<KanataniCamera>,
+        c: usize,
+        k: usize,
+        f: impl Fn(&Problem<KanataniCamera>) -> T,
+        sub: impl Fn(&T, &T, f64) -> T,
+    ) -> T {
+        // Small: the cost's third derivatives along a rotation are ~1e8.
+        let h = 1e-6;
+        let mut delta = [0.0; D];
+        let (mut plus, mut minus) = (p.clone(), p.clone());
+        delta[k] = h;
+        plus.cameras[c] = p.cameras[c].retract(&delta);
+        delta[k] = -h;
+        minus.cameras[c] = p.cameras[c].retract(&delta);
+        sub(&f(&plus), &f(&minus), 2.0 * h)
+    }
+
+    fn d_point<T>(
+        p: &Problem<KanataniCamera>,
+        a: usize,
+        i: usize,
+        f: impl Fn(&Problem<KanataniCamera>) -> T,
+        sub: impl Fn(&T, &T, f64) -> T,
+    ) -> T {
+        // Small: the cost's third derivatives along a rotation are ~1e8.
+        let h = 1e-6;
+        let (mut plus, mut minus) = (p.clone(), p.clone());
+        plus.points[a][i] += h;
+        minus.points[a][i] -= h;
+        sub(&f(&plus), &f(&minus), 2.0 * h)
+    }
+
+    fn close(what: &str, got: f64, expected: f64, scale: f64) {
+        assert!(
+            (got - expected).abs() <= 1e-6 * scale,
+            "{what}: {got:e}, finite differences {expected:e}"
+        );
+    }
+
+    /// The camera and point gradients a chunk accumulates are the central
+    /// differences of the cost ½Σρ(‖ρ‖²), without a loss and with Huber's
+    /// (the Triggs correction keeps J̃ᵀρ̃ = ρ′Jᵀρ, the exact gradient).
+    #[test]
+    fn the_gradient_is_that_of_the_cost() {
+        let p = problem();
+        let fixed = vec![0u32; p.num_cameras()];
+        for loss in [Loss::Trivial, Loss::Huber(0.8)] {
+            let ch = evaluated(&p, &fixed, &loss);
+            assert!((ch.cost - cost(&p, &loss)).abs() <= 1e-12 * ch.cost);
+            if loss != Loss::Trivial {
+                assert!(
+                    ch.weight.iter().any(|&w| w < 1.0),
+                    "some residual is beyond Huber's threshold"
+                );
+            }
+            let scale = ch
+                .gc
+                .iter()
+                .chain(&ch.gp)
+                .map(|v| v.abs())
+                .fold(1.0, f64::max);
+            let sub = |a: &f64, b: &f64, h: f64| (a - b) / h;
+            for c in 0..p.num_cameras() {
+                for k in 0..D {
+                    let fd = d_camera(&p, c, k, |q| cost(q, &loss), sub);
+                    close(
+                        &format!("{loss:?} g_c[{c}][{k}]"),
+                        ch.gc[c * D + k],
+                        fd,
+                        scale,
+                    );
+                }
+            }
+            for a in 0..p.num_points() {
+                for i in 0..3 {
+                    let fd = d_point(&p, a, i, |q| cost(q, &loss), sub);
+                    close(
+                        &format!("{loss:?} g_p[{a}][{i}]"),
+                        ch.gp[a * 3 + i],
+                        fd,
+                        scale,
+                    );
+                }
+            }
+        }
+    }
+
+    /// The residuals of every observation, in the sorted order (2 each).
+    fn residuals(p: &Problem<KanataniCamera>) -> Vec<f64> {
+        p.observations
+            .iter()
+            .flat_map(|o| {
+                let xy = p.cameras[o.camera as usize]
+                    .project(&p.points[o.point as usize])
+                    .expect("in front");
+                [xy[0] - o.xy[0], xy[1] - o.xy[1]]
+            })
+            .collect()
+    }
+
+    /// The Gauss–Newton blocks G_κ = Σ J_cᵀJ_c and E_α = Σ J_pᵀJ_p, and the
+    /// stored Jacobians, are those of central differences of the
+    /// residuals.
+    #[test]
+    fn the_gauss_newton_blocks_are_those_of_finite_difference_jacobians() {
+        let p = problem();
+        let (nc, np, no) = (p.num_cameras(), p.num_points(), p.observations.len());
+        let ch = evaluated(&p, &vec![0; nc], &Loss::Trivial);
+        let sub = |a: &Vec<f64>, b: &Vec<f64>, h: f64| -> Vec<f64> {
+            a.iter().zip(b).map(|(a, b)| (a - b) / h).collect()
+        };
+        // Per camera parameter (c, k): its column of the stacked Jacobian.
+        let cam_cols: Vec<Vec<f64>> = (0..nc * D)
+            .map(|i| d_camera(&p, i / D, i % D, residuals, sub))
+            .collect();
+        let point_cols: Vec<Vec<f64>> = (0..np * 3)
+            .map(|i| d_point(&p, i / 3, i % 3, residuals, sub))
+            .collect();
+        let jscale = ch
+            .jc
+            .iter()
+            .chain(&ch.jp)
+            .map(|v| v.abs())
+            .fold(1.0, f64::max);
+        for (oi, o) in p.observations.iter().enumerate() {
+            let c = o.camera as usize;
+            for r in 0..2 {
+                for k in 0..D {
+                    close(
+                        &format!("J_c of observation {oi}, row {r}, parameter {k}"),
+                        ch.jc[oi * 2 * D + r * D + k],
+                        cam_cols[c * D + k][oi * 2 + r],
+                        jscale,
+                    );
+                }
+                for i in 0..3 {
+                    close(
+                        &format!("J_p of observation {oi}, row {r}, coordinate {i}"),
+                        ch.jp[oi * 6 + r * 3 + i],
+                        point_cols[o.point as usize * 3 + i][oi * 2 + r],
+                        jscale,
+                    );
+                }
+            }
+        }
+        let dot = |a: &[f64], b: &[f64], rows: std::ops::Range<usize>| -> f64 {
+            rows.map(|j| a[j] * b[j]).sum()
+        };
+        let gscale = ch.g.iter().map(|v| v.abs()).fold(1.0, f64::max);
+        for c in 0..nc {
+            for k in 0..D {
+                for l in 0..D {
+                    let fd = dot(&cam_cols[c * D + k], &cam_cols[c * D + l], 0..2 * no);
+                    close(
+                        &format!("G[{c}][{k}][{l}]"),
+                        ch.g[c * D * D + k * D + l],
+                        fd,
+                        gscale,
+                    );
+                }
+                let fd = dot(&cam_cols[c * D + k], &cam_cols[c * D + k], 0..2 * no);
+                close(
+                    &format!("diag G[{c}][{k}]"),
+                    ch.g_diag_gn[c * D + k],
+                    fd,
+                    gscale,
+                );
+            }
+        }
+        let escale = ch.e.iter().map(|v| v.abs()).fold(1.0, f64::max);
+        for a in 0..np {
+            for i in 0..3 {
+                for j in 0..3 {
+                    let fd = dot(&point_cols[a * 3 + i], &point_cols[a * 3 + j], 0..2 * no);
+                    close(
+                        &format!("E[{a}][{i}][{j}]"),
+                        ch.e[a * 9 + i * 3 + j],
+                        fd,
+                        escale,
+                    );
+                }
+            }
+        }
+    }
+
+    /// ρ′ of each loss, written out from its definition (crate::loss).
+    fn rho1(loss: &Loss, s: f64) -> f64 {
+        match *loss {
+            Loss::Trivial => 1.0,
+            Loss::Huber(a) if s <= a * a => 1.0,
+            Loss::Huber(a) => a / s.sqrt(),
+            Loss::Cauchy(a) => 1.0 / (1.0 + s / (a * a)),
+            Loss::SoftL1(a) => 1.0 / (1.0 + s / (a * a)).sqrt(),
+        }
+    }
+
+    /// A robust loss scales each residual and its Jacobians by √ρ′(s) (ρ″ ≤
+    /// 0 for these losses, so the Triggs correction has α = 0), records that
+    /// scale as the observation's weight and counts ½ρ(s) in the cost; an
+    /// inlier of Huber's keeps weight 1 and its residual.
+    #[test]
+    fn a_robust_loss_weights_residuals_and_jacobians_by_its_definition() {
+        let p = problem();
+        let fixed = vec![0u32; p.num_cameras()];
+        let plain = evaluated(&p, &fixed, &Loss::Trivial);
+        for loss in [Loss::Huber(0.8), Loss::Cauchy(0.5), Loss::SoftL1(1.0)] {
+            let ch = evaluated(&p, &fixed, &loss);
+            let mut expected_cost = 0.0;
+            let (mut inliers, mut outliers) = (0, 0);
+            for lo in 0..p.observations.len() {
+                let r = [plain.residual[lo * 2], plain.residual[lo * 2 + 1]];
+                let s = r[0] * r[0] + r[1] * r[1];
+                expected_cost += 0.5 * loss.evaluate(s)[0];
+                let w = rho1(&loss, s).sqrt();
+                if w == 1.0 {
+                    inliers += 1;
+                } else {
+                    outliers += 1;
+                }
+                let near = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-12 * scale.max(1.0);
+                assert!(near(ch.weight[lo], w, 1.0), "{loss:?} weight of {lo}");
+                for i in 0..2 {
+                    assert!(near(ch.residual[lo * 2 + i], w * r[i], r[i].abs()));
+                }
+                for i in 0..2 * D {
+                    let j = plain.jc[lo * 2 * D + i];
+                    assert!(near(ch.jc[lo * 2 * D + i], w * j, j.abs()), "{loss:?} J_c");
+                }
+                for i in 0..6 {
+                    let j = plain.jp[lo * 6 + i];
+                    assert!(near(ch.jp[lo * 6 + i], w * j, j.abs()), "{loss:?} J_p");
+                }
+            }
+            assert!((ch.cost - expected_cost).abs() <= 1e-12 * expected_cost);
+            assert!(ch.cost < plain.cost, "{loss:?} discounts large residuals");
+            assert!(outliers > 0);
+            if let Loss::Huber(_) = loss {
+                assert!(inliers > 0, "Huber keeps its inliers as they are");
+            }
+        }
+    }
+
+    /// Camera 3 moved so that about half the points it sees are behind it.
+    fn with_points_behind_camera_3() -> (Problem<KanataniCamera>, Vec<Observation>) {
+        let mut p = problem();
+        let cam = &p.cameras[3];
+        let mut depths: Vec<f64> = p
+            .observations
+            .iter()
+            .filter(|o| o.camera == 3)
+            .map(|o| cam.to_camera(&p.points[o.point as usize])[2])
+            .collect();
+        depths.sort_by(f64::total_cmp);
+        let mid = depths.len() / 2;
+        // Moving the centre by Δ along z lowers every depth by Δ·r₃₃.
+        let shift = 0.5 * (depths[mid - 1] + depths[mid]) / cam.r[2][2];
+        p.cameras[3].t[2] += shift;
+        let (front, behind): (Vec<Observation>, Vec<Observation>) =
+            p.observations.iter().copied().partition(|o| {
+                p.cameras[o.camera as usize]
+                    .project(&p.points[o.point as usize])
+                    .is_some()
+            });
+        assert!(!behind.is_empty() && behind.iter().all(|o| o.camera == 3));
+        assert!(front.iter().any(|o| o.camera == 3));
+        (p, front)
+    }
+
+    /// COLMAP's rule: with `set_zero_behind(true)` an observation behind
+    /// its camera has residual 0, weight 0 and no derivative, so the cost
+    /// and every block are those of the problem without it; without the
+    /// rule the evaluation names the point and camera. The candidate cost
+    /// follows the same rule (+∞ without it).
+    #[test]
+    fn behind_the_camera_colmaps_rule_contributes_nothing() {
+        let (mut p, front) = with_points_behind_camera_3();
+        let nc = p.num_cameras();
+        let fixed = vec![0u32; nc];
+        let pattern = Pattern::new(&p);
+        let mut ch = Chunk::split(&p, &pattern, 1, true, None).remove(0);
+        match ch.evaluate(&p, &fixed, &Loss::Trivial, false) {
+            Err(BehindCamera { point, camera }) => {
+                assert_eq!(camera, 3);
+                assert!(p.cameras[3].project(&p.points[point]).is_none());
+            }
+            Ok(()) => panic!("a point behind its camera was evaluated"),
+        }
+        ch.x_new = p.points.clone();
+        assert_eq!(
+            ch.candidate_cost(&p, &p.cameras, &Loss::Trivial),
+            f64::INFINITY
+        );
+
+        p.set_zero_behind(true);
+        let zeroed = evaluated(&p, &fixed, &Loss::Trivial);
+        let mut only_front =
+            Problem::new(p.cameras.clone(), p.points.clone(), front).expect("a valid problem");
+        only_front.set_zero_behind(true);
+        let reference = evaluated(&only_front, &fixed, &Loss::Trivial);
+        for (lo, o) in p.observations.iter().enumerate() {
+            if p.cameras[o.camera as usize]
+                .project(&p.points[o.point as usize])
+                .is_none()
+            {
+                assert_eq!(zeroed.weight[lo], 0.0);
+                assert_eq!(&zeroed.residual[lo * 2..lo * 2 + 2], &[0.0, 0.0]);
+                assert!(zeroed.jc[lo * 2 * D..(lo + 1) * 2 * D]
+                    .iter()
+                    .all(|&v| v == 0.0));
+                assert!(zeroed.jp[lo * 6..lo * 6 + 6].iter().all(|&v| v == 0.0));
+            }
+        }
+        let same = |what: &str, a: &[f64], b: &[f64]| {
+            let scale = b.iter().map(|v| v.abs()).fold(1.0, f64::max);
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert!((x - y).abs() <= 1e-12 * scale, "{what}[{i}]: {x} vs {y}");
+            }
+        };
+        same("cost", &[zeroed.cost], &[reference.cost]);
+        same("g_c", &zeroed.gc, &reference.gc);
+        same("G", &zeroed.g, &reference.g);
+        same("g_p", &zeroed.gp, &reference.gp);
+        same("E", &zeroed.e, &reference.e);
+        let mut ch = zeroed;
+        ch.x_new = p.points.clone();
+        let candidate = ch.candidate_cost(&p, &p.cameras, &Loss::Trivial);
+        same("candidate cost", &[candidate], &[reference.cost]);
+    }
+
+    /// A constant camera parameter gets no gradient and zero rows and
+    /// columns of G; a constant point no gradient and a zero E (its damping
+    /// scale floored); every other entry is as without the constants.
+    #[test]
+    fn constant_parameters_get_no_gradient() {
+        let mut p = problem();
+        let nc = p.num_cameras();
+        let free = evaluated(&p, &vec![0; nc], &Loss::Trivial);
+        let mut fixed = vec![0u32; nc];
+        fixed[1] = (1 << 1) | (1 << 6); // camera 2's u0 and ω_x
+        p.fixed_points[2] = true;
+        let ch = evaluated(&p, &fixed, &Loss::Trivial);
+        let held = |c: usize, k: usize| fixed[c] & (1 << k) != 0;
+        for c in 0..nc {
+            for k in 0..D {
+                if held(c, k) {
+                    assert_eq!(ch.gc[c * D + k], 0.0, "g_c[{c}][{k}]");
+                } else {
+                    assert_eq!(ch.gc[c * D + k], free.gc[c * D + k]);
+                }
+                for l in 0..D {
+                    let v = ch.g[c * D * D + k * D + l];
+                    if held(c, k) || held(c, l) {
+                        assert_eq!(v, 0.0, "G[{c}][{k}][{l}]");
+                    } else {
+                        assert_eq!(v, free.g[c * D * D + k * D + l]);
+                    }
+                }
+            }
+        }
+        for a in 0..p.num_points() {
+            if a == 2 {
+                assert!(ch.gp[6..9].iter().all(|&v| v == 0.0));
+                assert!(ch.e[18..27].iter().all(|&v| v == 0.0));
+                assert!(ch.e_diag_gn[6..9].iter().all(|&v| v == MIN_DAMPING_SCALE));
+            } else {
+                assert_eq!(&ch.gp[a * 3..a * 3 + 3], &free.gp[a * 3..a * 3 + 3]);
+                assert_eq!(&ch.e[a * 9..a * 9 + 9], &free.e[a * 9..a * 9 + 9]);
+            }
+        }
+        // The cost does not depend on what is held.
+        assert_eq!(ch.cost, free.cost);
+    }
+}

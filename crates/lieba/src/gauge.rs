@@ -330,3 +330,179 @@ impl Gauge {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paper::synthetic::{synthetic_bal, SyntheticOptions};
+    use crate::schur::schur_equals_dense::problem;
+
+    fn wire<C: CameraModel>(c: &C) -> Vec<f64> {
+        let mut out = Vec::new();
+        c.to_wire(&mut out);
+        out
+    }
+
+    /// Every number of `got` within 1e-12 of `expected`'s (relative to its
+    /// size, at least 1).
+    fn assert_near(what: &str, got: &[f64], expected: &[f64]) {
+        for (i, (a, b)) in got.iter().zip(expected).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                "{what}[{i}]: {a} vs {b}"
+            );
+        }
+    }
+
+    fn bal_problem() -> Problem<BalCamera> {
+        let o = SyntheticOptions {
+            cameras: 5,
+            points: 40,
+            views: 3,
+            noise_px: 0.5,
+            seed: 11,
+        };
+        synthetic_bal(&o).expect("a synthetic problem").0
+    }
+
+    /// Normalising then restoring gives back every camera and point (to
+    /// rounding), for the paper's camera and BAL's, in each gauge that
+    /// applies; the normalised frame is the one Eq. 27 says: camera 1 at
+    /// the origin with R₁ = I, camera 2's held component at its value (±1
+    /// along the axis for the paper's camera); and no predicted pixel
+    /// moves.
+    #[test]
+    fn normalise_then_restore_is_the_identity() {
+        fn check<C: GaugeParams>(p: &Problem<C>, axis: GaugeAxis) {
+            let gauge = Gauge::choose(p, axis).expect("a usable gauge");
+            assert!(gauge.active);
+            let mut q = p.clone();
+            gauge.normalise(&mut q);
+            let c1 = &q.cameras[0];
+            assert_near("camera 1's centre", &c1.centre(), &[0.0; 3]);
+            let r1: Vec<f64> = c1.rotation().iter().flatten().copied().collect();
+            let identity: Vec<f64> = so3::IDENTITY.iter().flatten().copied().collect();
+            assert_near("camera 1's rotation", &r1, &identity);
+            let held = q.cameras[1].gauge_translation()[gauge.component];
+            assert_near("camera 2's held component", &[held], &[gauge.fixed_value]);
+            if C::CENTRE_IS_OPTICAL_CENTRE {
+                assert_eq!(gauge.fixed_value.abs(), 1.0);
+            }
+            for o in p.observations() {
+                let (c, a) = (o.camera as usize, o.point as usize);
+                let before = p.cameras[c].project(&p.points[a]).expect("in front");
+                let after = q.cameras[c].project(&q.points[a]).expect("in front");
+                for k in 0..2 {
+                    assert!((before[k] - after[k]).abs() < 1e-9, "{axis:?}: pixel moved");
+                }
+            }
+            gauge.restore(&mut q);
+            for (a, b) in q.cameras.iter().zip(&p.cameras) {
+                assert_near("camera", &wire(a), &wire(b));
+            }
+            for (a, b) in q.points.iter().zip(&p.points) {
+                assert_near("point", a, b);
+            }
+        }
+        let p = problem();
+        for axis in [GaugeAxis::Auto, GaugeAxis::X, GaugeAxis::Y] {
+            check(&p, axis);
+        }
+        let bal = bal_problem();
+        for axis in [GaugeAxis::X, GaugeAxis::Y, GaugeAxis::Z] {
+            check(&bal, axis);
+        }
+    }
+
+    /// The gauge holds exactly 7 freedoms: camera 1's 3 centre and 3
+    /// rotation parameters and one centre component of camera 2. With no
+    /// gauge nothing is held, nothing moves, and the 7 freedoms are left
+    /// among the unknowns; constants that fix the frame leave none.
+    #[test]
+    fn the_gauge_holds_exactly_seven_freedoms() {
+        type K = KanataniCamera;
+        let p = problem();
+        let gauge = Gauge::choose(&p, GaugeAxis::Auto).expect("a usable gauge");
+        let total: u32 = gauge.fixed.iter().map(|f| f.count_ones()).sum();
+        assert_eq!(total, 7);
+        assert_eq!(
+            gauge.fixed[0],
+            (0b111 << K::CENTRE) | (0b111 << K::ROTATION)
+        );
+        assert_eq!(gauge.fixed[1], 1 << (K::CENTRE + gauge.component));
+        assert!(gauge.fixed[2..].iter().all(|&f| f == 0));
+        assert_eq!(gauge.free_freedoms, 0);
+        // Camera 2 is displaced most along x in camera 1's frame.
+        assert_eq!(gauge.axis(), GaugeAxis::X);
+
+        let none = Gauge::choose(&p, GaugeAxis::None).expect("no gauge");
+        assert!(!none.active);
+        assert_eq!(none.axis(), GaugeAxis::None);
+        assert!(none.fixed.iter().all(|&f| f == 0));
+        assert_eq!(none.free_freedoms, 7);
+        let mut q = p.clone();
+        none.normalise(&mut q);
+        assert_eq!(q.points, p.points);
+        assert_eq!(q.cameras, p.cameras);
+
+        // BAL's `auto` leaves the frame free.
+        let bal = Gauge::choose(&bal_problem(), GaugeAxis::Auto).expect("no gauge");
+        assert!(!bal.active);
+        assert_eq!(bal.free_freedoms, 7);
+
+        // A constant point fixes the frame: `auto` adds nothing, and the
+        // freedoms are no longer free; a named axis is refused.
+        let mut fixed_point = p.clone();
+        fixed_point.fixed_points[0] = true;
+        let auto = Gauge::choose(&fixed_point, GaugeAxis::Auto).expect("no gauge");
+        assert!(!auto.active);
+        assert_eq!(auto.free_freedoms, 0);
+        assert!(matches!(
+            Gauge::choose(&fixed_point, GaugeAxis::X),
+            Err(Error::Gauge(GaugeFailure::FrameFixedByConstants {
+                axis: "x"
+            }))
+        ));
+    }
+
+    /// Degenerate configurations are errors naming why, not panics: one
+    /// camera; cameras 1 and 2 (or all cameras) at one centre; a centre
+    /// that is not finite; camera 2 not displaced along the named axis.
+    #[test]
+    fn degenerate_configurations_are_errors() {
+        let p = problem();
+        let gauge_error =
+            |q: &Problem<KanataniCamera>, axis: GaugeAxis| match Gauge::choose(q, axis) {
+                Err(Error::Gauge(f)) => f,
+                Err(e) => panic!("expected a gauge failure, got {e}"),
+                Ok(g) => panic!("expected a gauge failure, got the gauge {g:?}"),
+            };
+        let one = Gauge::choose_from(&p.cameras[..1], &[0], &[true], false, GaugeAxis::Auto);
+        assert!(matches!(
+            one,
+            Err(Error::Gauge(GaugeFailure::TooFewCameras))
+        ));
+
+        let mut same = p.clone();
+        let centre = same.cameras[0].t;
+        for c in &mut same.cameras {
+            c.t = centre;
+        }
+        assert_eq!(
+            gauge_error(&same, GaugeAxis::Auto),
+            GaugeFailure::SameCentre
+        );
+        assert_eq!(gauge_error(&same, GaugeAxis::Y), GaugeFailure::SameCentre);
+
+        let mut nan = p.clone();
+        nan.cameras[1].t[0] = f64::NAN;
+        assert_eq!(gauge_error(&nan, GaugeAxis::Auto), GaugeFailure::SameCentre);
+
+        // Cameras 1 and 2 are at the same height and camera 1 turns about
+        // z only: no displacement along z in its frame.
+        assert!(matches!(
+            gauge_error(&p, GaugeAxis::Z),
+            GaugeFailure::NotDisplaced { axis: 2, .. }
+        ));
+    }
+}

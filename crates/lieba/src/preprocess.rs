@@ -110,3 +110,149 @@ pub(crate) fn check_observability<C: CameraModel>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::KanataniCamera;
+    use crate::options::GaugeAxis;
+    use crate::problem::Observation;
+    use crate::schur::schur_equals_dense::problem;
+
+    fn options(gauge_axis: GaugeAxis) -> Options {
+        Options {
+            gauge_axis,
+            ..Options::default()
+        }
+    }
+
+    /// The problem with `keep` deciding which observations stay.
+    fn keeping(keep: impl Fn(&Observation) -> bool) -> Problem<KanataniCamera> {
+        let p = problem();
+        let obs = p
+            .observations()
+            .iter()
+            .copied()
+            .filter(|o| keep(o))
+            .collect();
+        Problem::new(p.cameras.clone(), p.points.clone(), obs).expect("a valid problem")
+    }
+
+    /// dof = 2n − (unknowns − the frame's freedoms left among them): 12
+    /// points and 4 cameras of 9 are 72 unknowns, the paper's gauge holds
+    /// 7 of them, and without a gauge the 7 are counted out instead, so
+    /// dof is the same. A parameter the caller holds is one unknown less.
+    #[test]
+    fn dof_counts_observations_against_unknowns_and_the_gauge() {
+        let p = problem();
+        let n = p.num_observations() as i64;
+        assert_eq!(n, 39, "12 points, 4 cameras, 9 views left out");
+        let paper = Preprocessed::new(&p, &options(GaugeAxis::Auto)).expect("solvable");
+        assert_eq!(paper.num_unknowns, 72 - 7);
+        assert_eq!(paper.dof, 2 * n - 65);
+        assert_eq!(paper.fixed, paper.gauge.fixed);
+
+        let free = Preprocessed::new(&p, &options(GaugeAxis::None)).expect("solvable");
+        assert_eq!(free.num_unknowns, 72);
+        assert_eq!(free.dof, paper.dof);
+        assert!(free.fixed.iter().all(|&f| f == 0));
+
+        // The caller holds camera 3's f (not a pose parameter: the gauge
+        // stays), joined with the gauge's bits.
+        let mut held = p.clone();
+        held.fixed[2] = 1 << 0;
+        let pre = Preprocessed::new(&held, &options(GaugeAxis::Auto)).expect("solvable");
+        assert!(pre.gauge.active);
+        assert_eq!(pre.fixed[2], 1 << 0);
+        assert_eq!(pre.fixed[0], pre.gauge.fixed[0]);
+        assert_eq!(pre.num_unknowns, 64);
+        assert_eq!(pre.dof, 2 * n - 64);
+    }
+
+    /// A free point seen once (or never) has no depth: refused with an
+    /// error naming the point and how often it is seen; held constant it
+    /// is accepted.
+    #[test]
+    fn an_underdetermined_point_is_refused_by_name() {
+        let first_of_5 = problem()
+            .observations_of(5)
+            .first()
+            .copied()
+            .expect("point 5 is seen");
+        let once = keeping(|o| o.point != 5 || *o == first_of_5);
+        match Preprocessed::new(&once, &options(GaugeAxis::Auto)) {
+            Err(e @ Error::UnderdeterminedPoint { .. }) => {
+                assert!(matches!(
+                    e,
+                    Error::UnderdeterminedPoint {
+                        point: 5,
+                        observations: 1
+                    }
+                ));
+                let text = e.to_string();
+                assert!(
+                    text.contains("point 5") && text.contains("1 time"),
+                    "{text}"
+                );
+            }
+            Err(e) => panic!("expected an underdetermined point, got {e}"),
+            Ok(_) => panic!("a point seen once was accepted"),
+        }
+        let never = keeping(|o| o.point != 7);
+        assert!(matches!(
+            Preprocessed::new(&never, &options(GaugeAxis::Auto)),
+            Err(Error::UnderdeterminedPoint {
+                point: 7,
+                observations: 0
+            })
+        ));
+        let mut held = once;
+        held.fixed_points[5] = true;
+        let pre = Preprocessed::new(&held, &options(GaugeAxis::Auto)).expect("solvable");
+        // The constant point fixes the frame: no gauge, 11 free points.
+        assert!(!pre.gauge.active);
+        assert_eq!(pre.num_unknowns, 3 * 11 + 36);
+    }
+
+    /// A camera with free parameters and no observation is refused; held
+    /// whole it is accepted and counts no unknown. Nothing free at all is
+    /// refused as nothing to solve.
+    #[test]
+    fn an_unobserved_camera_and_nothing_to_solve_are_refused() {
+        let unseen = keeping(|o| o.camera != 3);
+        assert!(matches!(
+            Preprocessed::new(&unseen, &options(GaugeAxis::Auto)),
+            Err(Error::UnobservedCamera { camera: 3 })
+        ));
+        let mut held = unseen;
+        held.fixed[3] = (1 << 9) - 1;
+        let pre = Preprocessed::new(&held, &options(GaugeAxis::Auto)).expect("solvable");
+        assert!(pre.gauge.active);
+        assert_eq!(pre.num_unknowns, 36 + 27 - 7);
+
+        let mut frozen = problem();
+        frozen.fixed.iter_mut().for_each(|f| *f = (1 << 9) - 1);
+        frozen.fixed_points.iter_mut().for_each(|f| *f = true);
+        assert!(matches!(
+            Preprocessed::new(&frozen, &options(GaugeAxis::Auto)),
+            Err(Error::NothingToSolve { unknowns: 0, .. })
+        ));
+    }
+
+    /// Normalising and restoring through the preprocessing returns the
+    /// problem to the caller's frame.
+    #[test]
+    fn normalise_and_restore_return_the_callers_frame() {
+        let p = problem();
+        let pre = Preprocessed::new(&p, &options(GaugeAxis::Auto)).expect("solvable");
+        let mut q = p.clone();
+        pre.normalise(&mut q);
+        assert_ne!(q.points, p.points, "the paper's gauge moves the frame");
+        pre.restore(&mut q);
+        for (a, b) in q.points.iter().zip(&p.points) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() <= 1e-12, "{a:?} vs {b:?}");
+            }
+        }
+    }
+}

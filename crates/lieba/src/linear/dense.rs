@@ -142,3 +142,74 @@ impl DenseSystem {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linear::tests::{assert_close, solve_by_hand, Reduced, D};
+
+    /// Assembly writes S's lower triangle exactly as the blocks give it,
+    /// and the factorisation solves S x = b as a textbook Cholesky does.
+    #[test]
+    fn assembles_the_lower_triangle_and_solves_as_a_plain_cholesky() {
+        let r = Reduced::new(1e-3, false);
+        let (s, b) = r.by_hand();
+        let n = b.len();
+        let mut dense = DenseSystem::new(r.fixed.len(), D, 1);
+        dense.assemble(&r.blocks(), &r.pattern);
+        let m = dense.matrix();
+        for i in 0..n {
+            for j in 0..=i {
+                assert_eq!(m[(i, j)], s[i * n + j], "element ({i}, {j})");
+            }
+        }
+        assert_eq!(dense.solve(), Ok(()));
+        assert_close("dense", dense.solution(), &solve_by_hand(&s, &b), 1e-9);
+    }
+
+    /// The system is refilled in place every trial: after a factorisation
+    /// overwrote it, a second assembly at another damping gives that
+    /// damping's solution, and `solve_again` reuses the factor for another
+    /// right-hand side.
+    #[test]
+    fn refilled_after_a_factorisation_it_solves_the_new_system() {
+        let first = Reduced::new(1e-3, false);
+        let second = Reduced::new(0.5, false);
+        let mut dense = DenseSystem::new(first.fixed.len(), D, 1);
+        dense.assemble(&first.blocks(), &first.pattern);
+        assert_eq!(dense.solve(), Ok(()));
+        dense.assemble(&second.blocks(), &second.pattern);
+        assert_eq!(dense.solve(), Ok(()));
+        let (s, b) = second.by_hand();
+        assert_close(
+            "second assembly",
+            dense.solution(),
+            &solve_by_hand(&s, &b),
+            1e-9,
+        );
+        let mut other: Vec<f64> = (0..b.len()).map(|i| ((i * 7) as f64).sin()).collect();
+        for i in crate::linear::tests::fixed_unknowns(&second.fixed) {
+            other[i] = 0.0;
+        }
+        let expected = solve_by_hand(&s, &other);
+        dense.solve_again(&mut other);
+        assert_close("solve_again", &other, &expected, 1e-9);
+    }
+
+    /// A system that is not positive definite (here a negative damping)
+    /// is reported as a failed pivot, not solved and not a panic.
+    #[test]
+    fn an_indefinite_system_is_a_failed_pivot() {
+        let r = Reduced::new(1e-3, false);
+        let blocks = CameraBlocks {
+            lambda: -2.0,
+            ..r.blocks()
+        };
+        let mut dense = DenseSystem::new(r.fixed.len(), D, 1);
+        dense.assemble(&blocks, &r.pattern);
+        assert!(matches!(
+            dense.solve(),
+            Err(NotPositiveDefinite::Pivot { .. })
+        ));
+    }
+}

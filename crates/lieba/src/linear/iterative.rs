@@ -521,3 +521,133 @@ fn spd_inverse(m: &mut [f64], out: &mut [f64], dim: usize) -> Result<(), ()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linear::tests::{
+        assert_close, fixed_unknowns, relative_residual, solve_by_hand, times, Reduced, D,
+    };
+
+    /// S with the blocks between different cameras zeroed: its own
+    /// Schur–Jacobi preconditioner.
+    fn block_diagonal(s: &[f64], n: usize) -> Vec<f64> {
+        let mut out = s.to_vec();
+        for i in 0..n {
+            for j in 0..n {
+                if i / D != j / D {
+                    out[i * n + j] = 0.0;
+                }
+            }
+        }
+        out
+    }
+
+    /// Preconditioned CG stops at its forcing term ‖b − S x‖ ≤ 0.1‖b‖
+    /// within the iteration bound, and the constant parameters (identity
+    /// rows, zero right-hand side) get a step of exactly 0.
+    #[test]
+    fn cg_meets_its_forcing_term_and_leaves_constants_at_zero() {
+        let r = Reduced::new(1e-3, true);
+        let (s, b) = Reduced::new(1e-3, false).by_hand();
+        let mut cg = IterativeSystem::new(r.fixed.len(), D);
+        assert_eq!(cg.preconditioner(), Preconditioner::Jacobi);
+        assert_eq!(cg.assemble(&r.blocks()), Ok(()));
+        let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+        assert_eq!(cg.solve(&mut apply), Ok(()));
+        let rel = relative_residual(&s, cg.solution(), &b);
+        assert!(rel <= FORCING + 1e-12, "relative residual {rel}");
+        assert!((1..=MAX_ITERATIONS).contains(&cg.last_iterations));
+        for i in fixed_unknowns(&r.fixed) {
+            assert_eq!(cg.solution()[i], 0.0, "constant unknown {i}");
+        }
+        // A descent direction of the quadratic model: bᵀx > 0.
+        let bx: f64 = b.iter().zip(cg.solution()).map(|(b, x)| b * x).sum();
+        assert!(bx > 0.0);
+    }
+
+    /// Where S is block diagonal the Schur–Jacobi preconditioner is S⁻¹:
+    /// CG takes one step and it is the direct solution.
+    #[test]
+    fn with_s_block_diagonal_the_preconditioner_is_exact() {
+        let r = Reduced::new(1e-3, true);
+        let (s, b) = Reduced::new(1e-3, false).by_hand();
+        let s = block_diagonal(&s, b.len());
+        let mut cg = IterativeSystem::new(r.fixed.len(), D);
+        assert_eq!(cg.assemble(&r.blocks()), Ok(()));
+        let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+        assert_eq!(cg.solve(&mut apply), Ok(()));
+        assert_eq!(cg.last_iterations, 1);
+        assert_close("one step", cg.solution(), &solve_by_hand(&s, &b), 1e-9);
+    }
+
+    /// Four cameras are one cluster of the chain: the chain preconditioner
+    /// is S itself, so CG takes one step to the direct solution.
+    #[test]
+    fn on_one_cluster_the_chain_preconditioner_is_s() {
+        let r = Reduced::new(1e-3, true);
+        let (s, b) = Reduced::new(1e-3, false).by_hand();
+        let plan = r.chunks[0]
+            .chain
+            .clone()
+            .expect("the chunks follow the chain");
+        assert_eq!(plan.num_clusters(), 1);
+        let mut cg = IterativeSystem::with_chain(r.fixed.len(), D, plan);
+        assert_eq!(cg.preconditioner(), Preconditioner::Chain);
+        assert_eq!(cg.assemble(&r.blocks()), Ok(()));
+        let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+        assert_eq!(cg.solve(&mut apply), Ok(()));
+        assert_eq!(cg.last_iterations, 1);
+        assert_close("chain", cg.solution(), &solve_by_hand(&s, &b), 1e-8);
+    }
+
+    /// An operator with negative curvature is reported (the trial fails),
+    /// not iterated on; a re-solve that fails gives the step 0, not
+    /// garbage.
+    #[test]
+    fn negative_curvature_is_reported_and_a_failed_resolve_gives_zero() {
+        let r = Reduced::new(1e-3, true);
+        let (s, b) = Reduced::new(1e-3, false).by_hand();
+        let mut cg = IterativeSystem::new(r.fixed.len(), D);
+        assert_eq!(cg.assemble(&r.blocks()), Ok(()));
+        let mut negated = |v: &[f64], out: &mut [f64]| {
+            times(&s, v, out);
+            out.iter_mut().for_each(|o| *o = -*o);
+        };
+        assert_eq!(
+            cg.solve(&mut negated),
+            Err(NotPositiveDefinite::Curvature { step: 0 })
+        );
+        let mut again = b.clone();
+        cg.solve_again(&mut again, &mut negated);
+        assert!(again.iter().all(|&v| v == 0.0));
+    }
+
+    /// The folded system's path: blocks filled from their lower triangles
+    /// (mirrored here) precondition exactly where S is block diagonal, and
+    /// a zero right-hand side is the zero step without an iteration.
+    #[test]
+    fn blocks_filled_by_the_caller_precondition_and_zero_rhs_is_zero() {
+        let (s, b) = Reduced::new(1e-3, false).by_hand();
+        let n = b.len();
+        let s = block_diagonal(&s, n);
+        let starts: Vec<usize> = (0..=n / D).map(|c| c * D).collect();
+        let mut cg = IterativeSystem::with_blocks(&starts);
+        let fill = |i: usize, m: &mut [f64]| {
+            for k in 0..D {
+                for l in 0..=k {
+                    m[k * D + l] = s[(i * D + k) * n + i * D + l];
+                }
+            }
+        };
+        let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+        assert_eq!(cg.assemble_blocks(fill, &vec![0.0; n]), Ok(()));
+        assert_eq!(cg.solve(&mut apply), Ok(()));
+        assert_eq!(cg.last_iterations, 0);
+        assert!(cg.solution().iter().all(|&v| v == 0.0));
+        assert_eq!(cg.assemble_blocks(fill, &b), Ok(()));
+        assert_eq!(cg.solve(&mut apply), Ok(()));
+        assert_eq!(cg.last_iterations, 1);
+        assert_close("filled blocks", cg.solution(), &solve_by_hand(&s, &b), 1e-9);
+    }
+}

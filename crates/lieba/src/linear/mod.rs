@@ -93,8 +93,9 @@ impl CameraBlocks<'_> {
     }
 }
 
-/// The largest dense reduced camera system lieba allocates (8 GiB: 11 585
-/// cameras of 9 parameters). `auto` never chooses dense beyond 6000 unknowns.
+/// The largest dense reduced camera system lieba allocates (8 GiB: 32 768
+/// unknowns, about 3 640 cameras of 9 parameters). `auto` chooses dense up
+/// to 2500 unknowns only (see `ReducedSystem::new`).
 const MAX_DENSE_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
 
 /// Refuses a dense system of `n` unknowns beyond [`MAX_DENSE_BYTES`].
@@ -291,6 +292,343 @@ impl ReducedSystem {
             ReducedSystem::Sparse(s) => s.solution(),
             ReducedSystem::Iterative(s) => s.solution(),
             ReducedSystem::Folded(s) => s.solution(),
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    //! The reduced camera system of a small problem, built element by
+    //! element from [`CameraBlocks`] and solved by a textbook Cholesky
+    //! factorisation: what the solvers of this module (and the tests of
+    //! `dense`, `sparse` and `iterative`) are checked against.
+
+    use super::*;
+    use crate::blocks::ChainPlan;
+    use crate::camera::{CameraModel, KanataniCamera};
+    use crate::loss::Loss;
+    use crate::schur::schur_equals_dense;
+    use std::sync::Arc;
+
+    pub(crate) const D: usize = KanataniCamera::DIM;
+
+    /// The 4-camera problem of `schur_equals_dense`, evaluated and its
+    /// points eliminated in two chunks: the pieces of its S.
+    pub(crate) struct Reduced {
+        pub pattern: Pattern,
+        pub chunks: Vec<Chunk>,
+        pub g: Vec<f64>,
+        pub gd: Vec<f64>,
+        pub gc: Vec<f64>,
+        pub fixed: Vec<u32>,
+        pub lambda: f64,
+    }
+
+    impl Reduced {
+        /// At damping `lambda`, with camera 1's pose and camera 2's t_x
+        /// held (the gauge's 7) and camera 3's f; the chunks form the pair
+        /// blocks, or with `chain` the chain preconditioner's blocks
+        /// instead (as for the iterative solver).
+        pub(crate) fn new(lambda: f64, chain: bool) -> Self {
+            let problem = schur_equals_dense::problem();
+            let nc = problem.num_cameras();
+            let mut fixed = vec![0u32; nc];
+            fixed[0] = 0b111_111_000;
+            fixed[1] = 1 << 3;
+            fixed[2] = 1 << 0;
+            let pattern = Pattern::new(&problem);
+            let mut chunks = Chunk::split(&problem, &pattern, 2, !chain, None);
+            if chain {
+                let plan = Arc::new(ChainPlan::new(&pattern, nc));
+                for ch in &mut chunks {
+                    ch.set_chain(Arc::clone(&plan), D);
+                }
+            }
+            let (mut g, mut gd, mut gc) =
+                (vec![0.0; D * D * nc], vec![0.0; D * nc], vec![0.0; D * nc]);
+            for ch in &mut chunks {
+                ch.evaluate(&problem, &fixed, &Loss::Trivial, false)
+                    .expect("every point is in front of its cameras");
+                for i in 0..g.len() {
+                    g[i] += ch.g[i];
+                }
+                for i in 0..gd.len() {
+                    gd[i] += ch.g_diag_gn[i];
+                    gc[i] += ch.gc[i];
+                }
+                ch.eliminate(&problem, &pattern, lambda, false, !chain)
+                    .expect("the damped point blocks are definite");
+            }
+            Reduced {
+                pattern,
+                chunks,
+                g,
+                gd,
+                gc,
+                fixed,
+                lambda,
+            }
+        }
+
+        pub(crate) fn blocks(&self) -> CameraBlocks<'_> {
+            CameraBlocks {
+                dim: D,
+                g: &self.g,
+                g_diag_gn: &self.gd,
+                gc: &self.gc,
+                lambda: self.lambda,
+                fixed: &self.fixed,
+                chunks: &self.chunks,
+            }
+        }
+
+        /// S (both triangles, row-major) and b, element by element from
+        /// the blocks (not for a `chain` system, which has no pair blocks).
+        pub(crate) fn by_hand(&self) -> (Vec<f64>, Vec<f64>) {
+            let blocks = self.blocks();
+            let n = self.fixed.len() * D;
+            let (mut s, mut b) = (vec![0.0; n * n], vec![0.0; n]);
+            for c in 0..self.fixed.len() {
+                for k in 0..D {
+                    for l in 0..=k {
+                        let v = blocks.diagonal(c, k, l);
+                        s[(c * D + k) * n + c * D + l] = v;
+                        s[(c * D + l) * n + c * D + k] = v;
+                    }
+                    b[c * D + k] = blocks.rhs(c, k);
+                }
+            }
+            for (p, &(a, bc)) in self.pattern.pairs.iter().enumerate() {
+                let (a, bc) = (a as usize, bc as usize);
+                for k in 0..D {
+                    for l in 0..D {
+                        let v = blocks.pair(p, a, bc, k, l);
+                        s[(a * D + k) * n + bc * D + l] = v;
+                        s[(bc * D + l) * n + a * D + k] = v;
+                    }
+                }
+            }
+            (s, b)
+        }
+    }
+
+    /// x = S⁻¹ b by a textbook Cholesky factorisation of the full,
+    /// row-major `s` (no faer).
+    pub(crate) fn solve_by_hand(s: &[f64], b: &[f64]) -> Vec<f64> {
+        let n = b.len();
+        let mut l = vec![0.0; n * n];
+        for j in 0..n {
+            let mut d = s[j * n + j];
+            for k in 0..j {
+                d -= l[j * n + k] * l[j * n + k];
+            }
+            assert!(d > 0.0, "the hand-built S is positive definite (pivot {j})");
+            let d = d.sqrt();
+            l[j * n + j] = d;
+            for i in j + 1..n {
+                let mut v = s[i * n + j];
+                for k in 0..j {
+                    v -= l[i * n + k] * l[j * n + k];
+                }
+                l[i * n + j] = v / d;
+            }
+        }
+        let mut y = b.to_vec();
+        for i in 0..n {
+            for k in 0..i {
+                y[i] -= l[i * n + k] * y[k];
+            }
+            y[i] /= l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            for k in i + 1..n {
+                y[i] -= l[k * n + i] * y[k];
+            }
+            y[i] /= l[i * n + i];
+        }
+        y
+    }
+
+    /// out = S v for the full, row-major `s`.
+    pub(crate) fn times(s: &[f64], v: &[f64], out: &mut [f64]) {
+        let n = v.len();
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = (0..n).map(|j| s[i * n + j] * v[j]).sum();
+        }
+    }
+
+    /// ‖b − S x‖ / ‖b‖.
+    pub(crate) fn relative_residual(s: &[f64], x: &[f64], b: &[f64]) -> f64 {
+        let mut sx = vec![0.0; b.len()];
+        times(s, x, &mut sx);
+        let r2: f64 = b.iter().zip(&sx).map(|(b, v)| (b - v) * (b - v)).sum();
+        let b2: f64 = b.iter().map(|v| v * v).sum();
+        (r2 / b2).sqrt()
+    }
+
+    /// Every entry of `x` within `rel` × the largest of `expected`.
+    pub(crate) fn assert_close(what: &str, x: &[f64], expected: &[f64], rel: f64) {
+        assert_eq!(x.len(), expected.len(), "{what}: length");
+        let scale = expected.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        assert!(scale > 0.0, "{what}: the expected solution is zero");
+        for (i, (a, e)) in x.iter().zip(expected).enumerate() {
+            assert!(
+                (a - e).abs() <= rel * scale,
+                "{what}: unknown {i} is {a:e}, expected {e:e} (scale {scale:e})"
+            );
+        }
+    }
+
+    /// The unknowns of the constant parameters of `fixed`.
+    pub(crate) fn fixed_unknowns(fixed: &[u32]) -> Vec<usize> {
+        (0..fixed.len() * D)
+            .filter(|&i| fixed[i / D] & (1 << (i % D)) != 0)
+            .collect()
+    }
+
+    /// Dense and sparse Cholesky give the hand-built system's solution;
+    /// conjugate gradients meet their forcing term ‖b − S x‖ ≤ 0.1‖b‖; all
+    /// three leave the constant parameters' steps exactly 0.
+    #[test]
+    fn every_solver_solves_the_hand_built_system() {
+        let r = Reduced::new(1e-3, false);
+        let (s, b) = r.by_hand();
+        let expected = solve_by_hand(&s, &b);
+        assert!(relative_residual(&s, &expected, &b) < 1e-12);
+        let nc = r.fixed.len();
+        for choice in [
+            LinearSolver::Dense,
+            LinearSolver::Sparse,
+            LinearSolver::Iterative,
+        ] {
+            let mut rs = ReducedSystem::new(choice, Preconditioner::Jacobi, nc, D, &r.pattern, 1)
+                .expect("a small system");
+            assert_eq!(rs.kind(), choice);
+            assert_eq!(rs.assemble(&r.blocks(), &r.pattern), Ok(()));
+            let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+            assert_eq!(rs.solve(&mut apply), Ok(()), "{choice:?}");
+            let x = rs.solution();
+            if choice == LinearSolver::Iterative {
+                let rel = relative_residual(&s, x, &b);
+                assert!(rel <= 0.1 + 1e-12, "CG stopped at relative residual {rel}");
+                assert!(rs.last_iterations() >= 1);
+            } else {
+                assert_close(&format!("{choice:?}"), x, &expected, 1e-9);
+                assert_eq!(rs.last_iterations(), 1);
+            }
+            for i in fixed_unknowns(&r.fixed) {
+                assert_eq!(x[i], 0.0, "{choice:?}: constant unknown {i}");
+            }
+        }
+    }
+
+    /// `auto` chooses as `LinearSolver::Auto` documents: dense up to 1500
+    /// unknowns, or 2500 when most camera pairs are co-visible; beyond,
+    /// sparse, or iterative when most pairs are co-visible.
+    #[test]
+    fn auto_chooses_by_size_and_co_visibility() {
+        let r = Reduced::new(1e-3, false);
+        let pattern = &r.pattern;
+        // Every pair of the 4 cameras sees a common point.
+        assert_eq!(pattern.pairs.len(), 6);
+        let auto = |nc: usize, dim: usize| {
+            ReducedSystem::new(
+                LinearSolver::Auto,
+                Preconditioner::Jacobi,
+                nc,
+                dim,
+                pattern,
+                1,
+            )
+            .map(|s| s.kind())
+        };
+        assert_eq!(auto(4, D).ok(), Some(LinearSolver::Dense));
+        // 100 cameras, 6 co-visible pairs of 4950: sparse pattern.
+        assert_eq!(auto(100, 15).ok(), Some(LinearSolver::Dense)); // 1500 unknowns
+        assert_eq!(auto(100, 16).ok(), Some(LinearSolver::Sparse)); // 1600
+                                                                    // 4 cameras, every pair co-visible: dense pattern.
+        assert_eq!(auto(4, 625).ok(), Some(LinearSolver::Dense)); // 2500
+        assert_eq!(auto(4, 626).ok(), Some(LinearSolver::Iterative)); // 2504
+        let it = ReducedSystem::new(
+            LinearSolver::Iterative,
+            Preconditioner::Jacobi,
+            4,
+            D,
+            pattern,
+            1,
+        )
+        .expect("a small system");
+        assert_eq!(it.preconditioner(), Some(Preconditioner::Jacobi));
+        assert!(!it.needs_pairs(), "CG never forms the pair blocks");
+        let dense = ReducedSystem::new(
+            LinearSolver::Dense,
+            Preconditioner::Jacobi,
+            4,
+            D,
+            pattern,
+            1,
+        )
+        .expect("a small system");
+        assert_eq!(dense.preconditioner(), None);
+        assert!(dense.needs_pairs());
+    }
+
+    /// A dense system beyond 8 GiB is refused with an error before
+    /// anything is allocated; 2¹⁵ unknowns (exactly 8 GiB) is allowed.
+    #[test]
+    fn a_dense_system_beyond_eight_gib_is_an_error() {
+        assert!(check_dense_size(3641, 32768).is_ok());
+        match check_dense_size(3641, 32769) {
+            Err(Error::DenseTooLarge {
+                cameras,
+                gib,
+                max_gib,
+            }) => {
+                assert_eq!(cameras, 3641);
+                assert_eq!(max_gib, 8.0);
+                assert!(gib > 8.0, "{gib} GiB");
+            }
+            other => panic!("expected DenseTooLarge, got {other:?}"),
+        }
+        let r = Reduced::new(1e-3, false);
+        // 10 000 cameras of 9 parameters: 60 GiB.
+        let refused = ReducedSystem::new(
+            LinearSolver::Dense,
+            Preconditioner::Jacobi,
+            10_000,
+            D,
+            &r.pattern,
+            1,
+        );
+        assert!(matches!(
+            refused,
+            Err(Error::DenseTooLarge {
+                cameras: 10_000,
+                ..
+            })
+        ));
+    }
+
+    /// A NaN in a camera block is reported by every solver as a failed
+    /// solve (the trial is then rejected), never returned as a step.
+    #[test]
+    fn a_nan_in_the_system_fails_the_solve() {
+        let mut r = Reduced::new(1e-3, false);
+        // Camera 4's f–f element (free; camera 3's f is held).
+        r.g[3 * D * D] = f64::NAN;
+        let (s, _) = r.by_hand();
+        for choice in [
+            LinearSolver::Dense,
+            LinearSolver::Sparse,
+            LinearSolver::Iterative,
+        ] {
+            let mut rs = ReducedSystem::new(choice, Preconditioner::Jacobi, 4, D, &r.pattern, 1)
+                .expect("a small system");
+            let mut apply = |v: &[f64], out: &mut [f64]| times(&s, v, out);
+            let solved = rs
+                .assemble(&r.blocks(), &r.pattern)
+                .and_then(|()| rs.solve(&mut apply));
+            assert!(solved.is_err(), "{choice:?}: {solved:?}");
         }
     }
 }

@@ -198,3 +198,98 @@ impl SparseSystem {
         self.rhs.col_as_slice(0)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linear::tests::{assert_close, fixed_unknowns, solve_by_hand, Reduced, D};
+
+    fn system(r: &Reduced) -> SparseSystem {
+        SparseSystem::new(r.fixed.len(), D, &r.pattern, 1)
+            .expect("the co-visibility structure is valid")
+    }
+
+    /// The sparse factorisation solves the hand-built S x = b; the symbolic
+    /// analysis done once is reused by a second numeric factorisation of
+    /// another system of the same pattern (another damping), which gives
+    /// that system's solution, and `solve_again` reuses its factor.
+    #[test]
+    fn solves_as_a_plain_cholesky_and_reuses_its_symbolic_analysis() {
+        let first = Reduced::new(1e-3, false);
+        let mut sparse = system(&first);
+        sparse.assemble(&first.blocks(), &first.pattern);
+        assert_eq!(sparse.solve(), Ok(()));
+        let (s, b) = first.by_hand();
+        assert_close("first", sparse.solution(), &solve_by_hand(&s, &b), 1e-9);
+
+        let second = Reduced::new(0.5, false);
+        sparse.assemble(&second.blocks(), &second.pattern);
+        assert_eq!(sparse.solve(), Ok(()));
+        let (s, b) = second.by_hand();
+        assert_close("second", sparse.solution(), &solve_by_hand(&s, &b), 1e-9);
+
+        let mut other: Vec<f64> = (0..b.len()).map(|i| ((i * 5) as f64).cos()).collect();
+        for i in fixed_unknowns(&second.fixed) {
+            other[i] = 0.0;
+        }
+        let expected = solve_by_hand(&s, &other);
+        sparse.solve_again(&mut other);
+        assert_close("solve_again", &other, &expected, 1e-9);
+    }
+
+    /// An indefinite system (a negative damping) is a failed pivot, not a
+    /// panic, and the next definite system still solves with the same
+    /// symbolic analysis.
+    #[test]
+    fn an_indefinite_system_fails_and_the_next_one_still_solves() {
+        let r = Reduced::new(1e-3, false);
+        let mut sparse = system(&r);
+        let indefinite = CameraBlocks {
+            lambda: -2.0,
+            ..r.blocks()
+        };
+        sparse.assemble(&indefinite, &r.pattern);
+        assert!(matches!(
+            sparse.solve(),
+            Err(NotPositiveDefinite::Pivot { .. })
+        ));
+        sparse.assemble(&r.blocks(), &r.pattern);
+        assert_eq!(sparse.solve(), Ok(()));
+        let (s, b) = r.by_hand();
+        assert_close(
+            "after a failure",
+            sparse.solution(),
+            &solve_by_hand(&s, &b),
+            1e-9,
+        );
+    }
+
+    /// A structure given by hand (the 1-D Laplacian, tridiagonal 2, −1)
+    /// with its values set directly, as the folded system does, solves to
+    /// the known solution.
+    #[test]
+    fn a_hand_written_structure_with_set_values_solves() {
+        // Lower triangle by columns, each column's diagonal first.
+        let n = 5;
+        let mut col_ptr = vec![0];
+        let mut row_idx = Vec::new();
+        let mut values = Vec::new();
+        for j in 0..n {
+            row_idx.push(j);
+            values.push(2.0);
+            if j + 1 < n {
+                row_idx.push(j + 1);
+                values.push(-1.0);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let mut sparse = SparseSystem::from_structure(1, col_ptr, row_idx, vec![], vec![], 1)
+            .expect("a valid structure");
+        // x = (1, 2, 3, 4, 5): b = S x = (0, 0, 0, 0, 6).
+        sparse.set_values(&values, &[0.0, 0.0, 0.0, 0.0, 6.0]);
+        assert_eq!(sparse.solve(), Ok(()));
+        for (i, x) in sparse.solution().iter().enumerate() {
+            assert!((x - (i + 1) as f64).abs() < 1e-12, "x[{i}] = {x}");
+        }
+    }
+}

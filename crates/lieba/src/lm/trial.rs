@@ -284,3 +284,208 @@ impl<'a> Solver<'a> {
         self.points.accept();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{CameraModel, KanataniCamera};
+    use crate::linear::LinearSolver;
+    use crate::loss::Loss;
+    use crate::options::Options;
+    use crate::problem::{Observation, Problem};
+    use crate::schur::schur_equals_dense::problem;
+    use std::sync::Arc;
+
+    const D: usize = KanataniCamera::DIM;
+
+    /// The 4-camera problem with its points moved by up to 0.02 (a few
+    /// pixels), and the gauge's constants: camera 1's pose, camera 2's t_x.
+    fn perturbed() -> (Problem<KanataniCamera>, Vec<u32>) {
+        let mut p = problem();
+        for (a, x) in p.points.iter_mut().enumerate() {
+            for (i, v) in x.iter_mut().enumerate() {
+                *v += 0.02 * ((3 * a + i) as f64 * 1.7).sin();
+            }
+        }
+        let mut fixed = vec![0u32; p.num_cameras()];
+        fixed[0] = 0b111_111_000;
+        fixed[1] = 1 << 3;
+        (p, fixed)
+    }
+
+    fn options(linear_solver: LinearSolver) -> Options {
+        Options {
+            linear_solver,
+            threads: 1,
+            loss: Loss::Trivial,
+            exact_hessian: false,
+            ..Options::default()
+        }
+    }
+
+    /// Runs `f` on a solver over `p`'s points (evaluated at `p`), with
+    /// the initial cost.
+    fn with_solver<T>(
+        p: &mut Problem<KanataniCamera>,
+        fixed: &[u32],
+        linear_solver: LinearSolver,
+        f: impl FnOnce(&mut Solver<'_>, f64) -> T,
+    ) -> T {
+        let pool = crate::blocks::thread_pool(1).expect("a pool of one thread");
+        let options = options(linear_solver);
+        let (mut points, rcs) = crate::lm::local_points(p, &options, 1, Arc::clone(&pool), fixed)
+            .expect("a small problem");
+        let mut solver = Solver::new(&mut points, rcs, fixed, 1e-4, Arc::clone(&pool));
+        let cost = solver.evaluate(false).expect("every point is in front");
+        f(&mut solver, cost)
+    }
+
+    /// The decrease of the Gauss–Newton model ½‖ρ + J_c Δc + J_p Δp‖² from
+    /// Δ = 0 to the solver's last step, from the chunks' residuals and
+    /// Jacobians, and ‖Δ‖.
+    fn model_decrease(solver: &Solver<'_>, obs: &[Observation]) -> (f64, f64) {
+        let (mut decrease, mut norm2) = (0.0, solver.dc.iter().map(|v| v * v).sum::<f64>());
+        for ch in solver.points.partials() {
+            norm2 += ch.dp.iter().map(|v| v * v).sum::<f64>();
+            for oi in ch.obs.clone() {
+                let (o, lo) = (&obs[oi], oi - ch.obs.start);
+                let (c, la) = (o.camera as usize, o.point as usize - ch.points.start);
+                for r in 0..2 {
+                    let rho = ch.residual[lo * 2 + r];
+                    let mut lin = rho;
+                    for k in 0..D {
+                        lin += ch.jc[lo * 2 * D + r * D + k] * solver.dc[c * D + k];
+                    }
+                    for i in 0..3 {
+                        lin += ch.jp[lo * 6 + r * 3 + i] * ch.dp[la * 3 + i];
+                    }
+                    decrease += 0.5 * (rho * rho - lin * lin);
+                }
+            }
+        }
+        (decrease, norm2.sqrt())
+    }
+
+    /// One damped step lowers the cost of a perturbed problem; the decrease
+    /// the trial predicts, ½(−gᵀΔ + λΔᵀDΔ), is the Gauss–Newton model's
+    /// (computed here from the Jacobians), the actual decrease is close to
+    /// it, the step's norm is ‖(Δc, Δp)‖, and the accepted state has the
+    /// candidate's cost. Dense and sparse factorisations agree.
+    #[test]
+    fn an_accepted_step_lowers_the_cost_as_the_model_predicts() {
+        let lambda = 1e-3;
+        let mut predictions = Vec::new();
+        for solver_kind in [LinearSolver::Dense, LinearSolver::Sparse] {
+            let (mut p, fixed) = perturbed();
+            let obs = p.observations().to_vec();
+            let (cost0, cost1, predicted) = with_solver(&mut p, &fixed, solver_kind, |s, cost0| {
+                let (cost1, predicted, step) = s.step(lambda, false, &mut Seconds::default());
+                let (model, norm) = model_decrease(s, &obs);
+                assert!(
+                    (predicted - model).abs() <= 1e-6 * model,
+                    "{solver_kind:?}: predicted {predicted}, model {model}"
+                );
+                let (step_norm, iterations) = step.expect("a step was solved");
+                assert!((step_norm - norm).abs() <= 1e-12 * norm);
+                assert_eq!(iterations, 1);
+                for (i, &d) in s.dc.iter().enumerate() {
+                    if fixed[i / D] & (1 << (i % D)) != 0 {
+                        assert_eq!(d, 0.0, "constant parameter {i} moved");
+                    }
+                }
+                s.accept();
+                (cost0, cost1, predicted)
+            });
+            assert!(cost1 < cost0, "{solver_kind:?}: {cost1} ≥ {cost0}");
+            let ratio = (cost0 - cost1) / predicted;
+            assert!(
+                (0.5..1.5).contains(&ratio),
+                "{solver_kind:?}: ratio {ratio}"
+            );
+            let accepted = 0.5 * p.sum_squared_residuals().expect("in front");
+            assert!((accepted - cost1).abs() <= 1e-10 * cost1);
+            predictions.push(predicted);
+        }
+        assert!((predictions[0] - predictions[1]).abs() <= 1e-8 * predictions[0]);
+    }
+
+    /// A damping at which the damped system is not positive definite is
+    /// reported as a failed trial (cost +∞, no step), not a panic; the
+    /// solver then takes the next trial as usual.
+    #[test]
+    fn an_indefinite_system_is_a_failed_trial() {
+        for solver_kind in [
+            LinearSolver::Dense,
+            LinearSolver::Sparse,
+            LinearSolver::Iterative,
+        ] {
+            let (mut p, fixed) = perturbed();
+            let before = p.clone();
+            with_solver(&mut p, &fixed, solver_kind, |s, cost0| {
+                let (cost, predicted, step) = s.step(-2.0, false, &mut Seconds::default());
+                assert_eq!(cost, f64::INFINITY, "{solver_kind:?}");
+                assert_eq!(predicted, 0.0);
+                assert!(step.is_none());
+                let (cost, predicted, step) = s.step(1e-3, false, &mut Seconds::default());
+                assert!(
+                    cost < cost0 && predicted > 0.0 && step.is_some(),
+                    "{solver_kind:?}"
+                );
+            });
+            // Nothing was accepted.
+            assert_eq!(p.points, before.points);
+            assert_eq!(p.cameras, before.cameras);
+        }
+    }
+
+    /// With geodesic acceleration the trial reports the unaccelerated
+    /// model's prediction and step norm (the same as without), and its
+    /// candidate still lowers the cost.
+    #[test]
+    fn an_accelerated_step_keeps_the_plain_prediction() {
+        let run = |accelerate: bool| {
+            let (mut p, fixed) = perturbed();
+            with_solver(&mut p, &fixed, LinearSolver::Dense, |s, cost0| {
+                let (cost, predicted, step) = s.step(1e-3, accelerate, &mut Seconds::default());
+                (cost0, cost, predicted, step.map(|(n, _)| n))
+            })
+        };
+        let (cost0, plain_cost, plain_prediction, plain_norm) = run(false);
+        let (_, cost, prediction, norm) = run(true);
+        assert_eq!(prediction, plain_prediction);
+        assert_eq!(norm, plain_norm);
+        assert!(plain_cost < cost0);
+        assert!(
+            cost.is_finite() && cost < cost0,
+            "accelerated candidate {cost} vs {cost0}"
+        );
+    }
+
+    /// Extrapolation after an accepted short step (heavy damping) doubles
+    /// it while the cost falls, up to 16 Δ, returns the cost of the
+    /// candidate it leaves formed: the state accepted has that cost.
+    #[test]
+    fn extrapolation_leaves_formed_the_candidate_whose_cost_it_returns() {
+        for (lambda, expect_alpha) in [(1e3, Some(MAX_EXTRAPOLATION)), (3.0, None)] {
+            let (mut p, fixed) = perturbed();
+            let (cost1, cost, alpha) =
+                with_solver(&mut p, &fixed, LinearSolver::Dense, |s, cost0| {
+                    let (cost1, _, _) = s.step(lambda, false, &mut Seconds::default());
+                    assert!(cost1 < cost0, "λ = {lambda}");
+                    let (cost, alpha) = s.extrapolate(cost1);
+                    s.accept();
+                    (cost1, cost, alpha)
+                });
+            assert!(cost <= cost1);
+            assert!(alpha >= 1.0 && alpha <= MAX_EXTRAPOLATION && alpha.log2().fract() == 0.0);
+            if let Some(a) = expect_alpha {
+                assert_eq!(alpha, a, "λ = {lambda}");
+            }
+            let accepted = 0.5 * p.sum_squared_residuals().expect("in front");
+            assert!(
+                (accepted - cost).abs() <= 1e-10 * cost,
+                "λ = {lambda}, α = {alpha}: accepted {accepted}, returned {cost}"
+            );
+        }
+    }
+}
