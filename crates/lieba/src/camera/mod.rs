@@ -2,9 +2,12 @@
 //! derivatives with respect to the camera's tangent-space correction and the
 //! point.
 //!
-//! The solver is generic over [`CameraModel`] and monomorphised, so a model
-//! pays only for its own parameters: `DIM` is a constant and every loop
-//! over it unrolls. The trait is the projection and its derivatives, and
+//! The evaluation is generic over [`CameraModel`] and monomorphised, so a
+//! model pays only for its own parameters: `DIM` is a constant and every
+//! loop over it unrolls. The block kernels that need only `DIM` are
+//! compiled per block size ([`BLOCK_SIZES`]), where it is a constant too,
+//! and the LM loop once (docs/development.md, "What is compiled per camera
+//! model"). The trait is the projection and its derivatives, and
 //! where the camera is; which parameters the gauge holds and what `auto`
 //! means for a model is the gauge stage's (`gauge::GaugeParams`).
 
