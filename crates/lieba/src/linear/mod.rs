@@ -412,40 +412,15 @@ pub(crate) mod tests {
         }
     }
 
-    /// x = S⁻¹ b by a textbook Cholesky factorisation of the full,
-    /// row-major `s` (no faer).
+    /// x = S⁻¹ b by the small dense Cholesky (`linear::small`, no faer) of
+    /// the full, row-major `s`.
     pub(crate) fn solve_by_hand(s: &[f64], b: &[f64]) -> Vec<f64> {
         let n = b.len();
-        let mut l = vec![0.0; n * n];
-        for j in 0..n {
-            let mut d = s[j * n + j];
-            for k in 0..j {
-                d -= l[j * n + k] * l[j * n + k];
-            }
-            assert!(d > 0.0, "the hand-built S is positive definite (pivot {j})");
-            let d = d.sqrt();
-            l[j * n + j] = d;
-            for i in j + 1..n {
-                let mut v = s[i * n + j];
-                for k in 0..j {
-                    v -= l[i * n + k] * l[j * n + k];
-                }
-                l[i * n + j] = v / d;
-            }
-        }
+        let mut l = s.to_vec();
+        let pivot = super::small::cholesky_in_place(&mut l, n, 0.0);
+        assert_eq!(pivot, Ok(()), "the hand-built S is positive definite");
         let mut y = b.to_vec();
-        for i in 0..n {
-            for k in 0..i {
-                y[i] -= l[i * n + k] * y[k];
-            }
-            y[i] /= l[i * n + i];
-        }
-        for i in (0..n).rev() {
-            for k in i + 1..n {
-                y[i] -= l[k * n + i] * y[k];
-            }
-            y[i] /= l[i * n + i];
-        }
+        super::small::solve_factored(&l, n, &mut y);
         y
     }
 
